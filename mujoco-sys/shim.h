@@ -1,0 +1,36 @@
+/* The C error trap of smal's MuJoCo binding: declarations. */
+#ifndef SMAL_MUJOCO_SHIM_H
+#define SMAL_MUJOCO_SHIM_H
+
+#include <mujoco/mujoco.h>
+
+/* Size of the thread-local buffer that holds the last trapped error message. */
+#define SMAL_ERRBUF_SIZE 1024
+
+/* Install the process-wide last-resort handlers (idempotent). */
+void smal_install_global_handlers(void);
+
+/* The last trapped error message of this thread ("" if none). */
+const char* smal_last_error(void);
+
+/* Warnings raised by MuJoCo on this thread since the last call; the counter is reset. */
+int smal_take_warning_count(void);
+
+/* The last warning message raised on this thread ("" if none). */
+const char* smal_last_warning(void);
+
+/* Guarded engine entries: return 0 on success, 1 if mju_error fired (message in smal_last_error). */
+int smal_step(const mjModel* m, mjData* d, int nstep);
+int smal_forward(const mjModel* m, mjData* d);
+int smal_reset_data(const mjModel* m, mjData* d);
+int smal_reset_data_keyframe(const mjModel* m, mjData* d, int key);
+int smal_make_data(const mjModel* m, mjData** out);
+int smal_copy_data(mjData* dest, const mjModel* m, const mjData* src, mjData** out);
+int smal_copy_model(mjModel* dest, const mjModel* m, mjModel** out);
+int smal_rne_post_constraint(const mjModel* m, mjData* d);
+int smal_step_with_ctrl(const mjModel* m, mjData* d, const mjtNum* ctrl, int nstep);
+int smal_ray(const mjModel* m, const mjData* d, const mjtNum* pnt, const mjtNum* vec,
+             const mjtByte* geomgroup, mjtByte flg_static, int bodyexclude, int* geomid,
+             mjtNum* dist);
+
+#endif

@@ -1,0 +1,26 @@
+//! # smal: Structural Multi-Agent Learning on MuJoCo
+//!
+//! A trainer for cooperative multi-agent continuous control. Agents carry a latent role `h`,
+//! exchange messages `m` over a graph whose edges a relation network infers from the agents' `h`,
+//! share rewards along those edges and learn by policy gradient, with a penalty that makes the
+//! graph sparse (see `docs/algorithms/smal.md` and `../shared/spec/smal.md`).
+//!
+//! ## Architecture
+//!
+//! | module | what it does |
+//! |---|---|
+//! | [`mujoco`] | the safe layer over Debian's MuJoCo 2.2.2 (`mujoco-sys`); the only `unsafe` code |
+//! | [`models`] | the robot files bundled from `models/`, and resolution of a name or a path to a file |
+//! | [`agents`] | one agent per subtree of the root body, or an explicit partition from a TOML sidecar |
+//! | [`nn`] | networks, graph layers, distributions and optimisers on nalgebra, with hand-written backward passes |
+//! | [`bench`] | the measurements behind `smal bench` |
+//! | [`cli`] | the `smal` command line (the only place that uses `anyhow`) |
+//!
+//! Data flows from a model file (a path, or a bundled name) through [`mujoco::Model::load`] to
+//! an environment that owns a [`mujoco::Data`], and from there into the learners.
+
+#![deny(unsafe_code)]
+#![warn(missing_docs)]
+
+pub mod mujoco;
+pub mod nn;

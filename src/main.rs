@@ -1,0 +1,3 @@
+//! The `smal` command line: parses the arguments, runs, maps errors to an exit status.
+
+fn main() {}

@@ -1,0 +1,635 @@
+//! Wraps `mjModel`: loading from MJCF or URDF (a file or a [`Vfs`]), names, sizes and the
+//! read-only arrays the environments need.
+
+use super::{init, last_error, slice, sys, MjError, Result, Vfs};
+use std::ffi::{CStr, CString};
+use std::os::raw::c_char;
+use std::path::{Path, PathBuf};
+use std::ptr::NonNull;
+
+/// Size of the error buffer handed to `mj_loadXML`.
+const ERROR_BUF: usize = 1000;
+
+/// MuJoCo object kinds with names (`mjtObj`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ObjType {
+    /// `mjOBJ_BODY`
+    Body,
+    /// `mjOBJ_JOINT`
+    Joint,
+    /// `mjOBJ_GEOM`
+    Geom,
+    /// `mjOBJ_SITE`
+    Site,
+    /// `mjOBJ_ACTUATOR`
+    Actuator,
+    /// `mjOBJ_SENSOR`
+    Sensor,
+    /// `mjOBJ_KEY`
+    Key,
+}
+
+impl ObjType {
+    fn raw(self) -> i32 {
+        use sys::mjtObj_ as o;
+        (match self {
+            ObjType::Body => o::mjOBJ_BODY,
+            ObjType::Joint => o::mjOBJ_JOINT,
+            ObjType::Geom => o::mjOBJ_GEOM,
+            ObjType::Site => o::mjOBJ_SITE,
+            ObjType::Actuator => o::mjOBJ_ACTUATOR,
+            ObjType::Sensor => o::mjOBJ_SENSOR,
+            ObjType::Key => o::mjOBJ_KEY,
+        })
+        .0 as i32
+    }
+
+    /// Lower-case name, for messages.
+    pub fn label(self) -> &'static str {
+        match self {
+            ObjType::Body => "body",
+            ObjType::Joint => "joint",
+            ObjType::Geom => "geom",
+            ObjType::Site => "site",
+            ObjType::Actuator => "actuator",
+            ObjType::Sensor => "sensor",
+            ObjType::Key => "keyframe",
+        }
+    }
+}
+
+/// Joint kinds (`mjtJoint`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum JointType {
+    /// free joint: 7 qpos (position, quaternion), 6 dofs
+    Free,
+    /// ball joint: 4 qpos (quaternion), 3 dofs
+    Ball,
+    /// prismatic joint: 1 qpos (m), 1 dof
+    Slide,
+    /// revolute joint: 1 qpos (rad), 1 dof
+    Hinge,
+}
+
+impl JointType {
+    fn from_raw(v: i32) -> Self {
+        match v {
+            0 => JointType::Free,
+            1 => JointType::Ball,
+            2 => JointType::Slide,
+            _ => JointType::Hinge,
+        }
+    }
+
+    /// Number of qpos entries.
+    pub fn nq(self) -> usize {
+        match self {
+            JointType::Free => 7,
+            JointType::Ball => 4,
+            _ => 1,
+        }
+    }
+
+    /// Number of degrees of freedom (qvel entries).
+    pub fn nv(self) -> usize {
+        match self {
+            JointType::Free => 6,
+            JointType::Ball => 3,
+            _ => 1,
+        }
+    }
+
+    /// Lower-case name, as in MJCF.
+    pub fn label(self) -> &'static str {
+        match self {
+            JointType::Free => "free",
+            JointType::Ball => "ball",
+            JointType::Slide => "slide",
+            JointType::Hinge => "hinge",
+        }
+    }
+}
+
+/// Numerical integrators (`mjtIntegrator`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Integrator {
+    /// semi-implicit Euler
+    Euler,
+    /// 4th-order Runge-Kutta
+    Rk4,
+    /// implicit in velocity
+    Implicit,
+}
+
+impl Integrator {
+    /// Name as in MJCF.
+    pub fn label(self) -> &'static str {
+        match self {
+            Integrator::Euler => "Euler",
+            Integrator::Rk4 => "RK4",
+            Integrator::Implicit => "implicit",
+        }
+    }
+}
+
+/// One joint of a URDF file, as `urdf-rs` reads it (metadata MuJoCo drops).
+#[derive(Clone, Debug, PartialEq)]
+pub struct UrdfJoint {
+    /// joint name
+    pub name: String,
+    /// parent link name
+    pub parent: String,
+    /// child link name
+    pub child: String,
+    /// `revolute`, `continuous`, `prismatic`, `fixed`, `floating` or `planar`
+    pub kind: String,
+    /// position limits (rad or m), `[lower, upper]`
+    pub limit: [f64; 2],
+    /// effort limit (N·m or N)
+    pub effort: f64,
+    /// velocity limit (rad/s or m/s)
+    pub velocity: f64,
+}
+
+/// The link tree and joint limits of a URDF file, read with `urdf-rs`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct UrdfInfo {
+    /// robot name
+    pub robot: String,
+    /// link names, in file order
+    pub links: Vec<String>,
+    /// joints, in file order
+    pub joints: Vec<UrdfJoint>,
+}
+
+impl UrdfInfo {
+    /// Reads the URDF file at `path`.
+    pub fn read(path: &Path) -> Result<Self> {
+        let robot = urdf_rs::read_file(path).map_err(|e| MjError::Load {
+            path: path.to_path_buf(),
+            message: format!("URDF: {e}"),
+        })?;
+        Ok(Self::from_robot(robot))
+    }
+
+    /// Parses URDF text (for a file held in memory).
+    pub fn parse(path: &Path, text: &str) -> Result<Self> {
+        let robot = urdf_rs::read_from_string(text).map_err(|e| MjError::Load {
+            path: path.to_path_buf(),
+            message: format!("URDF: {e}"),
+        })?;
+        Ok(Self::from_robot(robot))
+    }
+
+    fn from_robot(robot: urdf_rs::Robot) -> Self {
+        let joints = robot
+            .joints
+            .iter()
+            .map(|j| UrdfJoint {
+                name: j.name.clone(),
+                parent: j.parent.link.clone(),
+                child: j.child.link.clone(),
+                kind: format!("{:?}", j.joint_type).to_lowercase(),
+                limit: [j.limit.lower, j.limit.upper],
+                effort: j.limit.effort,
+                velocity: j.limit.velocity,
+            })
+            .collect();
+        UrdfInfo {
+            robot: robot.name,
+            links: robot.links.iter().map(|l| l.name.clone()).collect(),
+            joints,
+        }
+    }
+
+    /// The parent link of each link (`None` for the root), in `links` order.
+    pub fn parents(&self) -> Vec<Option<String>> {
+        self.links
+            .iter()
+            .map(|l| {
+                self.joints
+                    .iter()
+                    .find(|j| &j.child == l)
+                    .map(|j| j.parent.clone())
+            })
+            .collect()
+    }
+}
+
+/// A compiled MuJoCo model (wraps `mjModel`). Read-only, `Send + Sync`: share one between envs.
+pub struct Model {
+    ptr: NonNull<sys::mjModel>,
+    path: PathBuf,
+    warnings: Vec<String>,
+    urdf: Option<UrdfInfo>,
+}
+
+// SAFETY: every MuJoCo function treats mjModel as const (2.2.2 guide, "Multi-threading"); the
+// wrapper gives out only shared references to its arrays, so sharing across threads is sound.
+unsafe impl Send for Model {}
+// SAFETY: as above; no method mutates the model through &self.
+unsafe impl Sync for Model {}
+
+fn is_urdf(path: &Path) -> bool {
+    path.extension()
+        .map(|e| e.eq_ignore_ascii_case("urdf"))
+        .unwrap_or(false)
+}
+
+impl Model {
+    /// Loads and compiles an MJCF or URDF file (`mj_loadXML`).
+    ///
+    /// Failure is decided by the NULL return only; on success MuJoCo's compiler warnings are
+    /// kept in [`Model::warnings`]. A URDF file is first read with `urdf-rs` (its link tree and
+    /// joint limits are in [`Model::urdf`]), then compiled by MuJoCo.
+    pub fn load(path: impl AsRef<Path>) -> Result<Self> {
+        init()?;
+        let path = path.as_ref();
+        if !path.is_file() {
+            return Err(MjError::Load {
+                path: path.to_path_buf(),
+                message: if path.exists() {
+                    "not a regular file".into()
+                } else {
+                    "file not found".into()
+                },
+            });
+        }
+        let urdf = if is_urdf(path) {
+            Some(UrdfInfo::read(path)?)
+        } else {
+            None
+        };
+        let cpath = CString::new(path.to_string_lossy().as_bytes()).map_err(|_| MjError::Load {
+            path: path.to_path_buf(),
+            message: "path contains a NUL byte".into(),
+        })?;
+        let mut model = Self::load_raw(&cpath, std::ptr::null(), path)?;
+        model.urdf = urdf;
+        Ok(model)
+    }
+
+    /// Loads the file `name` from a virtual file system; `display` names it in messages.
+    pub fn load_vfs(vfs: &Vfs, name: &str, display: impl AsRef<Path>) -> Result<Self> {
+        init()?;
+        let display = display.as_ref();
+        let cname = CString::new(name).map_err(|_| MjError::Load {
+            path: display.to_path_buf(),
+            message: "name contains a NUL byte".into(),
+        })?;
+        Self::load_raw(&cname, vfs.as_ptr(), display)
+    }
+
+    /// Compiles MJCF (or URDF) text held in memory, through a one-file VFS.
+    pub fn from_xml_str(name: &str, xml: &str) -> Result<Self> {
+        let mut vfs = Vfs::new()?;
+        vfs.add(name, xml.as_bytes())?;
+        let mut model = Self::load_vfs(&vfs, name, name)?;
+        if is_urdf(Path::new(name)) {
+            model.urdf = Some(UrdfInfo::parse(Path::new(name), xml)?);
+        }
+        Ok(model)
+    }
+
+    fn load_raw(name: &CStr, vfs: *const sys::mjVFS, display: &Path) -> Result<Self> {
+        let mut buf = [0 as c_char; ERROR_BUF];
+        // SAFETY: name is NUL-terminated; vfs is null or a valid VFS; buf holds ERROR_BUF bytes.
+        // mj_loadXML traps its own errors (it installs a handler around compilation), so it runs
+        // unguarded.
+        let raw = unsafe { sys::mj_loadXML(name.as_ptr(), vfs, buf.as_mut_ptr(), ERROR_BUF as i32) };
+        // SAFETY: mj_loadXML NUL-terminates the buffer (it was zeroed, too).
+        let message = unsafe { CStr::from_ptr(buf.as_ptr()) }
+            .to_string_lossy()
+            .trim()
+            .to_string();
+        match NonNull::new(raw) {
+            None => Err(MjError::Load {
+                path: display.to_path_buf(),
+                message: if message.is_empty() {
+                    "MuJoCo could not compile the model".into()
+                } else {
+                    message
+                },
+            }),
+            Some(ptr) => Ok(Model {
+                ptr,
+                path: display.to_path_buf(),
+                warnings: if message.is_empty() {
+                    vec![]
+                } else {
+                    vec![message]
+                },
+                urdf: None,
+            }),
+        }
+    }
+
+    /// A private copy of this model (guarded `mj_copyModel`).
+    pub fn try_clone(&self) -> Result<Self> {
+        let mut out: *mut sys::mjModel = std::ptr::null_mut();
+        // SAFETY: the model is valid; a null dest makes MuJoCo allocate; errors are trapped.
+        let rc = unsafe { sys::smal_copy_model(std::ptr::null_mut(), self.raw(), &mut out) };
+        if rc != 0 {
+            return Err(MjError::Engine {
+                call: "mj_copyModel",
+                message: last_error(),
+            });
+        }
+        let ptr = NonNull::new(out).ok_or_else(|| MjError::Engine {
+            call: "mj_copyModel",
+            message: "allocation failed".into(),
+        })?;
+        Ok(Model {
+            ptr,
+            path: self.path.clone(),
+            warnings: self.warnings.clone(),
+            urdf: self.urdf.clone(),
+        })
+    }
+
+    pub(crate) fn raw(&self) -> *const sys::mjModel {
+        self.ptr.as_ptr()
+    }
+
+    fn m(&self) -> &sys::mjModel {
+        // SAFETY: ptr is a valid model for the lifetime of self and never mutated.
+        unsafe { self.ptr.as_ref() }
+    }
+
+    /// The file (or VFS name) the model was loaded from.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// The compiler's warnings from loading (empty when there were none).
+    pub fn warnings(&self) -> &[String] {
+        &self.warnings
+    }
+
+    /// The URDF link tree and joint limits, when the model was a URDF file.
+    pub fn urdf(&self) -> Option<&UrdfInfo> {
+        self.urdf.as_ref()
+    }
+
+    /// Number of generalised coordinates (`nq`).
+    pub fn nq(&self) -> usize {
+        self.m().nq as usize
+    }
+    /// Number of degrees of freedom (`nv`).
+    pub fn nv(&self) -> usize {
+        self.m().nv as usize
+    }
+    /// Number of actuators (`nu`).
+    pub fn nu(&self) -> usize {
+        self.m().nu as usize
+    }
+    /// Number of activation states (`na`).
+    pub fn na(&self) -> usize {
+        self.m().na as usize
+    }
+    /// Number of bodies, the world (body 0) included (`nbody`).
+    pub fn nbody(&self) -> usize {
+        self.m().nbody as usize
+    }
+    /// Number of joints (`njnt`).
+    pub fn njnt(&self) -> usize {
+        self.m().njnt as usize
+    }
+    /// Number of geoms (`ngeom`).
+    pub fn ngeom(&self) -> usize {
+        self.m().ngeom as usize
+    }
+    /// Number of sites (`nsite`).
+    pub fn nsite(&self) -> usize {
+        self.m().nsite as usize
+    }
+    /// Number of sensor data values (`nsensordata`).
+    pub fn nsensordata(&self) -> usize {
+        self.m().nsensordata as usize
+    }
+    /// Number of keyframes (`nkey`).
+    pub fn nkey(&self) -> usize {
+        self.m().nkey as usize
+    }
+    /// Number of mocap bodies (`nmocap`).
+    pub fn nmocap(&self) -> usize {
+        self.m().nmocap as usize
+    }
+    /// Stack size of each `mjData` in mjtNums (`nstack`, from `<size nstack=…>`).
+    pub fn nstack(&self) -> usize {
+        self.m().nstack as usize
+    }
+    /// Maximum number of contacts (`nconmax`).
+    pub fn nconmax(&self) -> usize {
+        self.m().nconmax as usize
+    }
+    /// Maximum number of scalar constraints (`njmax`).
+    pub fn njmax(&self) -> usize {
+        self.m().njmax as usize
+    }
+    /// Size in bytes of one `mjData`'s buffer, stack excluded (`nbuffer`).
+    pub fn nbuffer(&self) -> usize {
+        self.m().nbuffer as usize
+    }
+
+    /// Simulation timestep in s (`opt.timestep`).
+    pub fn timestep(&self) -> f64 {
+        self.m().opt.timestep
+    }
+
+    /// Numerical integrator (`opt.integrator`).
+    pub fn integrator(&self) -> Integrator {
+        match self.m().opt.integrator {
+            1 => Integrator::Rk4,
+            2 => Integrator::Implicit,
+            _ => Integrator::Euler,
+        }
+    }
+
+    /// Gravity, m/s², shape (3,).
+    pub fn gravity(&self) -> [f64; 3] {
+        self.m().opt.gravity
+    }
+
+    /// The model's name (`<mujoco model=…>`).
+    pub fn model_name(&self) -> String {
+        // SAFETY: names has nnames bytes; the model name is the first NUL-terminated entry.
+        let names = unsafe { slice(self.m().names as *const u8, self.m().nnames as usize) };
+        let end = names.iter().position(|&b| b == 0).unwrap_or(names.len());
+        String::from_utf8_lossy(&names[..end]).into_owned()
+    }
+
+    fn count(&self, kind: ObjType) -> usize {
+        match kind {
+            ObjType::Body => self.nbody(),
+            ObjType::Joint => self.njnt(),
+            ObjType::Geom => self.ngeom(),
+            ObjType::Site => self.nsite(),
+            ObjType::Actuator => self.nu(),
+            ObjType::Sensor => self.m().nsensor as usize,
+            ObjType::Key => self.nkey(),
+        }
+    }
+
+    /// The id of the object `name` of kind `kind` (`mj_name2id`).
+    pub fn id(&self, kind: ObjType, name: &str) -> Result<usize> {
+        let unknown = || MjError::UnknownName {
+            kind: kind.label(),
+            name: name.to_string(),
+        };
+        let cname = CString::new(name).map_err(|_| unknown())?;
+        // SAFETY: the model is valid and cname NUL-terminated; a pure query, no error path.
+        let id = unsafe { sys::mj_name2id(self.raw(), kind.raw(), cname.as_ptr()) };
+        usize::try_from(id).map_err(|_| unknown())
+    }
+
+    /// The name of object `id` of kind `kind`, `None` if it is unnamed (`mj_id2name`).
+    pub fn name(&self, kind: ObjType, id: usize) -> Result<Option<&str>> {
+        let count = self.count(kind);
+        if id >= count {
+            return Err(MjError::BadId {
+                kind: kind.label(),
+                id,
+                count,
+            });
+        }
+        // SAFETY: id is in range; the returned pointer (or NULL) lives in the model's names.
+        let p = unsafe { sys::mj_id2name(self.raw(), kind.raw(), id as i32) };
+        if p.is_null() {
+            return Ok(None);
+        }
+        // SAFETY: non-null names are NUL-terminated and live as long as the model.
+        let s = unsafe { CStr::from_ptr(p) }.to_str().ok();
+        Ok(s.filter(|s| !s.is_empty()))
+    }
+
+    /// The name of object `id`, or `"<kind> <id>"` when it is unnamed.
+    pub fn label(&self, kind: ObjType, id: usize) -> String {
+        match self.name(kind, id) {
+            Ok(Some(n)) => n.to_string(),
+            _ => format!("{} {id}", kind.label()),
+        }
+    }
+
+    /// Parent body of each body (world's parent is itself, 0), shape (nbody,).
+    pub fn body_parentid(&self) -> &[i32] {
+        // SAFETY: body_parentid holds nbody ints for the model's lifetime.
+        unsafe { slice(self.m().body_parentid, self.nbody()) }
+    }
+    /// Mass of each body, kg, shape (nbody,).
+    pub fn body_mass(&self) -> &[f64] {
+        // SAFETY: body_mass holds nbody values.
+        unsafe { slice(self.m().body_mass, self.nbody()) }
+    }
+    /// Number of joints of each body, shape (nbody,).
+    pub fn body_jntnum(&self) -> &[i32] {
+        // SAFETY: body_jntnum holds nbody ints.
+        unsafe { slice(self.m().body_jntnum, self.nbody()) }
+    }
+    /// Kind of each joint, shape (njnt,).
+    pub fn jnt_type(&self, j: usize) -> JointType {
+        // SAFETY: jnt_type holds njnt ints.
+        let t = unsafe { slice(self.m().jnt_type, self.njnt()) };
+        JointType::from_raw(t[j])
+    }
+    /// Body of each joint, shape (njnt,).
+    pub fn jnt_bodyid(&self) -> &[i32] {
+        // SAFETY: jnt_bodyid holds njnt ints.
+        unsafe { slice(self.m().jnt_bodyid, self.njnt()) }
+    }
+    /// First qpos address of each joint, shape (njnt,).
+    pub fn jnt_qposadr(&self) -> &[i32] {
+        // SAFETY: jnt_qposadr holds njnt ints.
+        unsafe { slice(self.m().jnt_qposadr, self.njnt()) }
+    }
+    /// First dof (qvel) address of each joint, shape (njnt,).
+    pub fn jnt_dofadr(&self) -> &[i32] {
+        // SAFETY: jnt_dofadr holds njnt ints.
+        unsafe { slice(self.m().jnt_dofadr, self.njnt()) }
+    }
+    /// Whether each joint is limited, shape (njnt,).
+    pub fn jnt_limited(&self) -> &[u8] {
+        // SAFETY: jnt_limited holds njnt bytes.
+        unsafe { slice(self.m().jnt_limited, self.njnt()) }
+    }
+    /// Joint limits (rad or m), shape (njnt, 2) flattened.
+    pub fn jnt_range(&self) -> &[f64] {
+        // SAFETY: jnt_range holds njnt x 2 values.
+        unsafe { slice(self.m().jnt_range, 2 * self.njnt()) }
+    }
+    /// Transmission kind of each actuator (0 = joint), shape (nu,).
+    pub fn actuator_trntype(&self) -> &[i32] {
+        // SAFETY: actuator_trntype holds nu ints.
+        unsafe { slice(self.m().actuator_trntype, self.nu()) }
+    }
+    /// Transmission target ids of each actuator (joint id first), shape (nu, 2) flattened.
+    pub fn actuator_trnid(&self) -> &[i32] {
+        // SAFETY: actuator_trnid holds nu x 2 ints.
+        unsafe { slice(self.m().actuator_trnid, 2 * self.nu()) }
+    }
+    /// Gear of each actuator, shape (nu, 6) flattened.
+    pub fn actuator_gear(&self) -> &[f64] {
+        // SAFETY: actuator_gear holds nu x 6 values.
+        unsafe { slice(self.m().actuator_gear, 6 * self.nu()) }
+    }
+    /// Whether each actuator's control is clamped, shape (nu,).
+    pub fn actuator_ctrllimited(&self) -> &[u8] {
+        // SAFETY: actuator_ctrllimited holds nu bytes.
+        unsafe { slice(self.m().actuator_ctrllimited, self.nu()) }
+    }
+    /// Control range of each actuator, shape (nu, 2) flattened.
+    pub fn actuator_ctrlrange(&self) -> &[f64] {
+        // SAFETY: actuator_ctrlrange holds nu x 2 values.
+        unsafe { slice(self.m().actuator_ctrlrange, 2 * self.nu()) }
+    }
+    /// Body of each geom, shape (ngeom,).
+    pub fn geom_bodyid(&self) -> &[i32] {
+        // SAFETY: geom_bodyid holds ngeom ints.
+        unsafe { slice(self.m().geom_bodyid, self.ngeom()) }
+    }
+    /// Reference configuration, shape (nq,).
+    pub fn qpos0(&self) -> &[f64] {
+        // SAFETY: qpos0 holds nq values.
+        unsafe { slice(self.m().qpos0, self.nq()) }
+    }
+    /// Keyframe positions, shape (nkey, nq) flattened.
+    pub fn key_qpos(&self) -> &[f64] {
+        // SAFETY: key_qpos holds nkey x nq values.
+        unsafe { slice(self.m().key_qpos, self.nkey() * self.nq()) }
+    }
+    /// Keyframe velocities, shape (nkey, nv) flattened.
+    pub fn key_qvel(&self) -> &[f64] {
+        // SAFETY: key_qvel holds nkey x nv values.
+        unsafe { slice(self.m().key_qvel, self.nkey() * self.nv()) }
+    }
+    /// Keyframe activations, shape (nkey, na) flattened.
+    pub fn key_act(&self) -> &[f64] {
+        // SAFETY: key_act holds nkey x na values.
+        unsafe { slice(self.m().key_act, self.nkey() * self.na()) }
+    }
+
+    /// Whether `other` is this very model (same `mjModel`).
+    pub fn same_as(&self, other: &Model) -> bool {
+        self.ptr == other.ptr
+    }
+}
+
+impl Drop for Model {
+    fn drop(&mut self) {
+        // SAFETY: ptr was returned by mj_loadXML/mj_copyModel and is freed exactly once; every
+        // Data borrows or owns a handle to this Model, so none outlives it.
+        unsafe { sys::mj_deleteModel(self.ptr.as_ptr()) };
+    }
+}
+
+impl std::fmt::Debug for Model {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Model")
+            .field("path", &self.path)
+            .field("nq", &self.nq())
+            .field("nv", &self.nv())
+            .field("nu", &self.nu())
+            .field("nbody", &self.nbody())
+            .finish()
+    }
+}
