@@ -22,5 +22,9 @@
 #![deny(unsafe_code)]
 #![warn(missing_docs)]
 
+pub mod agents;
+pub mod bench;
+pub mod cli;
+pub mod models;
 pub mod mujoco;
 pub mod nn;

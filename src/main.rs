@@ -1,3 +1,5 @@
 //! The `smal` command line: parses the arguments, runs, maps errors to an exit status.
 
-fn main() {}
+fn main() -> std::process::ExitCode {
+    smal::cli::main()
+}

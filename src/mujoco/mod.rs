@@ -103,3 +103,11 @@ unsafe fn slice_mut<'a, T>(ptr: *mut T, len: usize) -> &'a mut [T] {
         unsafe { std::slice::from_raw_parts_mut(ptr, len) }
     }
 }
+
+/// The Halton low-discrepancy sequence, entry `index` in base `base`, in [0, 1) (`mju_Halton`).
+///
+/// `mujoco-testspeed` drives every actuator with it; the physics benchmark does the same.
+pub fn halton(index: usize, base: usize) -> f64 {
+    // SAFETY: a pure arithmetic function with no preconditions.
+    unsafe { sys::mju_Halton(index as i32, base as i32) }
+}

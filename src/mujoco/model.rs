@@ -245,27 +245,21 @@ impl Model {
     pub fn load(path: impl AsRef<Path>) -> Result<Self> {
         init()?;
         let path = path.as_ref();
-        if !path.is_file() {
+        if path.is_dir() {
             return Err(MjError::Load {
                 path: path.to_path_buf(),
-                message: if path.exists() {
-                    "not a regular file".into()
-                } else {
-                    "file not found".into()
-                },
+                message: "is a directory, not a model file".into(),
             });
         }
-        let urdf = if is_urdf(path) {
-            Some(UrdfInfo::read(path)?)
-        } else {
-            None
-        };
         let cpath = CString::new(path.to_string_lossy().as_bytes()).map_err(|_| MjError::Load {
             path: path.to_path_buf(),
             message: "path contains a NUL byte".into(),
         })?;
+        // MuJoCo first, so its own message names what is wrong (missing file, mesh, schema)
         let mut model = Self::load_raw(&cpath, std::ptr::null(), path)?;
-        model.urdf = urdf;
+        if is_urdf(path) {
+            model.urdf = Some(UrdfInfo::read(path)?);
+        }
         Ok(model)
     }
 
@@ -364,6 +358,11 @@ impl Model {
     /// The compiler's warnings from loading (empty when there were none).
     pub fn warnings(&self) -> &[String] {
         &self.warnings
+    }
+
+    /// Attaches URDF metadata (used when the URDF text was loaded from memory).
+    pub fn set_urdf(&mut self, info: UrdfInfo) {
+        self.urdf = Some(info);
     }
 
     /// The URDF link tree and joint limits, when the model was a URDF file.

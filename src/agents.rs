@@ -1,0 +1,421 @@
+//! Agents from any robot: which bodies, joints and actuators each agent owns.
+//!
+//! Derived on the compiled model (the truth after MuJoCo fused bodies): the root is the world's
+//! child with a free joint (else the single child of the world); there is one agent per child
+//! body of the root whose subtree holds an actuated joint, in body-id order, owning that
+//! subtree's joints and the actuators that drive them (actuator → joint → body → subtree). On
+//! the bundled ant this gives the four legs with `[hip_k, ankle_k]` each, although the file lists
+//! its actuators in another order.
+//!
+//! An explicit partition comes from the sidecar `<stem>.agents.toml` beside the model
+//! (`[[agent]] name, joints`); the sidecar also carries the generic env's options, all with
+//! defaults, and unknown keys are rejected. This module does not build environments.
+
+use crate::mujoco::{JointType, Model, ObjType};
+use serde::Deserialize;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+/// Errors of agent partitioning and of sidecar files.
+#[derive(Debug, thiserror::Error)]
+pub enum AgentsError {
+    /// The sidecar is not valid TOML, has an unknown key, a wrong type or an impossible value.
+    #[error("{path}: {message}")]
+    Sidecar {
+        /// the sidecar file
+        path: PathBuf,
+        /// what is wrong, naming the key
+        message: String,
+    },
+    /// The sidecar names a joint that the model does not have.
+    #[error("{path}: agent {agent:?} names joint {joint:?}, which model {model} does not have")]
+    UnknownJoint {
+        /// the sidecar file
+        path: PathBuf,
+        /// the agent that names it
+        agent: String,
+        /// the unknown joint
+        joint: String,
+        /// the model file
+        model: PathBuf,
+    },
+    /// One actuator would belong to two agents.
+    #[error("{path}: actuator {actuator:?} is in two agents, {first:?} and {second:?}")]
+    DuplicateActuator {
+        /// the sidecar file
+        path: PathBuf,
+        /// the actuator
+        actuator: String,
+        /// the first agent that has it
+        first: String,
+        /// the second agent that has it
+        second: String,
+    },
+    /// The model has no actuators, so there is nothing for an agent to do.
+    #[error("{path}: the model has no actuators{hint}")]
+    NoActuators {
+        /// the model file
+        path: PathBuf,
+        /// advice (for URDF files: how to add actuators)
+        hint: String,
+    },
+    /// The model's structure cannot be partitioned automatically.
+    #[error("{path}: {message}; give an explicit partition in {sidecar}")]
+    Structure {
+        /// the model file
+        path: PathBuf,
+        /// what is wrong
+        message: String,
+        /// the sidecar path that would fix it
+        sidecar: PathBuf,
+    },
+}
+
+/// Who is adjacent to whom, for experiments (never fed to SMAL's graph).
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(untagged)]
+pub enum Neighbours {
+    /// `"all"`, `"ring"` or `"none"`
+    Named(String),
+    /// explicit undirected pairs of agent indices
+    Pairs(Vec<[usize; 2]>),
+}
+
+impl Default for Neighbours {
+    fn default() -> Self {
+        Neighbours::Named("all".into())
+    }
+}
+
+/// One `[[agent]]` table of a sidecar.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AgentSpec {
+    /// agent name
+    pub name: String,
+    /// the joints this agent controls (MJCF names)
+    pub joints: Vec<String>,
+}
+
+/// The sidecar `<stem>.agents.toml`: an optional explicit partition and the generic env's
+/// options (`environments.md` section 4). Every field has a default; unknown keys are errors.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Sidecar {
+    /// explicit partition; empty = derive from the model
+    pub agent: Vec<AgentSpec>,
+    /// adjacency between agents: "all" (default), "ring", "none" or `[[i, j], …]`
+    pub neighbours: Neighbours,
+    /// physics steps per env step (default 5)
+    pub frame_skip: usize,
+    /// episode length in env steps (default 500)
+    pub max_steps: usize,
+    /// axis of forward progress: "x" (default), "y" or "z"
+    pub forward_axis: String,
+    /// weight of the control cost Σa² (default 0.5)
+    pub ctrl_cost_weight: f64,
+    /// the root's healthy height range in m, `[low, high]`; none by default
+    pub healthy_z_range: Option<[f64; 2]>,
+    /// reward per step while healthy (default 1.0; used only with a range)
+    pub healthy_reward: f64,
+    /// scale of the reset noise on qpos (uniform) and qvel (normal) (default 0.1)
+    pub reset_noise: f64,
+}
+
+impl Default for Sidecar {
+    fn default() -> Self {
+        Sidecar {
+            agent: vec![],
+            neighbours: Neighbours::default(),
+            frame_skip: 5,
+            max_steps: 500,
+            forward_axis: "x".into(),
+            ctrl_cost_weight: 0.5,
+            healthy_z_range: None,
+            healthy_reward: 1.0,
+            reset_noise: 0.1,
+        }
+    }
+}
+
+impl Sidecar {
+    /// Parses sidecar text; `path` names the file in errors.
+    pub fn parse(path: &Path, text: &str) -> Result<Self, AgentsError> {
+        let err = |message: String| AgentsError::Sidecar {
+            path: path.to_path_buf(),
+            message,
+        };
+        let s: Sidecar = toml::from_str(text).map_err(|e| err(e.to_string().trim().to_string()))?;
+        if s.frame_skip == 0 {
+            return Err(err("frame_skip must be at least 1".into()));
+        }
+        if s.max_steps == 0 {
+            return Err(err("max_steps must be at least 1".into()));
+        }
+        if !["x", "y", "z"].contains(&s.forward_axis.as_str()) {
+            return Err(err(format!(
+                "forward_axis must be \"x\", \"y\" or \"z\", not {:?}",
+                s.forward_axis
+            )));
+        }
+        if let Neighbours::Named(n) = &s.neighbours {
+            if !["all", "ring", "none"].contains(&n.as_str()) {
+                return Err(err(format!(
+                    "neighbours must be \"all\", \"ring\", \"none\" or a list of pairs, not {n:?}"
+                )));
+            }
+        }
+        if let Some([lo, hi]) = s.healthy_z_range {
+            if !(lo < hi) {
+                return Err(err(format!("healthy_z_range [{lo}, {hi}] is empty")));
+            }
+        }
+        if !(s.reset_noise >= 0.0) {
+            return Err(err("reset_noise must be >= 0".into()));
+        }
+        let mut seen = BTreeMap::new();
+        for a in &s.agent {
+            if seen.insert(a.name.clone(), ()).is_some() {
+                return Err(err(format!("two agents are named {:?}", a.name)));
+            }
+            if a.joints.is_empty() {
+                return Err(err(format!("agent {:?} has no joints", a.name)));
+            }
+        }
+        Ok(s)
+    }
+}
+
+/// One agent: the bodies, joints and actuators it owns, as ids in the compiled model.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Agent {
+    /// agent name (the subtree's root body, or the sidecar's name)
+    pub name: String,
+    /// bodies of the agent, ascending ids
+    pub bodies: Vec<usize>,
+    /// joints of the agent, ascending ids
+    pub joints: Vec<usize>,
+    /// actuators of the agent, ordered by their joint (so a leg reads [hip, ankle])
+    pub actuators: Vec<usize>,
+}
+
+/// Where a partition came from.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum PartitionSource {
+    /// derived from the model's body tree
+    Derived,
+    /// read from this sidecar file
+    Sidecar(PathBuf),
+}
+
+/// The agents of a robot.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Partition {
+    /// the root body (free-floating base, or the single child of the world)
+    pub root: usize,
+    /// the agents, in body-id order (derived) or file order (sidecar)
+    pub agents: Vec<Agent>,
+    /// derived or explicit
+    pub source: PartitionSource,
+}
+
+/// Body ids of the subtree rooted at `b` (itself included), ascending.
+fn subtree(model: &Model, b: usize) -> Vec<usize> {
+    let parent = model.body_parentid();
+    (0..model.nbody())
+        .filter(|&x| {
+            let mut y = x;
+            loop {
+                if y == b {
+                    return true;
+                }
+                if y == 0 {
+                    return false;
+                }
+                y = parent[y] as usize;
+            }
+        })
+        .collect()
+}
+
+/// The joint driven by each actuator (`None` for a non-joint transmission), shape (nu,).
+fn actuator_joints(model: &Model) -> Vec<Option<usize>> {
+    let trntype = model.actuator_trntype();
+    let trnid = model.actuator_trnid();
+    (0..model.nu())
+        .map(|a| {
+            // mjTRN_JOINT = 0, mjTRN_JOINTINPARENT = 1
+            if trntype[a] <= 1 && trnid[2 * a] >= 0 {
+                Some(trnid[2 * a] as usize)
+            } else {
+                None
+            }
+        })
+        .collect()
+}
+
+fn no_actuators(model: &Model) -> AgentsError {
+    let hint = if model.urdf().is_some() {
+        ": URDF carries no actuators into MuJoCo; convert it once (mujoco-compile robot.urdf \
+         robot_base.xml) and write an MJCF file that <include>s it and adds <actuator> elements"
+            .to_string()
+    } else {
+        String::new()
+    };
+    AgentsError::NoActuators {
+        path: model.path().to_path_buf(),
+        hint,
+    }
+}
+
+/// Finds the root body: the world child with a free joint, else the single world child.
+fn find_root(model: &Model) -> Result<usize, AgentsError> {
+    let parent = model.body_parentid();
+    let children: Vec<usize> = (1..model.nbody()).filter(|&b| parent[b] == 0).collect();
+    let free: Vec<usize> = children
+        .iter()
+        .copied()
+        .filter(|&b| {
+            (0..model.njnt())
+                .any(|j| model.jnt_bodyid()[j] as usize == b && model.jnt_type(j) == JointType::Free)
+        })
+        .collect();
+    let structure = |message: String| AgentsError::Structure {
+        path: model.path().to_path_buf(),
+        message,
+        sidecar: crate::models::sidecar_path(model.path()),
+    };
+    match (free.as_slice(), children.as_slice()) {
+        ([r], _) => Ok(*r),
+        ([], [r]) => Ok(*r),
+        ([], []) => Err(structure("the world has no child bodies".into())),
+        _ => Err(structure(format!(
+            "no single root body: the world has {} children ({} with a free joint)",
+            children.len(),
+            free.len()
+        ))),
+    }
+}
+
+impl Partition {
+    /// Derives the agents from the model's body tree.
+    pub fn derive(model: &Model) -> Result<Self, AgentsError> {
+        if model.nu() == 0 {
+            return Err(no_actuators(model));
+        }
+        let root = find_root(model)?;
+        let act_joint = actuator_joints(model);
+        let structure = |message: String| AgentsError::Structure {
+            path: model.path().to_path_buf(),
+            message,
+            sidecar: crate::models::sidecar_path(model.path()),
+        };
+        if let Some(a) = act_joint.iter().position(|j| j.is_none()) {
+            return Err(structure(format!(
+                "actuator {:?} does not drive a joint",
+                model.label(ObjType::Actuator, a)
+            )));
+        }
+        let parent = model.body_parentid();
+        let jnt_body = model.jnt_bodyid();
+        let mut agents = Vec::new();
+        let mut owned = vec![false; model.nu()];
+        for child in (1..model.nbody()).filter(|&b| parent[b] as usize == root) {
+            let bodies = subtree(model, child);
+            let joints: Vec<usize> = (0..model.njnt())
+                .filter(|&j| bodies.contains(&(jnt_body[j] as usize)))
+                .collect();
+            let mut actuators: Vec<usize> = (0..model.nu())
+                .filter(|&a| act_joint[a].is_some_and(|j| joints.contains(&j)))
+                .collect();
+            if actuators.is_empty() {
+                continue;
+            }
+            actuators.sort_by_key(|&a| (act_joint[a], a));
+            for &a in &actuators {
+                owned[a] = true;
+            }
+            agents.push(Agent {
+                name: model.label(ObjType::Body, child),
+                bodies,
+                joints,
+                actuators,
+            });
+        }
+        if let Some(a) = owned.iter().position(|o| !o) {
+            return Err(structure(format!(
+                "actuator {:?} drives a joint of the root body {:?}, outside every child subtree",
+                model.label(ObjType::Actuator, a),
+                model.label(ObjType::Body, root)
+            )));
+        }
+        Ok(Partition {
+            root,
+            agents,
+            source: PartitionSource::Derived,
+        })
+    }
+
+    /// Builds the partition a sidecar names; `path` is the sidecar file.
+    pub fn from_sidecar(model: &Model, sidecar: &Sidecar, path: &Path) -> Result<Self, AgentsError> {
+        if model.nu() == 0 {
+            return Err(no_actuators(model));
+        }
+        let root = find_root(model)?;
+        let act_joint = actuator_joints(model);
+        let jnt_body = model.jnt_bodyid();
+        let mut owner: Vec<Option<String>> = vec![None; model.nu()];
+        let mut agents = Vec::new();
+        for spec in &sidecar.agent {
+            let mut joints = Vec::new();
+            for jname in &spec.joints {
+                let j = model.id(ObjType::Joint, jname).map_err(|_| AgentsError::UnknownJoint {
+                    path: path.to_path_buf(),
+                    agent: spec.name.clone(),
+                    joint: jname.clone(),
+                    model: model.path().to_path_buf(),
+                })?;
+                joints.push(j);
+            }
+            joints.sort_unstable();
+            joints.dedup();
+            let mut actuators: Vec<usize> = (0..model.nu())
+                .filter(|&a| act_joint[a].is_some_and(|j| joints.contains(&j)))
+                .collect();
+            actuators.sort_by_key(|&a| (act_joint[a], a));
+            for &a in &actuators {
+                if let Some(first) = &owner[a] {
+                    return Err(AgentsError::DuplicateActuator {
+                        path: path.to_path_buf(),
+                        actuator: model.label(ObjType::Actuator, a),
+                        first: first.clone(),
+                        second: spec.name.clone(),
+                    });
+                }
+                owner[a] = Some(spec.name.clone());
+            }
+            let mut bodies: Vec<usize> = joints.iter().map(|&j| jnt_body[j] as usize).collect();
+            bodies.sort_unstable();
+            bodies.dedup();
+            agents.push(Agent {
+                name: spec.name.clone(),
+                bodies,
+                joints,
+                actuators,
+            });
+        }
+        Ok(Partition {
+            root,
+            agents,
+            source: PartitionSource::Sidecar(path.to_path_buf()),
+        })
+    }
+
+    /// The partition of a model: the sidecar's, if it names agents, else the derived one.
+    pub fn for_model(model: &Model, sidecar: Option<(&Sidecar, &Path)>) -> Result<Self, AgentsError> {
+        match sidecar {
+            Some((s, path)) if !s.agent.is_empty() => Partition::from_sidecar(model, s, path),
+            _ => Partition::derive(model),
+        }
+    }
+}

@@ -1,0 +1,55 @@
+//! `smal bench`: speed measured against a reference in the same run, reported as ratios.
+
+use crate::bench::physics::{self, PhysicsOptions};
+
+/// Arguments of `smal bench`.
+#[derive(Debug, clap::Args)]
+pub struct BenchArgs {
+    /// which benchmark
+    #[command(subcommand)]
+    pub what: BenchWhat,
+}
+
+/// The benchmarks.
+#[derive(Debug, clap::Subcommand)]
+pub enum BenchWhat {
+    /// MuJoCo stepping through the safe layer vs mujoco-testspeed on the same model.
+    Physics {
+        /// model file or bundled name
+        #[arg(long, default_value = "ant")]
+        model: String,
+        /// physics steps per run
+        #[arg(long, default_value_t = 20_000)]
+        steps: usize,
+        /// alternating rounds; medians are reported
+        #[arg(long, default_value_t = 3)]
+        rounds: usize,
+        /// also print a one-line JSON summary
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+/// Runs a benchmark and prints its report (and a JSON line with `--json`).
+pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
+    match &args.what {
+        BenchWhat::Physics {
+            model,
+            steps,
+            rounds,
+            json,
+        } => {
+            let report = physics::run(&PhysicsOptions {
+                model: model.clone(),
+                steps: *steps,
+                rounds: *rounds,
+                ..PhysicsOptions::default()
+            })?;
+            println!("{report}");
+            if *json {
+                println!("{}", serde_json::to_string(&report)?);
+            }
+        }
+    }
+    Ok(())
+}

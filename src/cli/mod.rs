@@ -1,0 +1,47 @@
+//! The `smal` command line. This is the only module that uses `anyhow`: library errors are
+//! typed, and here they become one message and a non-zero exit status.
+
+mod bench;
+mod inspect;
+
+use clap::{Parser, Subcommand};
+use std::process::ExitCode;
+
+/// smal: Structural Multi-Agent Learning on MuJoCo.
+#[derive(Debug, Parser)]
+#[command(name = "smal", version, about, long_about = None)]
+pub struct Cli {
+    /// what to do
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// The subcommands.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Show a model's bodies, joints, actuators, timestep, integrator and derived agents.
+    Inspect(inspect::InspectArgs),
+    /// Measure speed against a reference run in the same command.
+    Bench(bench::BenchArgs),
+}
+
+/// Parses the command line, runs it, and turns an error into a message and exit status 1
+/// (2 for usage errors, from clap).
+pub fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match run(cli) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+/// Runs a parsed command line.
+pub fn run(cli: Cli) -> anyhow::Result<()> {
+    match cli.command {
+        Command::Inspect(a) => inspect::run(&a),
+        Command::Bench(a) => bench::run(&a),
+    }
+}
