@@ -31,11 +31,20 @@ fn main() {
     files.sort();
     let out = PathBuf::from(std::env::var("OUT_DIR").expect("cargo sets it"));
     let mut f = fs::File::create(out.join("bundled_models.rs")).expect("create bundled_models.rs");
-    writeln!(f, "/// Every file under `models/`: (relative path, bytes), sorted by path.").unwrap();
+    writeln!(
+        f,
+        "/// Every file under `models/`: (relative path, bytes), sorted by path."
+    )
+    .unwrap();
     writeln!(f, "pub static BUNDLED: &[(&str, &[u8])] = &[").unwrap();
     for (rel, path) in &files {
         println!("cargo:rerun-if-changed={}", path.display());
-        writeln!(f, "    ({rel:?}, include_bytes!({:?})),", path.display().to_string()).unwrap();
+        writeln!(
+            f,
+            "    ({rel:?}, include_bytes!({:?})),",
+            path.display().to_string()
+        )
+        .unwrap();
     }
     writeln!(f, "];").unwrap();
 }

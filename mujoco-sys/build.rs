@@ -80,10 +80,12 @@ fn main() {
         .compile("smal_mujoco_shim");
 
     // --- bindings ---
-    let clang_ok = std::panic::catch_unwind(|| bindgen::clang_version()).is_ok();
+    let clang_ok = std::panic::catch_unwind(bindgen::clang_version).is_ok();
     if !clang_ok {
-        fail("libclang not found, which bindgen needs: install the Debian package libclang-dev \
-              (apt-get install libclang-dev)");
+        fail(
+            "libclang not found, which bindgen needs: install the Debian package libclang-dev \
+              (apt-get install libclang-dev)",
+        );
     }
     let bindings = bindgen::Builder::default()
         .header("shim.h")

@@ -166,11 +166,11 @@ impl Sidecar {
             }
         }
         if let Some([lo, hi]) = s.healthy_z_range {
-            if !(lo < hi) {
+            if lo.is_nan() || hi.is_nan() || lo >= hi {
                 return Err(err(format!("healthy_z_range [{lo}, {hi}] is empty")));
             }
         }
-        if !(s.reset_noise >= 0.0) {
+        if s.reset_noise.is_nan() || s.reset_noise < 0.0 {
             return Err(err("reset_noise must be >= 0".into()));
         }
         let mut seen = BTreeMap::new();
@@ -276,8 +276,9 @@ fn find_root(model: &Model) -> Result<usize, AgentsError> {
         .iter()
         .copied()
         .filter(|&b| {
-            (0..model.njnt())
-                .any(|j| model.jnt_bodyid()[j] as usize == b && model.jnt_type(j) == JointType::Free)
+            (0..model.njnt()).any(|j| {
+                model.jnt_bodyid()[j] as usize == b && model.jnt_type(j) == JointType::Free
+            })
         })
         .collect();
     let structure = |message: String| AgentsError::Structure {
@@ -357,7 +358,11 @@ impl Partition {
     }
 
     /// Builds the partition a sidecar names; `path` is the sidecar file.
-    pub fn from_sidecar(model: &Model, sidecar: &Sidecar, path: &Path) -> Result<Self, AgentsError> {
+    pub fn from_sidecar(
+        model: &Model,
+        sidecar: &Sidecar,
+        path: &Path,
+    ) -> Result<Self, AgentsError> {
         if model.nu() == 0 {
             return Err(no_actuators(model));
         }
@@ -369,12 +374,14 @@ impl Partition {
         for spec in &sidecar.agent {
             let mut joints = Vec::new();
             for jname in &spec.joints {
-                let j = model.id(ObjType::Joint, jname).map_err(|_| AgentsError::UnknownJoint {
-                    path: path.to_path_buf(),
-                    agent: spec.name.clone(),
-                    joint: jname.clone(),
-                    model: model.path().to_path_buf(),
-                })?;
+                let j = model
+                    .id(ObjType::Joint, jname)
+                    .map_err(|_| AgentsError::UnknownJoint {
+                        path: path.to_path_buf(),
+                        agent: spec.name.clone(),
+                        joint: jname.clone(),
+                        model: model.path().to_path_buf(),
+                    })?;
                 joints.push(j);
             }
             joints.sort_unstable();
@@ -412,7 +419,10 @@ impl Partition {
     }
 
     /// The partition of a model: the sidecar's, if it names agents, else the derived one.
-    pub fn for_model(model: &Model, sidecar: Option<(&Sidecar, &Path)>) -> Result<Self, AgentsError> {
+    pub fn for_model(
+        model: &Model,
+        sidecar: Option<(&Sidecar, &Path)>,
+    ) -> Result<Self, AgentsError> {
         match sidecar {
             Some((s, path)) if !s.agent.is_empty() => Partition::from_sidecar(model, s, path),
             _ => Partition::derive(model),

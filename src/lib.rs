@@ -13,7 +13,7 @@
 //! | [`models`] | the robot files bundled from `models/`, and resolution of a name or a path to a file |
 //! | [`agents`] | one agent per subtree of the root body, or an explicit partition from a TOML sidecar |
 //! | [`nn`] | networks, graph layers, distributions and optimisers on nalgebra, with hand-written backward passes |
-//! | [`bench`] | the measurements behind `smal bench` |
+//! | [`bench`](mod@bench) | the measurements behind `smal bench` |
 //! | [`cli`] | the `smal` command line (the only place that uses `anyhow`) |
 //!
 //! Data flows from a model file (a path, or a bundled name) through [`mujoco::Model::load`] to

@@ -21,7 +21,10 @@ fn missing_file() {
     let path = dir.path().join("nope.xml");
     let (p, msg) = load_err(&path);
     assert_eq!(p, path);
-    assert!(msg.contains("FILE_NOT_FOUND") || msg.contains("not found"), "{msg}");
+    assert!(
+        msg.contains("FILE_NOT_FOUND") || msg.contains("not found"),
+        "{msg}"
+    );
     let shown = Model::load(&path).unwrap_err().to_string();
     assert!(shown.contains("nope.xml"), "{shown}");
 }
@@ -29,7 +32,11 @@ fn missing_file() {
 #[test]
 fn malformed_xml() {
     let dir = tempfile::tempdir().unwrap();
-    let path = write(dir.path(), "bad.xml", "<mujoco><worldbody><body></worldbody></mujoco>");
+    let path = write(
+        dir.path(),
+        "bad.xml",
+        "<mujoco><worldbody><body></worldbody></mujoco>",
+    );
     let (_, msg) = load_err(&path);
     assert!(msg.contains("XML"), "{msg}");
 }
@@ -39,7 +46,10 @@ fn schema_error() {
     let dir = tempfile::tempdir().unwrap();
     let path = write(dir.path(), "schema.xml", "<mujoco><bogus/></mujoco>");
     let (_, msg) = load_err(&path);
-    assert!(msg.contains("Schema violation") && msg.contains("bogus"), "{msg}");
+    assert!(
+        msg.contains("Schema violation") && msg.contains("bogus"),
+        "{msg}"
+    );
 }
 
 #[test]
@@ -113,7 +123,11 @@ fn model_with_no_actuators() {
 fn partition_naming_an_unknown_joint() {
     let m = Model::load(common::ant_path()).unwrap();
     let side = std::path::Path::new("ant.agents.toml");
-    let s = Sidecar::parse(side, "[[agent]]\nname = \"a\"\njoints = [\"hip_1\", \"knee_9\"]\n").unwrap();
+    let s = Sidecar::parse(
+        side,
+        "[[agent]]\nname = \"a\"\njoints = [\"hip_1\", \"knee_9\"]\n",
+    )
+    .unwrap();
     match Partition::from_sidecar(&m, &s, side) {
         Err(e @ AgentsError::UnknownJoint { .. }) => {
             let t = e.to_string();
@@ -143,7 +157,10 @@ fn sidecar_with_an_unknown_key() {
     let side = std::path::Path::new("robot.agents.toml");
     let e = Sidecar::parse(side, "frame_skp = 4\n").unwrap_err();
     let t = e.to_string();
-    assert!(t.contains("frame_skp") && t.contains("robot.agents.toml"), "{t}");
+    assert!(
+        t.contains("frame_skp") && t.contains("robot.agents.toml"),
+        "{t}"
+    );
     let e = Sidecar::parse(side, "frame_skip = \"five\"\n").unwrap_err();
     assert!(e.to_string().contains("frame_skip"), "{e}");
 }
@@ -177,7 +194,9 @@ fn tiny_nstack_gives_an_error_and_a_usable_reset_data() {
     let m = Model::from_xml_str("tiny.xml", TINY_STACK).unwrap();
     let mut d = Data::new(&m).unwrap();
     // the box falls freely (fine) until it touches the floor: contacts overflow the stack
-    let e = (0..2000).find_map(|_| d.step(1).err()).expect("an engine error");
+    let e = (0..2000)
+        .find_map(|_| d.step(1).err())
+        .expect("an engine error");
     match &e {
         MjError::Engine { call, message } => {
             assert_eq!(*call, "mj_step");
@@ -221,10 +240,20 @@ fn an_engine_error_on_one_thread_leaves_the_other_stepping() {
 fn wrong_ctrl_length_and_non_finite_ctrl_are_rejected_before_c() {
     let m = Model::load(common::ant_path()).unwrap();
     let mut d = Data::new(&m).unwrap();
-    assert!(matches!(d.set_ctrl(&[0.0; 3]), Err(MjError::Length { expected: 8, got: 3, .. })));
+    assert!(matches!(
+        d.set_ctrl(&[0.0; 3]),
+        Err(MjError::Length {
+            expected: 8,
+            got: 3,
+            ..
+        })
+    ));
     let mut c = [0.0; 8];
     c[5] = f64::NAN;
-    assert!(matches!(d.set_ctrl(&c), Err(MjError::NonFinite { index: 5, .. })));
+    assert!(matches!(
+        d.set_ctrl(&c),
+        Err(MjError::NonFinite { index: 5, .. })
+    ));
 }
 
 #[test]

@@ -7,7 +7,11 @@ use smal::mujoco::{Data, Model};
 use std::sync::Arc;
 
 /// Steps `steps` times with the deterministic control; returns (qpos, qvel) bits per step.
-fn rollout(data: &mut Data<impl std::ops::Deref<Target = Model>>, start: usize, steps: usize) -> Vec<(Vec<u64>, Vec<u64>)> {
+fn rollout(
+    data: &mut Data<impl std::ops::Deref<Target = Model>>,
+    start: usize,
+    steps: usize,
+) -> Vec<(Vec<u64>, Vec<u64>)> {
     let nu = data.model().nu();
     let mut out = Vec::with_capacity(steps);
     for i in start..start + steps {
@@ -113,9 +117,24 @@ fn bundled_ant_stays_within_its_buffers() {
             d.reset().unwrap();
         }
     }
-    assert!(d.maxuse_stack() * 2 < model.nstack(), "stack {} of {}", d.maxuse_stack(), model.nstack());
-    assert!(d.maxuse_con() * 2 < model.nconmax(), "contacts {} of {}", d.maxuse_con(), model.nconmax());
-    assert!(d.maxuse_efc() * 2 < model.njmax(), "constraints {} of {}", d.maxuse_efc(), model.njmax());
+    assert!(
+        d.maxuse_stack() * 2 < model.nstack(),
+        "stack {} of {}",
+        d.maxuse_stack(),
+        model.nstack()
+    );
+    assert!(
+        d.maxuse_con() * 2 < model.nconmax(),
+        "contacts {} of {}",
+        d.maxuse_con(),
+        model.nconmax()
+    );
+    assert!(
+        d.maxuse_efc() * 2 < model.njmax(),
+        "constraints {} of {}",
+        d.maxuse_efc(),
+        model.njmax()
+    );
     let w = d.warnings();
     assert_eq!((w.contact_full, w.constraint_full), (0, 0));
 }

@@ -14,8 +14,13 @@ fn every_model_file_loads_from_disk_and_bundled() {
     for name in names {
         let disk = Model::load(common::root().join("models").join(name))
             .unwrap_or_else(|e| panic!("{name} from disk: {e}"));
-        let bundled = Source::Bundled(name).load().unwrap_or_else(|e| panic!("{name} bundled: {e}"));
-        assert_eq!((disk.nq(), disk.nv(), disk.nu()), (bundled.nq(), bundled.nv(), bundled.nu()));
+        let bundled = Source::Bundled(name)
+            .load()
+            .unwrap_or_else(|e| panic!("{name} bundled: {e}"));
+        assert_eq!(
+            (disk.nq(), disk.nv(), disk.nu()),
+            (bundled.nq(), bundled.nv(), bundled.nu())
+        );
         assert!(disk.warnings().is_empty(), "{name}: {:?}", disk.warnings());
         // every model builds its agents
         Partition::derive(&disk).unwrap_or_else(|e| panic!("{name}: {e}"));
@@ -29,7 +34,10 @@ fn every_file_on_disk_is_bundled() {
         .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
         .collect();
     on_disk.sort();
-    let bundled: Vec<String> = smal::models::BUNDLED.iter().map(|(n, _)| n.to_string()).collect();
+    let bundled: Vec<String> = smal::models::BUNDLED
+        .iter()
+        .map(|(n, _)| n.to_string())
+        .collect();
     assert_eq!(on_disk, bundled);
 }
 
@@ -56,14 +64,25 @@ fn ant_has_four_legs_of_hip_and_ankle() {
     let p = Partition::derive(&m).unwrap();
     assert_eq!(m.label(ObjType::Body, p.root), "torso");
     let names: Vec<&str> = p.agents.iter().map(|a| a.name.as_str()).collect();
-    assert_eq!(names, ["front_left_leg", "front_right_leg", "back_leg", "right_back_leg"]);
+    assert_eq!(
+        names,
+        [
+            "front_left_leg",
+            "front_right_leg",
+            "back_leg",
+            "right_back_leg"
+        ]
+    );
     for (k, agent) in p.agents.iter().enumerate() {
         let joints: Vec<String> = agent
             .actuators
             .iter()
             .map(|&a| m.label(ObjType::Joint, m.actuator_trnid()[2 * a] as usize))
             .collect();
-        assert_eq!(joints, [format!("hip_{}", k + 1), format!("ankle_{}", k + 1)]);
+        assert_eq!(
+            joints,
+            [format!("hip_{}", k + 1), format!("ankle_{}", k + 1)]
+        );
         assert_eq!(agent.bodies.len(), 3);
     }
     // the file lists the fourth leg's motors first: the mapping went through trnid
@@ -84,7 +103,14 @@ fn a_path_on_disk_wins_over_the_bundled_copy() {
     assert_eq!(src, Source::File(path.clone()));
     assert_eq!(src.load().unwrap().nu(), 1);
     assert_eq!(Source::resolve("ant").unwrap(), Source::Bundled("ant.xml"));
-    assert_eq!(Source::resolve("models/ant.xml").unwrap().load().unwrap().nu(), 8);
+    assert_eq!(
+        Source::resolve("models/ant.xml")
+            .unwrap()
+            .load()
+            .unwrap()
+            .nu(),
+        8
+    );
 }
 
 #[test]

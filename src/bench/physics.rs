@@ -76,9 +76,21 @@ pub struct PhysicsReport {
 
 impl std::fmt::Display for PhysicsReport {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        writeln!(f, "physics: {} x {} steps, {} rounds (medians)", self.model, self.steps, self.rounds)?;
-        writeln!(f, "  smal (safe layer)  {:>10.0} steps/s", self.smal_steps_per_s)?;
-        writeln!(f, "  mujoco-testspeed   {:>10.0} steps/s", self.testspeed_steps_per_s)?;
+        writeln!(
+            f,
+            "physics: {} x {} steps, {} rounds (medians)",
+            self.model, self.steps, self.rounds
+        )?;
+        writeln!(
+            f,
+            "  smal (safe layer)  {:>10.0} steps/s",
+            self.smal_steps_per_s
+        )?;
+        writeln!(
+            f,
+            "  mujoco-testspeed   {:>10.0} steps/s",
+            self.testspeed_steps_per_s
+        )?;
         write!(f, "  ratio              {:>10.3}", self.ratio)
     }
 }
@@ -101,12 +113,19 @@ pub fn smal_rate(model: &Model, steps: usize, ctrlnoise: f64) -> Result<f64, MjE
     let mut data = Data::new(model)?;
     if let Ok(key) = model.id(ObjType::Key, "test") {
         let (nq, nv, na) = (model.nq(), model.nv(), model.na());
-        data.qpos_mut().copy_from_slice(&model.key_qpos()[key * nq..(key + 1) * nq]);
-        data.qvel_mut().copy_from_slice(&model.key_qvel()[key * nv..(key + 1) * nv]);
-        data.act_mut().copy_from_slice(&model.key_act()[key * na..(key + 1) * na]);
+        data.qpos_mut()
+            .copy_from_slice(&model.key_qpos()[key * nq..(key + 1) * nq]);
+        data.qvel_mut()
+            .copy_from_slice(&model.key_qvel()[key * nv..(key + 1) * nv]);
+        data.act_mut()
+            .copy_from_slice(&model.key_act()[key * na..(key + 1) * na]);
     }
     let nu = model.nu();
-    let limited: Vec<bool> = model.actuator_ctrllimited().iter().map(|&l| l != 0).collect();
+    let limited: Vec<bool> = model
+        .actuator_ctrllimited()
+        .iter()
+        .map(|&l| l != 0)
+        .collect();
     let range = model.actuator_ctrlrange().to_vec();
     let start = Instant::now();
     for i in 0..steps {
@@ -147,7 +166,10 @@ pub fn testspeed_rate(file: &Path, steps: usize, ctrlnoise: f64) -> Result<f64, 
                 .and_then(|v| v.trim().parse::<f64>().ok())
         })
         .ok_or_else(|| {
-            BenchError::Testspeed(format!("no \"Steps per second\" in its output: {}", text.trim()))
+            BenchError::Testspeed(format!(
+                "no \"Steps per second\" in its output: {}",
+                text.trim()
+            ))
         })
 }
 

@@ -1,9 +1,9 @@
 //! `smal inspect MODEL`: what a model holds and which agents smal derives from it.
 
-use anyhow::Context;
 use crate::agents::{Partition, PartitionSource, Sidecar};
 use crate::models::Source;
 use crate::mujoco::{Model, ObjType};
+use anyhow::Context;
 use std::fmt::Write;
 
 /// Arguments of `smal inspect`.
@@ -25,11 +25,6 @@ pub fn run(args: &InspectArgs) -> anyhow::Result<()> {
         .with_context(|| format!("cannot derive agents of {}", source.display()))?;
     print!("{}", report(&source, &model, &partition));
     Ok(())
-}
-
-fn deg(model: &Model, v: f64) -> f64 {
-    let _ = model;
-    v.to_degrees()
 }
 
 /// The text `smal inspect` prints.
@@ -62,7 +57,11 @@ pub fn report(source: &Source, model: &Model, partition: &Partition) -> String {
 
     // bodies
     let _ = writeln!(s, "\nbodies ({})", model.nbody());
-    let _ = writeln!(s, "  {:>3}  {:<20} {:<20} {:>9}", "id", "name", "parent", "mass kg");
+    let _ = writeln!(
+        s,
+        "  {:>3}  {:<20} {:<20} {:>9}",
+        "id", "name", "parent", "mass kg"
+    );
     for b in 0..model.nbody() {
         let parent = if b == 0 {
             "-".to_string()
@@ -91,7 +90,7 @@ pub fn report(source: &Source, model: &Model, partition: &Partition) -> String {
         let range = if model.jnt_limited()[j] != 0 {
             let r = &model.jnt_range()[2 * j..2 * j + 2];
             if t == crate::mujoco::JointType::Hinge {
-                format!("[{:.1}, {:.1}] deg", deg(model, r[0]), deg(model, r[1]))
+                format!("[{:.1}, {:.1}] deg", r[0].to_degrees(), r[1].to_degrees())
             } else {
                 format!("[{}, {}]", r[0], r[1])
             }
@@ -113,7 +112,11 @@ pub fn report(source: &Source, model: &Model, partition: &Partition) -> String {
 
     // actuators
     let _ = writeln!(s, "\nactuators ({})", model.nu());
-    let _ = writeln!(s, "  {:>3}  {:<14} {:<12} {:>7}  ctrlrange", "id", "name", "joint", "gear");
+    let _ = writeln!(
+        s,
+        "  {:>3}  {:<14} {:<12} {:>7}  ctrlrange",
+        "id", "name", "joint", "gear"
+    );
     for a in 0..model.nu() {
         let trn = model.actuator_trnid()[2 * a];
         let joint = if model.actuator_trntype()[a] <= 1 && trn >= 0 {
@@ -153,10 +156,18 @@ pub fn report(source: &Source, model: &Model, partition: &Partition) -> String {
             .iter()
             .map(|&a| {
                 let j = model.actuator_trnid()[2 * a] as usize;
-                format!("{} -> {}", model.label(ObjType::Actuator, a), model.label(ObjType::Joint, j))
+                format!(
+                    "{} -> {}",
+                    model.label(ObjType::Actuator, a),
+                    model.label(ObjType::Joint, j)
+                )
             })
             .collect();
-        let bodies: Vec<String> = agent.bodies.iter().map(|&b| model.label(ObjType::Body, b)).collect();
+        let bodies: Vec<String> = agent
+            .bodies
+            .iter()
+            .map(|&b| model.label(ObjType::Body, b))
+            .collect();
         let _ = writeln!(
             s,
             "  {i}  {:<18} {} actuators [{}]; bodies [{}]",

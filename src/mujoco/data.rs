@@ -398,7 +398,14 @@ impl<M: Deref<Target = Model>> Data<M> {
         }
         let mut f = [0.0; 6];
         // SAFETY: i < ncon; f holds 6 values; a pure computation over valid arrays.
-        unsafe { sys::mj_contactForce(self.model.raw(), self.ptr.as_ptr(), i as i32, f.as_mut_ptr()) };
+        unsafe {
+            sys::mj_contactForce(
+                self.model.raw(),
+                self.ptr.as_ptr(),
+                i as i32,
+                f.as_mut_ptr(),
+            )
+        };
         Ok(f)
     }
 }

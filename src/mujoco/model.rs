@@ -290,7 +290,8 @@ impl Model {
         // SAFETY: name is NUL-terminated; vfs is null or a valid VFS; buf holds ERROR_BUF bytes.
         // mj_loadXML traps its own errors (it installs a handler around compilation), so it runs
         // unguarded.
-        let raw = unsafe { sys::mj_loadXML(name.as_ptr(), vfs, buf.as_mut_ptr(), ERROR_BUF as i32) };
+        let raw =
+            unsafe { sys::mj_loadXML(name.as_ptr(), vfs, buf.as_mut_ptr(), ERROR_BUF as i32) };
         // SAFETY: mj_loadXML NUL-terminates the buffer (it was zeroed, too).
         let message = unsafe { CStr::from_ptr(buf.as_ptr()) }
             .to_string_lossy()

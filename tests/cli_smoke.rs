@@ -1,0 +1,137 @@
+//! The `smal` binary end to end: `inspect` on the bundled ant, and bad input through the CLI
+//! (one clear message naming the file, a non-zero exit, no hang, no MUJOCO_LOG.TXT).
+
+mod common;
+
+use std::path::Path;
+use std::process::{Command, Output, Stdio};
+
+fn smal(cwd: &Path, args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_smal"))
+        .args(args)
+        .current_dir(cwd)
+        .stdin(Stdio::null())
+        .output()
+        .expect("run smal")
+}
+
+fn text(out: &Output) -> (String, String) {
+    (
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+#[test]
+fn inspect_ant_shows_four_legs_of_two_actuators() {
+    let out = smal(&common::root(), &["inspect", "models/ant.xml"]);
+    let (stdout, stderr) = text(&out);
+    assert!(out.status.success(), "{stderr}");
+    assert!(stdout.contains("agents (4, derived"), "{stdout}");
+    for (k, acts) in [
+        (1, "2 -> hip_1, actuator 3 -> ankle_1"),
+        (4, "0 -> hip_4, actuator 1 -> ankle_4"),
+    ] {
+        let line = stdout
+            .lines()
+            .find(|l| l.contains(&format!("hip_{k},")) || l.contains(&format!("-> hip_{k}")))
+            .unwrap_or_else(|| panic!("no agent line for leg {k}: {stdout}"));
+        assert!(
+            line.contains("2 actuators") && line.contains(acts),
+            "{line}"
+        );
+    }
+    assert!(
+        stdout.contains("integrator RK4") && stdout.contains("timestep 0.01"),
+        "{stdout}"
+    );
+}
+
+#[test]
+fn inspect_runs_from_any_directory_on_the_bundled_copy() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = smal(dir.path(), &["inspect", "ant"]);
+    let (stdout, stderr) = text(&out);
+    assert!(out.status.success(), "{stderr}");
+    assert!(stdout.contains("models/ant.xml (bundled)"), "{stdout}");
+}
+
+/// Runs `smal inspect FILE` in a fresh folder and checks the failure is clean.
+fn inspect_fails(name: &str, content: Option<&str>, expect: &[&str]) {
+    let dir = tempfile::tempdir().unwrap();
+    if let Some(c) = content {
+        std::fs::write(dir.path().join(name), c).unwrap();
+    }
+    let out = smal(dir.path(), &["inspect", name]);
+    let (_, stderr) = text(&out);
+    assert_eq!(out.status.code(), Some(1), "{stderr}");
+    assert!(stderr.contains(name), "{stderr}");
+    for e in expect {
+        assert!(stderr.contains(e), "expected {e:?} in {stderr}");
+    }
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    assert!(!dir.path().join("MUJOCO_LOG.TXT").exists());
+}
+
+#[test]
+fn inspect_a_missing_file() {
+    inspect_fails("missing.xml", None, &["not a bundled model"]);
+}
+
+#[test]
+fn inspect_malformed_xml() {
+    inspect_fails("bad.xml", Some("<mujoco><worldbody>"), &["XML"]);
+}
+
+#[test]
+fn inspect_a_schema_error() {
+    inspect_fails(
+        "schema.xml",
+        Some("<mujoco><bogus/></mujoco>"),
+        &["Schema violation"],
+    );
+}
+
+#[test]
+fn inspect_a_model_without_actuators() {
+    inspect_fails(
+        "passive.xml",
+        Some("<mujoco><worldbody><body><freejoint/><geom size='0.1'/></body></worldbody></mujoco>"),
+        &["no actuators"],
+    );
+}
+
+#[test]
+fn inspect_with_a_bad_sidecar() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::copy(common::ant_path(), dir.path().join("ant.xml")).unwrap();
+    std::fs::write(
+        dir.path().join("ant.agents.toml"),
+        "[[agent]]\nname = \"x\"\njoints = [\"elbow\"]\n",
+    )
+    .unwrap();
+    let out = smal(dir.path(), &["inspect", "ant.xml"]);
+    let (_, stderr) = text(&out);
+    assert_eq!(out.status.code(), Some(1), "{stderr}");
+    assert!(
+        stderr.contains("ant.agents.toml") && stderr.contains("elbow"),
+        "{stderr}"
+    );
+}
+
+#[test]
+fn bench_physics_reports_both_rates() {
+    let out = smal(
+        &common::root(),
+        &[
+            "bench", "physics", "--steps", "500", "--rounds", "1", "--json",
+        ],
+    );
+    let (stdout, stderr) = text(&out);
+    assert!(out.status.success(), "{stderr}");
+    let json = stdout.lines().last().unwrap();
+    let v: serde_json::Value = serde_json::from_str(json).unwrap();
+    assert!(v["smal_steps_per_s"].as_f64().unwrap() > 0.0);
+    assert!(v["testspeed_steps_per_s"].as_f64().unwrap() > 0.0);
+    assert!(v["ratio"].as_f64().unwrap() > 0.0);
+}
