@@ -13,6 +13,7 @@
 //! | [`models`] | the robot files bundled from `models/`, and resolution of a name or a path to a file |
 //! | [`agents`] | one agent per subtree of the root body, or an explicit partition from a TOML sidecar |
 //! | [`nn`] | networks, graph layers, distributions and optimisers on nalgebra, with hand-written backward passes |
+//! | [`envs`] | the multi-agent environments on one contract |
 //! | [`bench`](mod@bench) | the measurements behind `smal bench` |
 //! | [`cli`] | the `smal` command line (the only place that uses `anyhow`) |
 //!
@@ -25,6 +26,7 @@
 pub mod agents;
 pub mod bench;
 pub mod cli;
+pub mod envs;
 pub mod models;
 pub mod mujoco;
 pub mod nn;

@@ -1,0 +1,238 @@
+//! Multi-agent environments on one contract, in the spirit of PettingZoo's parallel API.
+//!
+//! Every env implements [`MultiAgentEnv`]: stable agent ids (`u32`, never reused within an
+//! episode) and an alive set that may change mid-episode; one continuous box observation and
+//! action space per agent (every action box is [−1, 1]); `reset(seed)` and `step(actions)` that
+//! fill one reused [`Step`] (no allocation per step in steady state); named reward terms; and
+//! join/leave events. The episode is a pure function of (config, seed, actions).
+//!
+//! Conventions (`../shared/spec/environments.md` section 0):
+//! - actions are one row per alive agent, in alive order, row-major, shape (n_alive, act_dim);
+//!   a non-finite entry is [`EnvError::BadAction`]; finite entries outside [−1, 1] are clipped and
+//!   counted in [`Step::clipped_actions`];
+//! - `reward` and `terminated` are given for every agent alive at the start of the step
+//!   ([`Step::acted`]); an agent that leaves reports `terminated = true` on its last step;
+//! - after `truncated`, or when no agent is alive, only `reset` is valid.
+//!
+//! A neighbour structure per env ([`MultiAgentEnv::neighbours`]) says which agents are
+//! physically adjacent; it is for experiments and is never fed to SMAL's graph.
+
+use crate::agents::AgentsError;
+use crate::mujoco::MjError;
+
+/// A stable agent id, unique within an episode.
+pub type AgentId = u32;
+
+/// Errors of the environments.
+#[derive(Debug, thiserror::Error)]
+pub enum EnvError {
+    /// An env name that the registry does not know.
+    #[error("unknown env {name:?}: valid names are {valid}, or a path to an MJCF/URDF model file")]
+    UnknownEnv {
+        /// the name given
+        name: String,
+        /// the valid names, comma-separated
+        valid: String,
+    },
+    /// A config key is unknown, of the wrong type or holds an impossible value.
+    #[error("env config: {key}: {message}")]
+    Config {
+        /// the offending key (dotted path)
+        key: String,
+        /// what is wrong
+        message: String,
+    },
+    /// An action vector of the wrong length.
+    #[error("actions: expected {expected} values ({agents} agents × {act_dim}), got {got}")]
+    ActionLength {
+        /// n_alive · act_dim
+        expected: usize,
+        /// values supplied
+        got: usize,
+        /// agents alive
+        agents: usize,
+        /// action size per agent
+        act_dim: usize,
+    },
+    /// A NaN or infinite action entry; nothing was passed to the simulator.
+    #[error("action of agent {agent} entry {index} is not finite ({value})")]
+    BadAction {
+        /// the agent's id
+        agent: AgentId,
+        /// entry within the agent's action
+        index: usize,
+        /// the value
+        value: f64,
+    },
+    /// `step` called after the episode ended (or before the first reset).
+    #[error("the episode has ended: call reset before step")]
+    NotRunning,
+    /// The simulator failed.
+    #[error(transparent)]
+    Mujoco(#[from] MjError),
+    /// The robot's agents could not be derived.
+    #[error(transparent)]
+    Agents(#[from] AgentsError),
+}
+
+/// Result type of the environments.
+pub type Result<T> = std::result::Result<T, EnvError>;
+
+/// What an env is, independent of its state.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct EnvSpec {
+    /// env name (`waterworld`, `multiant`, …, or the model file for a generic robot)
+    pub name: String,
+    /// observation size per agent
+    pub obs_dim: usize,
+    /// action size per agent; every action box is [−1, 1]
+    pub act_dim: usize,
+    /// the largest number of agent ids an episode can use
+    pub max_agents: usize,
+    /// seconds of simulated time per env step
+    pub dt: f64,
+    /// episode length in env steps (truncation)
+    pub max_steps: usize,
+    /// names of the reward terms, without the `reward/` prefix, in the order of [`Step::terms`]
+    pub reward_terms: Vec<String>,
+    /// size of the centralised state ([`MultiAgentEnv::state`])
+    pub state_dim: usize,
+}
+
+/// The result of `reset` or `step`, owned and reused by the env.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Step {
+    /// env steps taken in this episode (0 after reset)
+    pub t: usize,
+    /// agents alive at the start of the step (those that acted), in id order; empty after reset
+    pub acted: Vec<AgentId>,
+    /// raw reward of each agent in `acted`
+    pub reward: Vec<f64>,
+    /// whether each agent in `acted` terminated (left, fell, or the episode ended for it)
+    pub terminated: Vec<bool>,
+    /// per-agent reward terms, shape (acted.len(), n_terms) row-major; each row sums to `reward`
+    pub agent_terms: Vec<f64>,
+    /// Σ over agents of each reward term, shape (n_terms,)
+    pub terms: Vec<f64>,
+    /// Σ `reward`
+    pub team_reward: f64,
+    /// the episode was cut: max_steps reached, or the physics blew up
+    pub truncated: bool,
+    /// agents alive now, in id order
+    pub alive: Vec<AgentId>,
+    /// observation of each agent in `alive`, shape (alive.len(), obs_dim) row-major
+    pub obs: Vec<f64>,
+    /// agents that left in this step
+    pub left: Vec<AgentId>,
+    /// agents that joined in this step (they have no reward yet)
+    pub joined: Vec<AgentId>,
+    /// action entries outside [−1, 1] that were clipped in this step
+    pub clipped_actions: usize,
+    /// the physics blew up in this step (bad qpos/qvel/qacc): the episode was truncated
+    pub blowup: bool,
+}
+
+impl Step {
+    /// Whether only `reset` is valid now.
+    pub fn done(&self) -> bool {
+        self.truncated || self.alive.is_empty()
+    }
+
+    /// The observation row of the `k`-th alive agent.
+    pub fn obs_row(&self, k: usize, obs_dim: usize) -> &[f64] {
+        &self.obs[k * obs_dim..(k + 1) * obs_dim]
+    }
+
+    /// Clears the per-step fields, keeping the buffers.
+    pub fn clear(&mut self, n_terms: usize) {
+        self.acted.clear();
+        self.reward.clear();
+        self.terminated.clear();
+        self.agent_terms.clear();
+        self.terms.clear();
+        self.terms.resize(n_terms, 0.0);
+        self.team_reward = 0.0;
+        self.truncated = false;
+        self.left.clear();
+        self.joined.clear();
+        self.clipped_actions = 0;
+        self.blowup = false;
+    }
+
+    /// Fills `reward`, `terms` and `team_reward` from `agent_terms` (each agent's reward is the
+    /// sum of its terms).
+    pub fn finish_rewards(&mut self, n_terms: usize) {
+        self.reward.clear();
+        self.terms.clear();
+        self.terms.resize(n_terms, 0.0);
+        for row in self.agent_terms.chunks(n_terms.max(1)) {
+            let mut r = 0.0;
+            for (k, v) in row.iter().enumerate() {
+                r += v;
+                self.terms[k] += v;
+            }
+            self.reward.push(r);
+        }
+        self.team_reward = self.reward.iter().sum();
+    }
+}
+
+/// A cooperative multi-agent environment.
+pub trait MultiAgentEnv: Send {
+    /// What the env is.
+    fn spec(&self) -> &EnvSpec;
+
+    /// Starts an episode; the episode is a pure function of (config, seed, actions).
+    fn reset(&mut self, seed: u64) -> Result<&Step>;
+
+    /// Advances one env step with one action row per alive agent, shape (n_alive, act_dim).
+    fn step(&mut self, actions: &[f64]) -> Result<&Step>;
+
+    /// The last result of `reset` or `step`.
+    fn last(&self) -> &Step;
+
+    /// Pairs of physically adjacent alive agents (i < j), for experiments only.
+    fn neighbours(&self) -> Vec<(AgentId, AgentId)>;
+
+    /// The centralised state, shape (state_dim,).
+    fn state(&self) -> Vec<f64>;
+
+    /// The full simulator state in canonical form plus the RNG position, for bitwise checks.
+    fn state_bytes(&self) -> Vec<u8>;
+}
+
+/// Checks and clips an action buffer in place: length n_alive · act_dim, finite entries;
+/// returns the number of entries clipped into [−1, 1].
+pub fn check_actions(actions: &mut [f64], alive: &[AgentId], act_dim: usize) -> Result<usize> {
+    let expected = alive.len() * act_dim;
+    if actions.len() != expected {
+        return Err(EnvError::ActionLength {
+            expected,
+            got: actions.len(),
+            agents: alive.len(),
+            act_dim,
+        });
+    }
+    let mut clipped = 0;
+    for (k, a) in actions.iter_mut().enumerate() {
+        if !a.is_finite() {
+            return Err(EnvError::BadAction {
+                agent: alive[k / act_dim],
+                index: k % act_dim,
+                value: *a,
+            });
+        }
+        if *a > 1.0 || *a < -1.0 {
+            *a = a.clamp(-1.0, 1.0);
+            clipped += 1;
+        }
+    }
+    Ok(clipped)
+}
+
+/// Appends the little-endian bytes of `values` to `out` (for `state_bytes`).
+pub fn push_f64s(out: &mut Vec<u8>, values: &[f64]) {
+    for v in values {
+        out.extend_from_slice(&v.to_le_bytes());
+    }
+}
