@@ -45,9 +45,9 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
                 rounds: *rounds,
                 ..PhysicsOptions::default()
             })?;
-            println!("{report}");
+            super::outln!("{report}");
             if *json {
-                println!("{}", serde_json::to_string(&report)?);
+                super::outln!("{}", serde_json::to_string(&report)?);
             }
         }
     }

@@ -23,7 +23,7 @@ pub fn run(args: &InspectArgs) -> anyhow::Result<()> {
     };
     let partition = Partition::for_model(&model, sidecar.as_ref().map(|(s, p)| (s, p.as_path())))
         .with_context(|| format!("cannot derive agents of {}", source.display()))?;
-    print!("{}", report(&source, &model, &partition));
+    super::outln!("{}", report(&source, &model, &partition).trim_end());
     Ok(())
 }
 

@@ -3,6 +3,8 @@
 
 mod bench;
 mod inspect;
+mod models;
+mod rollout;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -23,7 +25,26 @@ pub enum Command {
     Inspect(inspect::InspectArgs),
     /// Measure speed against a reference run in the same command.
     Bench(bench::BenchArgs),
+    /// Generate robot files.
+    Models(models::ModelsArgs),
+    /// Drive an env with a fixed policy and record every step to CSV.
+    Rollout(rollout::RolloutArgs),
 }
+
+/// Prints a line to stdout; a closed pipe (`smal … | head`) ends the program quietly.
+macro_rules! outln {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        let mut out = std::io::stdout().lock();
+        if let Err(e) = writeln!(out, $($arg)*) {
+            if e.kind() == std::io::ErrorKind::BrokenPipe {
+                std::process::exit(0);
+            }
+            return Err(e.into());
+        }
+    }};
+}
+pub(crate) use outln;
 
 /// Parses the command line, runs it, and turns an error into a message and exit status 1
 /// (2 for usage errors, from clap).
@@ -43,5 +64,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Inspect(a) => inspect::run(&a),
         Command::Bench(a) => bench::run(&a),
+        Command::Models(a) => models::run(&a),
+        Command::Rollout(a) => rollout::run(&a),
     }
 }

@@ -236,3 +236,10 @@ pub fn push_f64s(out: &mut Vec<u8>, values: &[f64]) {
         out.extend_from_slice(&v.to_le_bytes());
     }
 }
+
+pub mod generic;
+pub mod multiant;
+pub mod registry;
+mod robot;
+pub mod rollout;
+pub mod vec;

@@ -1,0 +1,82 @@
+//! `smal rollout`: drive any env with a fixed policy and record every step.
+
+use crate::envs::registry;
+use crate::envs::rollout::{mean_std, rollout, Policy};
+use anyhow::Context;
+use std::io::Write;
+
+/// Arguments of `smal rollout`.
+#[derive(Debug, clap::Args)]
+pub struct RolloutArgs {
+    /// env name (waterworld, multiwalker, multiant) or a model file
+    #[arg(long)]
+    pub env: String,
+    /// TOML file with the env's config (keys of the env's config table)
+    #[arg(long)]
+    pub config: Option<std::path::PathBuf>,
+    /// zero, random, or actions:FILE.csv (a recorded rollout)
+    #[arg(long, default_value = "random")]
+    pub policy: String,
+    /// number of episodes
+    #[arg(long, default_value_t = 1)]
+    pub episodes: usize,
+    /// seed of the first episode's stream
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// CSV file with one row per step and agent
+    #[arg(long)]
+    pub out: Option<std::path::PathBuf>,
+    /// also print the per-episode summary as JSON
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Runs the rollout and prints mean ± std of the team return.
+pub fn run(args: &RolloutArgs) -> anyhow::Result<()> {
+    let config = match &args.config {
+        Some(p) => Some(
+            std::fs::read_to_string(p).with_context(|| format!("cannot read {}", p.display()))?,
+        ),
+        None => None,
+    };
+    let mut env = registry::make(&args.env, config.as_deref())
+        .with_context(|| format!("cannot build env {:?}", args.env))?;
+    let policy = Policy::parse(&args.policy)?;
+    let mut file = match &args.out {
+        Some(p) => Some(std::io::BufWriter::new(
+            std::fs::File::create(p).with_context(|| format!("cannot create {}", p.display()))?,
+        )),
+        None => None,
+    };
+    let episodes = rollout(
+        env.as_mut(),
+        &policy,
+        args.episodes,
+        args.seed,
+        file.as_mut().map(|w| w as &mut dyn Write),
+    )?;
+    if let Some(mut w) = file {
+        w.flush()?;
+    }
+    let returns: Vec<f64> = episodes.iter().map(|e| e.team_return).collect();
+    let lengths: Vec<f64> = episodes.iter().map(|e| e.steps as f64).collect();
+    let (m, s) = mean_std(&returns);
+    let (lm, _) = mean_std(&lengths);
+    let spec = env.spec();
+    super::outln!(
+        "{} policy={} episodes={} seed={}: team return {m:.3} ± {s:.3}, length {lm:.1}",
+        spec.name,
+        args.policy,
+        args.episodes,
+        args.seed
+    );
+    for (k, t) in spec.reward_terms.iter().enumerate() {
+        let v: Vec<f64> = episodes.iter().map(|e| e.term_returns[k]).collect();
+        let (tm, ts) = mean_std(&v);
+        super::outln!("  reward/{t}: {tm:.3} ± {ts:.3}");
+    }
+    if args.json {
+        super::outln!("{}", serde_json::to_string(&episodes)?);
+    }
+    Ok(())
+}

@@ -1,0 +1,387 @@
+//! Multi-Ant: the Gymnasium ant (or an N-leg ring ant), one agent per leg
+//! (`../shared/spec/environments.md` section 3).
+//!
+//! Agent j = leg j, acting on `[hip_j, ankle_j]` (found through the actuators' joints, not the
+//! file's actuator order). One env step: ctrl, `mj_step` × 5, `mj_rnePostConstraint`, observe.
+//! The observation is MaMuJoCo v1's with `agent_obsk = 1` (42 dims for 4 legs):
+//!
+//! | idx | value |
+//! |---|---|
+//! | 0, 1 | ankle_j qpos, qvel |
+//! | 2–19 | cfrc_ext of leg j's bodies (leg, aux, foot), clipped |
+//! | 20, 21 | hip_j qpos, qvel |
+//! | 22–27 | cfrc_ext of the torso, clipped |
+//! | 28… | the neighbours' hip qpos (k ≥ 1), then their ankle qpos (k = 2) |
+//! | last 11 | torso qpos[2:7] (z, quaternion), qvel[0:6] |
+//!
+//! Rewards add up to Ant-v5's exactly: `r = Δx_torso/dt + healthy − 0.5Σa² − 5e-4·Σ clip(cfrc_ext)²`
+//! with leg i taking `1/N` of the forward and healthy terms, its own control cost, the contact
+//! cost of its own bodies and `1/N` of the rest (world, torso). Terms: `forward`, `healthy`,
+//! `ctrl`, `contact`. Unhealthy (torso z outside [0.2, 1.0] or a non-finite state) ends the
+//! episode for every leg; 500 steps truncate it.
+
+mod config;
+mod ring;
+
+pub use config::{MultiAntConfig, ObsNeighbours, RewardMode};
+pub use ring::ring_ant_mjcf;
+
+use super::robot::Robot;
+use super::{check_actions, AgentId, EnvError, EnvSpec, MultiAgentEnv, Result, Step};
+use crate::agents::Partition;
+use crate::models::Source;
+use crate::mujoco::Model;
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::StandardNormal;
+use std::sync::Arc;
+
+/// Names of the reward terms, in `Step::terms` order.
+pub const REWARD_TERMS: [&str; 4] = ["forward", "healthy", "ctrl", "contact"];
+
+/// Indices of one leg in the model.
+#[derive(Clone, Debug)]
+struct Leg {
+    /// qpos and dof addresses of the hip joint
+    hip: (usize, usize),
+    /// qpos and dof addresses of the ankle joint
+    ankle: (usize, usize),
+    /// body ids of the leg (leg, aux, foot)
+    bodies: Vec<usize>,
+    /// indices of the legs this one observes
+    neighbours: Vec<usize>,
+}
+
+/// The Multi-Ant env.
+pub struct MultiAnt {
+    config: MultiAntConfig,
+    spec: EnvSpec,
+    robot: Robot,
+    legs: Vec<Leg>,
+    /// the torso body id
+    torso: usize,
+    /// first qpos / dof address of the torso's free joint
+    root_adr: (usize, usize),
+    /// bodies in no leg (world, torso): their contact cost is split equally
+    shared_bodies: Vec<usize>,
+    rng: ChaCha8Rng,
+    step: Step,
+    /// action buffer (clipped copy of the input)
+    actions: Vec<f64>,
+    running: bool,
+}
+
+impl MultiAnt {
+    /// Builds the env: loads (or generates) the model and finds the legs.
+    pub fn new(config: MultiAntConfig) -> Result<Self> {
+        config.validate()?;
+        let model = match config.legs {
+            Some(n) => Model::from_xml_str(&format!("ring_ant_{n}.xml"), &ring_ant_mjcf(n))?,
+            None => Source::resolve(&config.model)?.load()?,
+        };
+        Self::with_model(config, Arc::new(model))
+    }
+
+    /// Builds the env on an already loaded ant-like model (a torso with a free joint and legs
+    /// of a hip and an ankle each).
+    pub fn with_model(config: MultiAntConfig, model: Arc<Model>) -> Result<Self> {
+        config.validate()?;
+        let partition = Partition::derive(&model)?;
+        let torso = partition.root;
+        let structure = |message: String| EnvError::Config {
+            key: "model".into(),
+            message: format!("{}: {message}", model.path().display()),
+        };
+        let root_joint = (0..model.njnt())
+            .find(|&j| {
+                model.jnt_bodyid()[j] as usize == torso
+                    && model.jnt_type(j) == crate::mujoco::JointType::Free
+            })
+            .ok_or_else(|| structure("the torso has no free joint".into()))?;
+        let root_adr = (
+            model.jnt_qposadr()[root_joint] as usize,
+            model.jnt_dofadr()[root_joint] as usize,
+        );
+        let n = partition.agents.len();
+        let ring = match config.obs_neighbours {
+            ObsNeighbours::Auto => config.legs.is_some(),
+            ObsNeighbours::All => false,
+            ObsNeighbours::Ring => true,
+        };
+        let mut legs = Vec::with_capacity(n);
+        for (i, agent) in partition.agents.iter().enumerate() {
+            if agent.joints.len() != 2 || agent.actuators.len() != 2 {
+                return Err(structure(format!(
+                    "leg {:?} must have exactly a hip and an ankle joint, each actuated",
+                    agent.name
+                )));
+            }
+            let adr = |j: usize| {
+                (
+                    model.jnt_qposadr()[j] as usize,
+                    model.jnt_dofadr()[j] as usize,
+                )
+            };
+            let neighbours = if ring {
+                let (prev, next) = ((i + n - 1) % n, (i + 1) % n);
+                if prev == next {
+                    vec![prev]
+                } else {
+                    vec![prev, next]
+                }
+            } else {
+                (0..n).filter(|&j| j != i).collect()
+            };
+            legs.push(Leg {
+                hip: adr(agent.joints[0]),
+                ankle: adr(agent.joints[1]),
+                bodies: agent.bodies.clone(),
+                neighbours,
+            });
+        }
+        let shared_bodies: Vec<usize> = (0..model.nbody())
+            .filter(|b| !legs.iter().any(|l| l.bodies.contains(b)))
+            .collect();
+        let max_nb = legs.iter().map(|l| l.neighbours.len()).max().unwrap_or(0);
+        let max_bodies = legs.iter().map(|l| l.bodies.len()).max().unwrap_or(0);
+        let obs_dim = 4 + 6 * max_bodies + 6 + max_nb * config.agent_obsk.min(2) + 11;
+        let robot = Robot::new(model.clone(), partition, config.frame_skip)?;
+        let spec = EnvSpec {
+            name: match config.legs {
+                Some(n) => format!("multiant (ring, {n} legs)"),
+                None => "multiant".into(),
+            },
+            obs_dim,
+            act_dim: 2,
+            max_agents: n,
+            dt: robot.dt(),
+            max_steps: config.max_steps,
+            reward_terms: REWARD_TERMS.iter().map(|s| s.to_string()).collect(),
+            state_dim: model.nq() + model.nv(),
+        };
+        Ok(MultiAnt {
+            config,
+            spec,
+            robot,
+            legs,
+            torso,
+            root_adr,
+            shared_bodies,
+            rng: ChaCha8Rng::seed_from_u64(0),
+            step: Step::default(),
+            actions: Vec::new(),
+            running: false,
+        })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &MultiAntConfig {
+        &self.config
+    }
+
+    /// The model.
+    pub fn model(&self) -> &Model {
+        &self.robot.model
+    }
+
+    /// The simulation state (for tests that recompute rewards from it).
+    pub fn data(&self) -> &crate::mujoco::Data<Arc<Model>> {
+        &self.robot.data
+    }
+
+    /// Body ids of each leg, in agent order.
+    pub fn leg_bodies(&self) -> Vec<Vec<usize>> {
+        self.legs.iter().map(|l| l.bodies.clone()).collect()
+    }
+
+    /// The torso body id.
+    pub fn torso(&self) -> usize {
+        self.torso
+    }
+
+    fn torso_x(&self) -> f64 {
+        self.robot.data.xpos()[3 * self.torso]
+    }
+
+    fn healthy(&self) -> bool {
+        let d = &self.robot.data;
+        let finite =
+            d.qpos().iter().all(|v| v.is_finite()) && d.qvel().iter().all(|v| v.is_finite());
+        let z = d.qpos()[self.root_adr.0 + 2];
+        let [lo, hi] = self.config.healthy_z_range;
+        finite && (lo..=hi).contains(&z)
+    }
+
+    /// Contact cost weight-free sum Σ clip(cfrc_ext_b)² of body b.
+    fn contact(&self, b: usize) -> f64 {
+        let [lo, hi] = self.config.contact_force_range;
+        self.robot.data.cfrc_ext()[6 * b..6 * b + 6]
+            .iter()
+            .map(|f| f.clamp(lo, hi).powi(2))
+            .sum()
+    }
+
+    fn observe(&mut self) {
+        let [lo, hi] = self.config.contact_force_range;
+        let k = self.config.agent_obsk.min(2);
+        let obs_dim = self.spec.obs_dim;
+        let d = &self.robot.data;
+        let (qpos, qvel, cfrc) = (d.qpos(), d.qvel(), d.cfrc_ext());
+        let obs = &mut self.step.obs;
+        obs.clear();
+        for leg in &self.legs {
+            let start = obs.len();
+            obs.push(qpos[leg.ankle.0]);
+            obs.push(qvel[leg.ankle.1]);
+            for &b in &leg.bodies {
+                obs.extend(cfrc[6 * b..6 * b + 6].iter().map(|f| f.clamp(lo, hi)));
+            }
+            obs.push(qpos[leg.hip.0]);
+            obs.push(qvel[leg.hip.1]);
+            obs.extend(
+                cfrc[6 * self.torso..6 * self.torso + 6]
+                    .iter()
+                    .map(|f| f.clamp(lo, hi)),
+            );
+            if k >= 1 {
+                obs.extend(leg.neighbours.iter().map(|&j| qpos[self.legs[j].hip.0]));
+            }
+            if k >= 2 {
+                obs.extend(leg.neighbours.iter().map(|&j| qpos[self.legs[j].ankle.0]));
+            }
+            // pad legs with fewer neighbours (a 3-leg ring is complete), then the torso
+            obs.resize(start + obs_dim - 11, 0.0);
+            obs.extend_from_slice(&qpos[self.root_adr.0 + 2..self.root_adr.0 + 7]);
+            obs.extend_from_slice(&qvel[self.root_adr.1..self.root_adr.1 + 6]);
+        }
+        if self.config.obs_noise > 0.0 {
+            for v in obs.iter_mut() {
+                let n: f64 = self.rng.sample(StandardNormal);
+                *v += self.config.obs_noise * n;
+            }
+        }
+    }
+}
+
+impl MultiAgentEnv for MultiAnt {
+    fn spec(&self) -> &EnvSpec {
+        &self.spec
+    }
+
+    fn reset(&mut self, seed: u64) -> Result<&Step> {
+        self.rng = ChaCha8Rng::seed_from_u64(seed);
+        self.robot
+            .reset(&mut self.rng, self.config.reset_noise_scale)?;
+        // cfrc_ext as after a step, so the first observation has the same meaning
+        self.robot.data.rne_post_constraint()?;
+        let n_terms = REWARD_TERMS.len();
+        self.step.clear(n_terms);
+        self.step.t = 0;
+        self.step.alive.clear();
+        self.step.alive.extend(0..self.legs.len() as AgentId);
+        self.observe();
+        self.running = true;
+        Ok(&self.step)
+    }
+
+    fn step(&mut self, actions: &[f64]) -> Result<&Step> {
+        if !self.running {
+            return Err(EnvError::NotRunning);
+        }
+        let n = self.legs.len();
+        self.actions.clear();
+        self.actions.extend_from_slice(actions);
+        let clipped = check_actions(&mut self.actions, &self.step.alive, 2)?;
+        let n_terms = REWARD_TERMS.len();
+        self.step.clear(n_terms);
+        self.step.clipped_actions = clipped;
+        self.step.t += 1;
+        self.step.acted.extend(0..n as AgentId);
+
+        // --- physics ---
+        let x_before = self.torso_x();
+        let blowup = self.robot.apply(&self.actions)?;
+
+        // --- rewards ---
+        let healthy = self.healthy();
+        let dt = self.spec.dt;
+        let forward = (self.torso_x() - x_before) / dt;
+        let healthy_r = if healthy {
+            self.config.healthy_reward
+        } else {
+            0.0
+        };
+        let shared_contact: f64 = self.shared_bodies.iter().map(|&b| self.contact(b)).sum();
+        let nf = n as f64;
+        let mut team = [0.0; 4];
+        for (i, leg) in self.legs.iter().enumerate() {
+            let a = &self.actions[2 * i..2 * i + 2];
+            let ctrl = -self.config.ctrl_cost_weight * (a[0] * a[0] + a[1] * a[1]);
+            let own: f64 = leg.bodies.iter().map(|&b| self.contact(b)).sum();
+            let contact = -self.config.contact_cost_weight * (own + shared_contact / nf);
+            let row = [forward / nf, healthy_r / nf, ctrl, contact];
+            for (t, v) in team.iter_mut().zip(row) {
+                *t += v;
+            }
+            self.step.agent_terms.extend_from_slice(&row);
+        }
+        if self.config.reward_mode == RewardMode::Team {
+            self.step.agent_terms.clear();
+            for _ in 0..n {
+                self.step.agent_terms.extend_from_slice(&team);
+            }
+        }
+        if blowup {
+            // the state is meaningless (MuJoCo may have reset it): no reward, cut the episode
+            self.step.agent_terms.iter_mut().for_each(|v| *v = 0.0);
+        }
+        self.step.finish_rewards(n_terms);
+
+        // --- termination ---
+        let terminated = !blowup && !healthy && self.config.terminate_when_unhealthy;
+        self.step.terminated.resize(n, terminated);
+        self.step.blowup = blowup;
+        self.step.truncated = blowup || (!terminated && self.step.t >= self.config.max_steps);
+        if terminated {
+            self.step.left.extend(0..n as AgentId);
+            self.step.alive.clear();
+            self.step.obs.clear();
+        } else {
+            self.observe();
+        }
+        self.running = !(terminated || self.step.truncated);
+        Ok(&self.step)
+    }
+
+    fn last(&self) -> &Step {
+        &self.step
+    }
+
+    fn neighbours(&self) -> Vec<(AgentId, AgentId)> {
+        // physical adjacency: legs next to each other around the torso
+        let n = self.legs.len() as AgentId;
+        let mut v: Vec<(AgentId, AgentId)> = (0..n)
+            .map(|i| {
+                let j = (i + 1) % n;
+                (i.min(j), i.max(j))
+            })
+            .collect();
+        v.sort_unstable();
+        v.dedup();
+        v
+    }
+
+    fn state(&self) -> Vec<f64> {
+        let d = &self.robot.data;
+        let mut s = d.qpos().to_vec();
+        s.extend_from_slice(d.qvel());
+        s
+    }
+
+    fn state_bytes(&self) -> Vec<u8> {
+        let mut out = Vec::new();
+        self.robot.state_bytes(&mut out);
+        out.extend_from_slice(&self.rng.get_word_pos().to_le_bytes());
+        out
+    }
+}
