@@ -179,3 +179,27 @@ fn bad_legs_are_refused_naming_the_key() {
     .unwrap();
     assert!(e.to_string().contains("legs"), "{e}");
 }
+
+#[test]
+fn a_blow_up_truncates_is_counted_and_does_not_leak_into_the_next_episode() {
+    let mut env = MultiAnt::new(MultiAntConfig::default()).unwrap();
+    env.reset(4).unwrap();
+    env.step(&[0.1; 8]).unwrap();
+    env.data_mut().qvel_mut()[6] = f64::NAN;
+    let s = env.step(&[0.1; 8]).unwrap().clone();
+    assert!(s.blowup && s.truncated, "{s:?}");
+    assert!(s.reward.iter().all(|&r| r == 0.0));
+    assert!(s.obs.iter().all(|v| v.is_finite()));
+    // the next episode is the same as a fresh env's
+    let mut fresh = MultiAnt::new(MultiAntConfig::default()).unwrap();
+    let a = env.reset(9).unwrap().clone();
+    let b = fresh.reset(9).unwrap().clone();
+    assert_eq!(a, b);
+    for _ in 0..30 {
+        let x = env.step(&[0.3; 8]).unwrap().clone();
+        let y = fresh.step(&[0.3; 8]).unwrap().clone();
+        assert_eq!(x, y);
+        assert!(!x.blowup);
+    }
+    assert_eq!(env.state_bytes(), fresh.state_bytes());
+}

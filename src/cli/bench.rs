@@ -1,5 +1,6 @@
 //! `smal bench`: speed measured against a reference in the same run, reported as ratios.
 
+use crate::bench::envs::{self, EnvsOptions};
 use crate::bench::physics::{self, PhysicsOptions};
 
 /// Arguments of `smal bench`.
@@ -28,6 +29,18 @@ pub enum BenchWhat {
         #[arg(long)]
         json: bool,
     },
+    /// Env steps/s with random actions on 1 and 2 threads; Multi-Ant against mujoco-testspeed.
+    Envs {
+        /// envs to run (default: all)
+        #[arg(long = "env")]
+        envs: Vec<String>,
+        /// seconds per measurement
+        #[arg(long, default_value_t = 2.0)]
+        seconds: f64,
+        /// also print a one-line JSON summary
+        #[arg(long)]
+        json: bool,
+    },
 }
 
 /// Runs a benchmark and prints its report (and a JSON line with `--json`).
@@ -45,6 +58,24 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
                 rounds: *rounds,
                 ..PhysicsOptions::default()
             })?;
+            super::outln!("{report}");
+            if *json {
+                super::outln!("{}", serde_json::to_string(&report)?);
+            }
+        }
+        BenchWhat::Envs {
+            envs: names,
+            seconds,
+            json,
+        } => {
+            let mut opts = EnvsOptions {
+                seconds: *seconds,
+                ..EnvsOptions::default()
+            };
+            if !names.is_empty() {
+                opts.envs = names.clone();
+            }
+            let report = envs::run(&opts)?;
             super::outln!("{report}");
             if *json {
                 super::outln!("{}", serde_json::to_string(&report)?);

@@ -189,6 +189,12 @@ impl MultiAnt {
         &self.robot.data
     }
 
+    /// The simulation state, mutably: for tests and experiments that script a scene (for
+    /// example a blow-up). Changes take effect at the next step.
+    pub fn data_mut(&mut self) -> &mut crate::mujoco::Data<Arc<Model>> {
+        &mut self.robot.data
+    }
+
     /// Body ids of each leg, in agent order.
     pub fn leg_bodies(&self) -> Vec<Vec<usize>> {
         self.legs.iter().map(|l| l.bodies.clone()).collect()
