@@ -97,44 +97,33 @@ fn copying_only_positions_is_not_enough_but_warmstart_is() {
 }
 
 #[test]
-fn bundled_ant_stays_within_its_buffers() {
-    // the <size> limits of models/ant.xml keep ≥ 2x headroom over a long random rollout
-    let model = Model::load(ant_path()).unwrap();
-    let mut d = Data::new(&model).unwrap();
-    let nu = model.nu();
-    let mut x: u64 = 0x9E37_79B9_7F4A_7C15;
-    for i in 0..20_000 {
-        let c: Vec<f64> = (0..nu)
-            .map(|_| {
-                x ^= x << 13;
-                x ^= x >> 7;
-                x ^= x << 17;
-                (x >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
-            })
-            .collect();
-        d.step_with_ctrl(&c, 1).unwrap();
-        if i % 1000 == 999 && d.qpos()[2] < 0.3 {
-            d.reset().unwrap();
+fn bundled_models_stay_within_their_buffers() {
+    // the <size> limits of every bundled model keep >= 2x headroom over a long random rollout
+    for name in smal::models::bundled_models() {
+        let model = smal::models::Source::Bundled(name).load().unwrap();
+        let mut d = Data::new(&model).unwrap();
+        let nu = model.nu();
+        let mut x: u64 = 0x9E37_79B9_7F4A_7C15;
+        for i in 0..20_000 {
+            let c: Vec<f64> = (0..nu)
+                .map(|_| {
+                    x ^= x << 13;
+                    x ^= x >> 7;
+                    x ^= x << 17;
+                    (x >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+                })
+                .collect();
+            d.step_with_ctrl(&c, 1).unwrap();
+            if i % 1000 == 999 && d.qpos()[2] < 0.3 {
+                d.reset().unwrap();
+            }
         }
+        let (s, c, e) = (d.maxuse_stack(), d.maxuse_con(), d.maxuse_efc());
+        assert!(s * 2 < model.nstack(), "{name}: stack {s} of {}", model.nstack());
+        assert!(c * 2 < model.nconmax(), "{name}: contacts {c} of {}", model.nconmax());
+        assert!(e * 2 < model.njmax(), "{name}: constraints {e} of {}", model.njmax());
+        let w = d.warnings();
+        assert_eq!((w.contact_full, w.constraint_full), (0, 0), "{name}");
+        eprintln!("{name}: stack {s}, contacts {c}, constraints {e}");
     }
-    assert!(
-        d.maxuse_stack() * 2 < model.nstack(),
-        "stack {} of {}",
-        d.maxuse_stack(),
-        model.nstack()
-    );
-    assert!(
-        d.maxuse_con() * 2 < model.nconmax(),
-        "contacts {} of {}",
-        d.maxuse_con(),
-        model.nconmax()
-    );
-    assert!(
-        d.maxuse_efc() * 2 < model.njmax(),
-        "constraints {} of {}",
-        d.maxuse_efc(),
-        model.njmax()
-    );
-    let w = d.warnings();
-    assert_eq!((w.contact_full, w.constraint_full), (0, 0));
 }

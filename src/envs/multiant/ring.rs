@@ -29,7 +29,7 @@ pub fn ring_ant_mjcf(legs: usize) -> String {
     s.push_str(concat!(
         "  <compiler angle=\"degree\" coordinate=\"local\" inertiafromgeom=\"true\"/>\n",
         "  <option integrator=\"RK4\" timestep=\"0.01\"/>\n",
-        "  <size nstack=\"200000\" njmax=\"250\" nconmax=\"60\"/>\n",
+        "  <size nstack=\"100000\" njmax=\"150\" nconmax=\"40\"/>\n",
         "  <default>\n",
         "    <joint armature=\"1\" damping=\"1\" limited=\"true\"/>\n",
         "    <geom conaffinity=\"0\" condim=\"3\" density=\"5.0\" friction=\"1 0.5 0.5\" margin=\"0.01\" rgba=\"0.8 0.6 0.4 1\"/>\n",
