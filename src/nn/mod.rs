@@ -1,2 +1,27 @@
 //! Neural-network core on nalgebra: layers, graph layers, distributions and optimisers, each
 //! backward pass written by hand and checked against finite differences.
+//!
+//! Layout: a batch is a matrix with one sample per column, shape (features, batch); layers keep
+//! [`ParamId`]s into a [`ParamStore`] that holds every tensor and its gradient. Everything is
+//! generic over [`Scalar`] (`f32` to train, `f64` for gradient checks). This module does not
+//! define losses or learners; those are built from these parts elsewhere.
+
+pub mod activation;
+pub mod bench;
+pub mod checkpoint;
+pub mod error;
+pub mod gradcheck;
+pub mod init;
+pub mod linear;
+pub mod mlp;
+pub mod optim;
+pub mod params;
+pub mod scalar;
+
+pub use activation::Activation;
+pub use error::{NnError, Result};
+pub use linear::{Linear, LinearCache};
+pub use mlp::{Mlp, MlpCache};
+pub use optim::{Adam, RmsProp};
+pub use params::{ParamId, ParamStore};
+pub use scalar::Scalar;
