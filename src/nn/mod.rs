@@ -9,6 +9,7 @@
 pub mod activation;
 pub mod bench;
 pub mod checkpoint;
+pub mod dist;
 pub mod error;
 pub mod gradcheck;
 pub mod init;
