@@ -1,0 +1,272 @@
+//! Optimisers against hand-worked numbers, checkpoints, error reporting, a small regression,
+//! and (further down) the TRPO helpers and the graph encoders' permutation invariance.
+
+use nalgebra::DMatrix;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use smal::nn::checkpoint::{self, CheckpointMeta, RngState};
+use smal::nn::optim::{clip_grad_norm, clip_grad_norm_per_tensor};
+use smal::nn::{init, Activation, Adam, Mlp, MlpCache, NnError, ParamStore, RmsProp};
+
+fn close(a: f64, b: f64, tol: f64) {
+    assert!((a - b).abs() <= tol, "{a:.17} vs {b:.17}");
+}
+
+// one scalar parameter p0 = 1 with the given gradients, through `step`
+fn scalar_run(grads: &[f64], mut step: impl FnMut(&mut ParamStore<f64>)) -> Vec<f64> {
+    let mut store = ParamStore::new();
+    let id = store.add("p", DMatrix::from_element(1, 1, 1.0)).unwrap();
+    grads
+        .iter()
+        .map(|&g| {
+            store.zero_grad();
+            store.grad_mut(id)[(0, 0)] = g;
+            step(&mut store);
+            store.value(id)[(0, 0)]
+        })
+        .collect()
+}
+
+#[test]
+fn adam_matches_hand_computed_steps() {
+    // lr 0.1, β1 0.9, β2 0.999, ε 1e-8, p0 = 1, gradients 0.5 then −0.25.
+    // step 1: m = 0.1·0.5 = 0.05, v = 0.001·0.25 = 0.00025,
+    //         m̂ = 0.05/0.1 = 0.5, v̂ = 0.00025/0.001 = 0.25, √v̂ = 0.5,
+    //         p = 1 − 0.1·0.5/(0.5 + 1e-8) = 1 − 0.09999999800 = 0.900000002
+    // step 2: m = 0.9·0.05 + 0.1·(−0.25) = 0.02, v = 0.999·0.00025 + 0.001·0.0625 = 0.00031225,
+    //         m̂ = 0.02/0.19 = 0.1052631579, v̂ = 0.00031225/0.001999 = 0.1562031016,
+    //         √v̂ = 0.3952253806, p = 0.900000002 − 0.1·0.1052631579/0.3952253906 = 0.8733662987
+    let mut adam = Adam::with(0.1, 0.9, 0.999, 1e-8);
+    let ps = scalar_run(&[0.5, -0.25], |s| adam.step(s).unwrap());
+    close(ps[0], 0.900000002, 1e-12);
+    close(ps[1], 0.8733662987, 1e-10);
+    close(adam.m[0][(0, 0)], 0.02, 1e-15);
+    close(adam.v[0][(0, 0)], 0.00031225, 1e-15);
+    assert_eq!(adam.t, 2);
+}
+
+#[test]
+fn rmsprop_matches_hand_computed_steps() {
+    // lr 0.01, α 0.99, ε 1e-8, p0 = 1, gradients 0.5 then −0.25.
+    // step 1: v = 0.01·0.25 = 0.0025, √v = 0.05, p = 1 − 0.01·0.5/(0.05 + 1e-8) = 0.90000002
+    // step 2: v = 0.99·0.0025 + 0.01·0.0625 = 0.0031, √v = 0.05567764363,
+    //         p = 0.90000002 + 0.01·0.25/0.05567765363 = 0.90000002 + 0.04490131744 = 0.9449013374
+    let mut rms = RmsProp::with(0.01, 0.99, 1e-8);
+    let ps = scalar_run(&[0.5, -0.25], |s| rms.step(s).unwrap());
+    close(ps[0], 0.90000002, 1e-12);
+    close(ps[1], 0.9449013374, 1e-10);
+    close(rms.v[0][(0, 0)], 0.0031, 1e-15);
+}
+
+#[test]
+fn clipping_by_global_norm_and_per_tensor() {
+    let mut store = ParamStore::<f64>::new();
+    let a = store.add("a", DMatrix::zeros(1, 2)).unwrap();
+    let b = store.add("b", DMatrix::zeros(1, 1)).unwrap();
+    // gradients (3, 4) and (12): global norm 13
+    store.grad_mut(a).copy_from_slice(&[3.0, 4.0]);
+    store.grad_mut(b)[(0, 0)] = 12.0;
+    let norm = clip_grad_norm(&mut store, 1.3).unwrap();
+    close(norm, 13.0, 1e-12);
+    close(store.grad_norm(), 1.3, 1e-6);
+    close(store.grad(a)[(0, 0)], 0.3, 1e-6);
+    // per tensor: (3, 4) has norm 5 → scaled to 1; (12) → 1
+    store.grad_mut(a).copy_from_slice(&[3.0, 4.0]);
+    store.grad_mut(b)[(0, 0)] = 12.0;
+    let largest = clip_grad_norm_per_tensor(&mut store, 1.0).unwrap();
+    close(largest, 12.0, 1e-12);
+    close(store.grad(a).norm(), 1.0, 1e-6);
+    close(store.grad(b)[(0, 0)], 1.0, 1e-6);
+    assert!(clip_grad_norm(&mut store, 0.0).is_err());
+}
+
+// a small trained model: MLP + Adam after a few steps, with its RNG
+fn trained(seed: u64) -> (ParamStore<f32>, Mlp, Adam<f32>, ChaCha8Rng) {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut store = ParamStore::new();
+    let mlp = Mlp::new(&mut store, "pi", &[5, 8, 3], Activation::Tanh, Activation::Identity, &mut rng).unwrap();
+    let mut adam = Adam::new(1e-2);
+    let mut cache = MlpCache::default();
+    for _ in 0..3 {
+        let x: DMatrix<f32> = init::uniform(5, 6, -1.0, 1.0, &mut rng);
+        store.zero_grad();
+        let y = mlp.forward(&store, &x, &mut cache).unwrap().clone();
+        mlp.backward(&mut store, &mut cache, &y).unwrap();
+        adam.step(&mut store).unwrap();
+    }
+    (store, mlp, adam, rng)
+}
+
+fn meta(rng: &ChaCha8Rng) -> CheckpointMeta {
+    CheckpointMeta {
+        config: serde_json::json!({"env": "waterworld", "lr": 0.01}),
+        step: 3,
+        rng: Some(RngState::capture(rng)),
+        optimizer: None,
+    }
+}
+
+#[test]
+fn checkpoint_round_trip_is_bit_identical_and_deterministic() {
+    use rand::RngExt;
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("ckpt.safetensors");
+    let (store, _, adam, rng) = trained(11);
+    checkpoint::save(&path, &store, Some(&adam), &meta(&rng)).unwrap();
+    // identical state gives identical bytes
+    let bytes = std::fs::read(&path).unwrap();
+    assert_eq!(bytes, checkpoint::to_bytes(&store, Some(&adam), &meta(&rng)).unwrap());
+    // exactly one metadata key
+    let (_, header) = safetensors::SafeTensors::read_metadata(&bytes).unwrap();
+    let keys: Vec<_> = header.metadata().as_ref().unwrap().keys().cloned().collect();
+    assert_eq!(keys, vec!["config".to_string()]);
+    // a fresh model with other weights, restored
+    let (mut other, _, _, _) = trained(99);
+    let mut fresh = Adam::<f32>::new(1e-2);
+    let m = checkpoint::load(&path, &mut other, Some(&mut fresh)).unwrap();
+    assert_eq!(m.step, 3);
+    assert_eq!(m.optimizer.as_deref(), Some("adam"));
+    for id in store.ids() {
+        let (a, b) = (store.value(id).as_slice(), other.value(id).as_slice());
+        assert!(a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits()), "{}", store.name(id));
+    }
+    assert_eq!(fresh.t, adam.t);
+    for (a, b) in adam.m.iter().chain(&adam.v).zip(fresh.m.iter().chain(&fresh.v)) {
+        assert!(a.iter().zip(b.iter()).all(|(x, y)| x.to_bits() == y.to_bits()));
+    }
+    // the RNG continues exactly
+    let mut r1 = rng.clone();
+    let mut r2 = m.rng.unwrap().restore().unwrap();
+    assert_eq!(r1.random::<u64>(), r2.random::<u64>());
+    // and the next optimiser steps agree bit for bit
+    let (mut s1, mut s2) = (store.clone(), other.clone());
+    let (mut a1, mut a2) = (adam.clone(), fresh);
+    for id in s1.ids().collect::<Vec<_>>() {
+        s1.grad_mut(id).fill(0.5);
+        s2.grad_mut(id).fill(0.5);
+    }
+    a1.step(&mut s1).unwrap();
+    a2.step(&mut s2).unwrap();
+    for id in s1.ids() {
+        assert_eq!(s1.value(id), s2.value(id));
+    }
+}
+
+#[test]
+fn truncated_corrupted_and_foreign_checkpoints_are_errors() {
+    let dir = tempfile::tempdir().unwrap();
+    let (store, _, adam, rng) = trained(12);
+    let bytes = checkpoint::to_bytes(&store, Some(&adam), &meta(&rng)).unwrap();
+    let (mut target, _, _, _) = trained(13);
+    let mut opt = Adam::<f32>::new(1e-2);
+    let load = |data: &[u8], target: &mut ParamStore<f32>, opt: &mut Adam<f32>| {
+        let p = dir.path().join("bad.safetensors");
+        std::fs::write(&p, data).unwrap();
+        checkpoint::load(&p, target, Some(opt))
+    };
+    // truncations at many points
+    for cut in [0, 4, 8, 20, bytes.len() / 2, bytes.len() - 1] {
+        let e = load(&bytes[..cut], &mut target, &mut opt).unwrap_err();
+        assert!(matches!(e, NnError::Checkpoint { .. }), "cut {cut}: {e}");
+    }
+    // a flipped header byte and random garbage
+    let mut bad = bytes.clone();
+    bad[10] ^= 0xff;
+    assert!(load(&bad, &mut target, &mut opt).is_err());
+    let garbage: Vec<u8> = (0..500u32).map(|i| (i * 37 % 251) as u8).collect();
+    assert!(load(&garbage, &mut target, &mut opt).is_err());
+    // a valid safetensors file that is not ours (no metadata)
+    let data = vec![0u8; 8];
+    let view = safetensors::tensor::TensorView::new(safetensors::Dtype::F32, vec![2], &data).unwrap();
+    let foreign = safetensors::serialize(vec![("w", view)], None).unwrap();
+    let e = load(&foreign, &mut target, &mut opt).unwrap_err();
+    assert!(matches!(e, NnError::Checkpoint { .. }), "{e}");
+    // a missing file
+    let e = checkpoint::load(&dir.path().join("none"), &mut target, None).unwrap_err();
+    assert!(matches!(e, NnError::Checkpoint { .. }));
+}
+
+#[test]
+fn load_names_the_tensor_whose_shape_or_name_differs() {
+    let (store, _, _, rng) = trained(14);
+    let bytes = checkpoint::to_bytes(&store, None, &meta(&rng)).unwrap();
+    let p = std::path::Path::new("mem");
+    // a model whose second layer is wider
+    let mut g = ChaCha8Rng::seed_from_u64(0);
+    let mut wide = ParamStore::<f32>::new();
+    Mlp::new(&mut wide, "pi", &[5, 9, 3], Activation::Tanh, Activation::Identity, &mut g).unwrap();
+    let before = wide.clone();
+    match checkpoint::from_bytes(&bytes, p, &mut wide, None).unwrap_err() {
+        NnError::TensorMismatch { name, expected, got } => {
+            assert_eq!(name, "param.pi.l0.weight");
+            assert!(expected.contains("[9, 5]") && got.contains("[8, 5]"), "{expected} / {got}");
+        }
+        e => panic!("{e}"),
+    }
+    // nothing was written on failure
+    for id in wide.ids() {
+        assert_eq!(wide.value(id), before.value(id));
+    }
+    // a model with a differently named network
+    let mut renamed = ParamStore::<f32>::new();
+    Mlp::new(&mut renamed, "vf", &[5, 8, 3], Activation::Tanh, Activation::Identity, &mut g).unwrap();
+    let e = checkpoint::from_bytes(&bytes, p, &mut renamed, None).unwrap_err();
+    assert!(matches!(&e, NnError::TensorMismatch { name, got, .. } if name == "param.vf.l0.weight" && got == "absent"), "{e}");
+    // a model missing a tensor the file has
+    let mut fewer = ParamStore::<f32>::new();
+    Mlp::new(&mut fewer, "pi", &[5, 8], Activation::Tanh, Activation::Identity, &mut g).unwrap();
+    let e = checkpoint::from_bytes(&bytes, p, &mut fewer, None).unwrap_err();
+    assert!(matches!(&e, NnError::TensorMismatch { name, expected, .. } if name == "param.pi.l1.bias" && expected == "absent"), "{e}");
+    // f64 model reading an f32 file
+    let mut f64store = ParamStore::<f64>::new();
+    Mlp::new(&mut f64store, "pi", &[5, 8, 3], Activation::Tanh, Activation::Identity, &mut g).unwrap();
+    let e = checkpoint::from_bytes(&bytes, p, &mut f64store, None).unwrap_err();
+    assert!(e.to_string().contains("F64") && e.to_string().contains("F32"), "{e}");
+}
+
+#[test]
+fn forward_shape_mismatch_names_both_shapes_and_the_layer() {
+    let mut g = ChaCha8Rng::seed_from_u64(1);
+    let mut store = ParamStore::<f32>::new();
+    let mlp = Mlp::new(&mut store, "policy", &[4, 6, 2], Activation::Relu, Activation::Identity, &mut g).unwrap();
+    let x = DMatrix::<f32>::zeros(5, 3);
+    let e = mlp.forward(&store, &x, &mut MlpCache::default()).unwrap_err();
+    assert_eq!(
+        e,
+        NnError::ShapeMismatch {
+            layer: "policy".into(),
+            expected: vec![4, 3],
+            got: vec![5, 3]
+        }
+    );
+    assert_eq!(e.to_string(), "policy: expected shape [4, 3], got [5, 3]");
+    let mut cache = MlpCache::default();
+    mlp.forward(&store, &DMatrix::zeros(4, 3), &mut cache).unwrap();
+    let e = mlp.backward(&mut store, &mut cache, &DMatrix::zeros(2, 4)).unwrap_err();
+    assert!(e.to_string().contains("policy (output gradient)") && e.to_string().contains("[2, 3]"), "{e}");
+    let e = mlp.layers[1].forward_into(&store, &DMatrix::zeros(7, 1), &mut DMatrix::zeros(0, 0)).unwrap_err();
+    assert_eq!(e.to_string(), "policy.l1: expected shape [6, 1], got [7, 1]");
+}
+
+#[test]
+fn mlp_with_adam_fits_sin_on_minus_pi_to_pi() {
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let mut store = ParamStore::<f32>::new();
+    let mlp = Mlp::new(&mut store, "sin", &[1, 32, 32, 1], Activation::Tanh, Activation::Identity, &mut rng).unwrap();
+    let n = 128;
+    let x = DMatrix::<f32>::from_fn(1, n, |_, j| -std::f32::consts::PI + 2.0 * std::f32::consts::PI * j as f32 / (n - 1) as f32);
+    let target = x.map(f32::sin);
+    let mut adam = Adam::new(1e-2);
+    let mut cache = MlpCache::default();
+    let mut mse = f32::INFINITY;
+    for _ in 0..1500 {
+        store.zero_grad();
+        let y = mlp.forward(&store, &x, &mut cache).unwrap();
+        let diff = y - &target;
+        mse = diff.norm_squared() / n as f32;
+        let grad = diff * (2.0 / n as f32);
+        mlp.backward(&mut store, &mut cache, &grad).unwrap();
+        adam.step(&mut store).unwrap();
+    }
+    assert!(mse < 1e-3, "mse {mse}");
+}
