@@ -8,7 +8,10 @@ use nalgebra::DMatrix;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use smal::nn::dist::{self, HardConcrete};
-use smal::nn::gradcheck::{compare, compare_matrix, numeric_gradient, numeric_matrix_gradient, numeric_param_gradient, STEP};
+use smal::nn::gradcheck::{
+    compare, compare_matrix, numeric_gradient, numeric_matrix_gradient, numeric_param_gradient,
+    STEP,
+};
 use smal::nn::{init, Activation, Linear, LinearCache, Mlp, MlpCache, ParamStore};
 
 const TOL: f64 = 1e-6;
@@ -26,7 +29,11 @@ fn dot(a: &DMatrix<f64>, b: &DMatrix<f64>) -> f64 {
 }
 
 // checks every tensor of `store` against finite differences of `loss`
-fn check_all_params(what: &str, store: &mut ParamStore<f64>, mut loss: impl FnMut(&ParamStore<f64>) -> f64) {
+fn check_all_params(
+    what: &str,
+    store: &mut ParamStore<f64>,
+    mut loss: impl FnMut(&ParamStore<f64>) -> f64,
+) {
     let ids: Vec<_> = store.ids().collect();
     for id in ids {
         let analytic = store.grad(id).clone();
@@ -83,7 +90,12 @@ fn each_activation_backward_matches_finite_differences() {
     // inputs kept away from ReLU's kink at 0
     let x = rand_m(5, 4, &mut g).map(|v| if v.abs() < 0.05 { v + 0.1 } else { v } * 2.0);
     let r = rand_m(5, 4, &mut g);
-    for act in [Activation::Identity, Activation::Relu, Activation::Tanh, Activation::Sigmoid] {
+    for act in [
+        Activation::Identity,
+        Activation::Relu,
+        Activation::Tanh,
+        Activation::Sigmoid,
+    ] {
         let mut y = x.clone();
         act.forward_inplace(&mut y);
         let mut grad = r.clone();
@@ -119,7 +131,9 @@ fn mlp_gradients_for_every_hidden_and_output_activation() {
         let num = numeric_matrix_gradient(&x, STEP, |x| loss(&store, x));
         compare_matrix("mlp dx", &dx, &num, TOL).unwrap();
         let xc = x.clone();
-        check_all_params(&format!("mlp {hidden:?}/{output:?}"), &mut store, |s| loss(s, &xc));
+        check_all_params(&format!("mlp {hidden:?}/{output:?}"), &mut store, |s| {
+            loss(s, &xc)
+        });
     }
 }
 
@@ -127,7 +141,15 @@ fn mlp_gradients_for_every_hidden_and_output_activation() {
 fn mlp_backward_accumulates_parameter_gradients() {
     let mut g = rng(5);
     let mut store = ParamStore::new();
-    let mlp = Mlp::new(&mut store, "acc", &[4, 6, 2], Activation::Tanh, Activation::Identity, &mut g).unwrap();
+    let mlp = Mlp::new(
+        &mut store,
+        "acc",
+        &[4, 6, 2],
+        Activation::Tanh,
+        Activation::Identity,
+        &mut g,
+    )
+    .unwrap();
     let x = rand_m(4, 3, &mut g);
     let r = rand_m(2, 3, &mut g);
     let mut cache = MlpCache::default();
@@ -144,18 +166,44 @@ fn mlp_backward_accumulates_parameter_gradients() {
 #[test]
 fn gaussian_log_prob_wrt_mean_log_std_and_x() {
     let mut g = rng(6);
-    let (mean, log_std, x) = (rand_m(3, 5, &mut g), rand_m(3, 5, &mut g) * 0.5, rand_m(3, 5, &mut g));
+    let (mean, log_std, x) = (
+        rand_m(3, 5, &mut g),
+        rand_m(3, 5, &mut g) * 0.5,
+        rand_m(3, 5, &mut g),
+    );
     let r = rand_m(1, 5, &mut g);
-    let (mut dm, mut dl, mut dx) = (DMatrix::zeros(0, 0), DMatrix::zeros(0, 0), DMatrix::zeros(0, 0));
+    let (mut dm, mut dl, mut dx) = (
+        DMatrix::zeros(0, 0),
+        DMatrix::zeros(0, 0),
+        DMatrix::zeros(0, 0),
+    );
     dist::gaussian_log_prob_backward(&mean, &log_std, &x, &r, &mut dm, &mut dl, &mut dx).unwrap();
     let f = |m: &DMatrix<f64>, l: &DMatrix<f64>, x: &DMatrix<f64>| {
         let mut out = DMatrix::zeros(0, 0);
         dist::gaussian_log_prob(m, l, x, &mut out).unwrap();
         dot(&out, &r)
     };
-    compare_matrix("logp dmean", &dm, &numeric_matrix_gradient(&mean, STEP, |m| f(m, &log_std, &x)), TOL).unwrap();
-    compare_matrix("logp dlogstd", &dl, &numeric_matrix_gradient(&log_std, STEP, |l| f(&mean, l, &x)), TOL).unwrap();
-    compare_matrix("logp dx", &dx, &numeric_matrix_gradient(&x, STEP, |x| f(&mean, &log_std, x)), TOL).unwrap();
+    compare_matrix(
+        "logp dmean",
+        &dm,
+        &numeric_matrix_gradient(&mean, STEP, |m| f(m, &log_std, &x)),
+        TOL,
+    )
+    .unwrap();
+    compare_matrix(
+        "logp dlogstd",
+        &dl,
+        &numeric_matrix_gradient(&log_std, STEP, |l| f(&mean, l, &x)),
+        TOL,
+    )
+    .unwrap();
+    compare_matrix(
+        "logp dx",
+        &dx,
+        &numeric_matrix_gradient(&x, STEP, |x| f(&mean, &log_std, x)),
+        TOL,
+    )
+    .unwrap();
     // and the value itself against the textbook density
     let mut out = DMatrix::zeros(0, 0);
     dist::gaussian_log_prob(&mean, &log_std, &x, &mut out).unwrap();
@@ -203,8 +251,20 @@ fn gaussian_rsample_and_entropy_wrt_parameters() {
         dist::gaussian_rsample(m, l, &eps, &mut out).unwrap();
         dot(&out, &r)
     };
-    compare_matrix("rsample dmean", &dm, &numeric_matrix_gradient(&mean, STEP, |m| f(m, &log_std)), TOL).unwrap();
-    compare_matrix("rsample dlogstd", &dl, &numeric_matrix_gradient(&log_std, STEP, |l| f(&mean, l)), TOL).unwrap();
+    compare_matrix(
+        "rsample dmean",
+        &dm,
+        &numeric_matrix_gradient(&mean, STEP, |m| f(m, &log_std)),
+        TOL,
+    )
+    .unwrap();
+    compare_matrix(
+        "rsample dlogstd",
+        &dl,
+        &numeric_matrix_gradient(&log_std, STEP, |l| f(&mean, l)),
+        TOL,
+    )
+    .unwrap();
     // entropy: d/dlogσ = 1 everywhere
     let re = rand_m(1, 4, &mut g);
     let num = numeric_matrix_gradient(&log_std, STEP, |l| {
@@ -239,12 +299,22 @@ fn tanh_squash_log_det_matches_direct_formula_and_finite_differences() {
 fn bernoulli_log_prob_and_entropy_wrt_logit() {
     let logits = [-2.3, -0.4, 0.1, 1.7, 3.2];
     for x in [0.0, 1.0] {
-        let analytic: Vec<f64> = logits.iter().map(|&l| dist::bernoulli_log_prob_grad(l, x)).collect();
-        let numeric = numeric_gradient(&logits, STEP, |l| l.iter().map(|&l| dist::bernoulli_log_prob(l, x)).sum());
+        let analytic: Vec<f64> = logits
+            .iter()
+            .map(|&l| dist::bernoulli_log_prob_grad(l, x))
+            .collect();
+        let numeric = numeric_gradient(&logits, STEP, |l| {
+            l.iter().map(|&l| dist::bernoulli_log_prob(l, x)).sum()
+        });
         compare(&format!("bernoulli logp x={x}"), &analytic, &numeric, TOL).unwrap();
     }
-    let analytic: Vec<f64> = logits.iter().map(|&l| dist::bernoulli_entropy_grad(l)).collect();
-    let numeric = numeric_gradient(&logits, STEP, |l| l.iter().map(|&l| dist::bernoulli_entropy(l)).sum());
+    let analytic: Vec<f64> = logits
+        .iter()
+        .map(|&l| dist::bernoulli_entropy_grad(l))
+        .collect();
+    let numeric = numeric_gradient(&logits, STEP, |l| {
+        l.iter().map(|&l| dist::bernoulli_entropy(l)).sum()
+    });
     compare("bernoulli entropy", &analytic, &numeric, TOL).unwrap();
     // p(1) + p(0) = 1
     for &l in &logits {
@@ -263,11 +333,19 @@ fn hard_concrete_sample_deterministic_gate_and_expected_l0_wrt_logit() {
         let z = hc.sample(l, u);
         assert!(z > 0.0 && z < 1.0, "logit {l}, u {u}: z = {z}");
     }
-    let analytic: Vec<f64> = logits.iter().zip(&noise).map(|(&l, &u)| hc.sample_grad(l, u)).collect();
-    let numeric = numeric_gradient(&logits, STEP, |ls| ls.iter().zip(&noise).map(|(&l, &u)| hc.sample(l, u)).sum());
+    let analytic: Vec<f64> = logits
+        .iter()
+        .zip(&noise)
+        .map(|(&l, &u)| hc.sample_grad(l, u))
+        .collect();
+    let numeric = numeric_gradient(&logits, STEP, |ls| {
+        ls.iter().zip(&noise).map(|(&l, &u)| hc.sample(l, u)).sum()
+    });
     compare("hard concrete sample", &analytic, &numeric, TOL).unwrap();
     let analytic: Vec<f64> = logits.iter().map(|&l| hc.deterministic_grad(l)).collect();
-    let numeric = numeric_gradient(&logits, STEP, |ls| ls.iter().map(|&l| hc.deterministic(l)).sum());
+    let numeric = numeric_gradient(&logits, STEP, |ls| {
+        ls.iter().map(|&l| hc.deterministic(l)).sum()
+    });
     compare("hard concrete deterministic", &analytic, &numeric, TOL).unwrap();
     let analytic: Vec<f64> = logits.iter().map(|&l| hc.prob_nonzero_grad(l)).collect();
     let numeric = numeric_gradient(&logits, STEP, |ls| hc.expected_l0(ls));
@@ -280,6 +358,111 @@ fn hard_concrete_sample_deterministic_gate_and_expected_l0_wrt_logit() {
     // the closed form: P(z ≠ 0) = P(s̄ > 0) = σ(ℓ − β ln(−γ/ζ)), checked by quadrature over u
     let l = 0.7;
     let n = 200_000;
-    let frac = (0..n).filter(|k| hc.sample(l, (*k as f64 + 0.5) / n as f64) > 0.0).count() as f64 / n as f64;
-    assert!((frac - hc.prob_nonzero(l)).abs() < 1e-4, "{frac} vs {}", hc.prob_nonzero(l));
+    let frac = (0..n)
+        .filter(|k| hc.sample(l, (*k as f64 + 0.5) / n as f64) > 0.0)
+        .count() as f64
+        / n as f64;
+    assert!(
+        (frac - hc.prob_nonzero(l)).abs() < 1e-4,
+        "{frac} vs {}",
+        hc.prob_nonzero(l)
+    );
+}
+
+// the three graph layers behind one interface for the tests
+enum Layer {
+    Cheb(smal::nn::graph::ChebConv),
+    Spec(smal::nn::graph::SpectralConv),
+    Mean(smal::nn::graph::MeanAggregation),
+}
+
+impl Layer {
+    fn forward(
+        &self,
+        s: &ParamStore<f64>,
+        x: &DMatrix<f64>,
+        a: &DMatrix<f64>,
+        c: &mut smal::nn::graph::GraphCache<f64>,
+    ) -> DMatrix<f64> {
+        match self {
+            Layer::Cheb(l) => l.forward(s, x, a, c).unwrap().clone(),
+            Layer::Spec(l) => l.forward(s, x, a, c).unwrap().clone(),
+            Layer::Mean(l) => l.forward(s, x, a, c).unwrap().clone(),
+        }
+    }
+    fn backward(
+        &self,
+        s: &mut ParamStore<f64>,
+        c: &mut smal::nn::graph::GraphCache<f64>,
+        dy: &DMatrix<f64>,
+    ) {
+        match self {
+            Layer::Cheb(l) => l.backward(s, c, dy).unwrap(),
+            Layer::Spec(l) => l.backward(s, c, dy).unwrap(),
+            Layer::Mean(l) => l.backward(s, c, dy).unwrap(),
+        }
+    }
+}
+
+#[test]
+fn graph_layers_wrt_node_features_weights_and_edge_weights() {
+    use smal::nn::graph::{ChebConv, GraphCache, MeanAggregation, SpectralConv};
+    let mut g = rng(20);
+    let n = 5;
+    for kind in 0..4 {
+        let mut store = ParamStore::new();
+        let layer = match kind {
+            0 => Layer::Cheb(ChebConv::new(&mut store, "cheb", 3, 4, 2, &mut g).unwrap()),
+            1 => Layer::Cheb(ChebConv::new(&mut store, "cheb4", 3, 4, 4, &mut g).unwrap()),
+            2 => Layer::Spec(SpectralConv::new(&mut store, "spec", 3, 4, 3, &mut g).unwrap()),
+            _ => Layer::Mean(MeanAggregation::new(&mut store, "mean", 3, 4, &mut g).unwrap()),
+        };
+        let x = rand_m(3, n, &mut g);
+        // positive, asymmetric edge weights; the diagonal is ignored by every layer
+        let adj: DMatrix<f64> = init::uniform(n, n, 0.2, 1.0, &mut g);
+        let r = rand_m(4, n, &mut g);
+        let mut cache = GraphCache::default();
+        layer.forward(&store, &x, &adj, &mut cache);
+        layer.backward(&mut store, &mut cache, &r);
+        let (dx, dadj) = (cache.grad_x.clone(), cache.grad_adj.clone());
+        let loss = |s: &ParamStore<f64>, x: &DMatrix<f64>, a: &DMatrix<f64>| {
+            let mut c = GraphCache::default();
+            dot(&layer.forward(s, x, a, &mut c), &r)
+        };
+        let num = numeric_matrix_gradient(&x, STEP, |x| loss(&store, x, &adj));
+        compare_matrix(&format!("graph {kind} dx"), &dx, &num, TOL).unwrap();
+        let num = numeric_matrix_gradient(&adj, STEP, |a| loss(&store, &x, a));
+        compare_matrix(&format!("graph {kind} dadj"), &dadj, &num, TOL).unwrap();
+        assert!(dadj.abs().max() > 1e-3, "edge gradients must not vanish");
+        let (xc, ac) = (x.clone(), adj.clone());
+        check_all_params(&format!("graph {kind}"), &mut store, |s| loss(s, &xc, &ac));
+    }
+}
+
+#[test]
+fn spectral_filter_gradient_is_finite_on_repeated_eigenvalues() {
+    use smal::nn::graph::{GraphCache, SpectralConv};
+    // the complete graph with equal weights has one eigenvalue repeated N − 1 times
+    let mut g = rng(21);
+    let n = 4;
+    let mut store = ParamStore::new();
+    let layer = SpectralConv::new(&mut store, "spec", 2, 3, 3, &mut g).unwrap();
+    let x = rand_m(2, n, &mut g);
+    let adj = DMatrix::from_element(n, n, 0.5);
+    let r = rand_m(3, n, &mut g);
+    let mut cache = GraphCache::default();
+    layer.forward(&store, &x, &adj, &mut cache).unwrap();
+    layer.backward(&mut store, &mut cache, &r).unwrap();
+    let num = numeric_matrix_gradient(&adj, STEP, |a| {
+        let mut c = GraphCache::default();
+        dot(layer.forward(&store, &x, a, &mut c).unwrap(), &r)
+    });
+    // eigenvector ambiguity adds FD noise here, so a looser bound; the point is finiteness and agreement
+    compare_matrix(
+        "spectral dadj at repeated eigenvalues",
+        &cache.grad_adj,
+        &num,
+        1e-5,
+    )
+    .unwrap();
 }

@@ -84,7 +84,15 @@ fn clipping_by_global_norm_and_per_tensor() {
 fn trained(seed: u64) -> (ParamStore<f32>, Mlp, Adam<f32>, ChaCha8Rng) {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let mut store = ParamStore::new();
-    let mlp = Mlp::new(&mut store, "pi", &[5, 8, 3], Activation::Tanh, Activation::Identity, &mut rng).unwrap();
+    let mlp = Mlp::new(
+        &mut store,
+        "pi",
+        &[5, 8, 3],
+        Activation::Tanh,
+        Activation::Identity,
+        &mut rng,
+    )
+    .unwrap();
     let mut adam = Adam::new(1e-2);
     let mut cache = MlpCache::default();
     for _ in 0..3 {
@@ -115,10 +123,19 @@ fn checkpoint_round_trip_is_bit_identical_and_deterministic() {
     checkpoint::save(&path, &store, Some(&adam), &meta(&rng)).unwrap();
     // identical state gives identical bytes
     let bytes = std::fs::read(&path).unwrap();
-    assert_eq!(bytes, checkpoint::to_bytes(&store, Some(&adam), &meta(&rng)).unwrap());
+    assert_eq!(
+        bytes,
+        checkpoint::to_bytes(&store, Some(&adam), &meta(&rng)).unwrap()
+    );
     // exactly one metadata key
     let (_, header) = safetensors::SafeTensors::read_metadata(&bytes).unwrap();
-    let keys: Vec<_> = header.metadata().as_ref().unwrap().keys().cloned().collect();
+    let keys: Vec<_> = header
+        .metadata()
+        .as_ref()
+        .unwrap()
+        .keys()
+        .cloned()
+        .collect();
     assert_eq!(keys, vec!["config".to_string()]);
     // a fresh model with other weights, restored
     let (mut other, _, _, _) = trained(99);
@@ -128,11 +145,23 @@ fn checkpoint_round_trip_is_bit_identical_and_deterministic() {
     assert_eq!(m.optimizer.as_deref(), Some("adam"));
     for id in store.ids() {
         let (a, b) = (store.value(id).as_slice(), other.value(id).as_slice());
-        assert!(a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits()), "{}", store.name(id));
+        assert!(
+            a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits()),
+            "{}",
+            store.name(id)
+        );
     }
     assert_eq!(fresh.t, adam.t);
-    for (a, b) in adam.m.iter().chain(&adam.v).zip(fresh.m.iter().chain(&fresh.v)) {
-        assert!(a.iter().zip(b.iter()).all(|(x, y)| x.to_bits() == y.to_bits()));
+    for (a, b) in adam
+        .m
+        .iter()
+        .chain(&adam.v)
+        .zip(fresh.m.iter().chain(&fresh.v))
+    {
+        assert!(a
+            .iter()
+            .zip(b.iter())
+            .all(|(x, y)| x.to_bits() == y.to_bits()));
     }
     // the RNG continues exactly
     let mut r1 = rng.clone();
@@ -177,7 +206,8 @@ fn truncated_corrupted_and_foreign_checkpoints_are_errors() {
     assert!(load(&garbage, &mut target, &mut opt).is_err());
     // a valid safetensors file that is not ours (no metadata)
     let data = vec![0u8; 8];
-    let view = safetensors::tensor::TensorView::new(safetensors::Dtype::F32, vec![2], &data).unwrap();
+    let view =
+        safetensors::tensor::TensorView::new(safetensors::Dtype::F32, vec![2], &data).unwrap();
     let foreign = safetensors::serialize(vec![("w", view)], None).unwrap();
     let e = load(&foreign, &mut target, &mut opt).unwrap_err();
     assert!(matches!(e, NnError::Checkpoint { .. }), "{e}");
@@ -194,12 +224,27 @@ fn load_names_the_tensor_whose_shape_or_name_differs() {
     // a model whose second layer is wider
     let mut g = ChaCha8Rng::seed_from_u64(0);
     let mut wide = ParamStore::<f32>::new();
-    Mlp::new(&mut wide, "pi", &[5, 9, 3], Activation::Tanh, Activation::Identity, &mut g).unwrap();
+    Mlp::new(
+        &mut wide,
+        "pi",
+        &[5, 9, 3],
+        Activation::Tanh,
+        Activation::Identity,
+        &mut g,
+    )
+    .unwrap();
     let before = wide.clone();
     match checkpoint::from_bytes(&bytes, p, &mut wide, None).unwrap_err() {
-        NnError::TensorMismatch { name, expected, got } => {
+        NnError::TensorMismatch {
+            name,
+            expected,
+            got,
+        } => {
             assert_eq!(name, "param.pi.l0.weight");
-            assert!(expected.contains("[9, 5]") && got.contains("[8, 5]"), "{expected} / {got}");
+            assert!(
+                expected.contains("[9, 5]") && got.contains("[8, 5]"),
+                "{expected} / {got}"
+            );
         }
         e => panic!("{e}"),
     }
@@ -209,28 +254,71 @@ fn load_names_the_tensor_whose_shape_or_name_differs() {
     }
     // a model with a differently named network
     let mut renamed = ParamStore::<f32>::new();
-    Mlp::new(&mut renamed, "vf", &[5, 8, 3], Activation::Tanh, Activation::Identity, &mut g).unwrap();
+    Mlp::new(
+        &mut renamed,
+        "vf",
+        &[5, 8, 3],
+        Activation::Tanh,
+        Activation::Identity,
+        &mut g,
+    )
+    .unwrap();
     let e = checkpoint::from_bytes(&bytes, p, &mut renamed, None).unwrap_err();
-    assert!(matches!(&e, NnError::TensorMismatch { name, got, .. } if name == "param.vf.l0.weight" && got == "absent"), "{e}");
+    assert!(
+        matches!(&e, NnError::TensorMismatch { name, got, .. } if name == "param.vf.l0.weight" && got == "absent"),
+        "{e}"
+    );
     // a model missing a tensor the file has
     let mut fewer = ParamStore::<f32>::new();
-    Mlp::new(&mut fewer, "pi", &[5, 8], Activation::Tanh, Activation::Identity, &mut g).unwrap();
+    Mlp::new(
+        &mut fewer,
+        "pi",
+        &[5, 8],
+        Activation::Tanh,
+        Activation::Identity,
+        &mut g,
+    )
+    .unwrap();
     let e = checkpoint::from_bytes(&bytes, p, &mut fewer, None).unwrap_err();
-    assert!(matches!(&e, NnError::TensorMismatch { name, expected, .. } if name == "param.pi.l1.bias" && expected == "absent"), "{e}");
+    assert!(
+        matches!(&e, NnError::TensorMismatch { name, expected, .. } if name == "param.pi.l1.bias" && expected == "absent"),
+        "{e}"
+    );
     // f64 model reading an f32 file
     let mut f64store = ParamStore::<f64>::new();
-    Mlp::new(&mut f64store, "pi", &[5, 8, 3], Activation::Tanh, Activation::Identity, &mut g).unwrap();
+    Mlp::new(
+        &mut f64store,
+        "pi",
+        &[5, 8, 3],
+        Activation::Tanh,
+        Activation::Identity,
+        &mut g,
+    )
+    .unwrap();
     let e = checkpoint::from_bytes(&bytes, p, &mut f64store, None).unwrap_err();
-    assert!(e.to_string().contains("F64") && e.to_string().contains("F32"), "{e}");
+    assert!(
+        e.to_string().contains("F64") && e.to_string().contains("F32"),
+        "{e}"
+    );
 }
 
 #[test]
 fn forward_shape_mismatch_names_both_shapes_and_the_layer() {
     let mut g = ChaCha8Rng::seed_from_u64(1);
     let mut store = ParamStore::<f32>::new();
-    let mlp = Mlp::new(&mut store, "policy", &[4, 6, 2], Activation::Relu, Activation::Identity, &mut g).unwrap();
+    let mlp = Mlp::new(
+        &mut store,
+        "policy",
+        &[4, 6, 2],
+        Activation::Relu,
+        Activation::Identity,
+        &mut g,
+    )
+    .unwrap();
     let x = DMatrix::<f32>::zeros(5, 3);
-    let e = mlp.forward(&store, &x, &mut MlpCache::default()).unwrap_err();
+    let e = mlp
+        .forward(&store, &x, &mut MlpCache::default())
+        .unwrap_err();
     assert_eq!(
         e,
         NnError::ShapeMismatch {
@@ -241,20 +329,41 @@ fn forward_shape_mismatch_names_both_shapes_and_the_layer() {
     );
     assert_eq!(e.to_string(), "policy: expected shape [4, 3], got [5, 3]");
     let mut cache = MlpCache::default();
-    mlp.forward(&store, &DMatrix::zeros(4, 3), &mut cache).unwrap();
-    let e = mlp.backward(&mut store, &mut cache, &DMatrix::zeros(2, 4)).unwrap_err();
-    assert!(e.to_string().contains("policy (output gradient)") && e.to_string().contains("[2, 3]"), "{e}");
-    let e = mlp.layers[1].forward_into(&store, &DMatrix::zeros(7, 1), &mut DMatrix::zeros(0, 0)).unwrap_err();
-    assert_eq!(e.to_string(), "policy.l1: expected shape [6, 1], got [7, 1]");
+    mlp.forward(&store, &DMatrix::zeros(4, 3), &mut cache)
+        .unwrap();
+    let e = mlp
+        .backward(&mut store, &mut cache, &DMatrix::zeros(2, 4))
+        .unwrap_err();
+    assert!(
+        e.to_string().contains("policy (output gradient)") && e.to_string().contains("[2, 3]"),
+        "{e}"
+    );
+    let e = mlp.layers[1]
+        .forward_into(&store, &DMatrix::zeros(7, 1), &mut DMatrix::zeros(0, 0))
+        .unwrap_err();
+    assert_eq!(
+        e.to_string(),
+        "policy.l1: expected shape [6, 1], got [7, 1]"
+    );
 }
 
 #[test]
 fn mlp_with_adam_fits_sin_on_minus_pi_to_pi() {
     let mut rng = ChaCha8Rng::seed_from_u64(5);
     let mut store = ParamStore::<f32>::new();
-    let mlp = Mlp::new(&mut store, "sin", &[1, 32, 32, 1], Activation::Tanh, Activation::Identity, &mut rng).unwrap();
+    let mlp = Mlp::new(
+        &mut store,
+        "sin",
+        &[1, 32, 32, 1],
+        Activation::Tanh,
+        Activation::Identity,
+        &mut rng,
+    )
+    .unwrap();
     let n = 128;
-    let x = DMatrix::<f32>::from_fn(1, n, |_, j| -std::f32::consts::PI + 2.0 * std::f32::consts::PI * j as f32 / (n - 1) as f32);
+    let x = DMatrix::<f32>::from_fn(1, n, |_, j| {
+        -std::f32::consts::PI + 2.0 * std::f32::consts::PI * j as f32 / (n - 1) as f32
+    });
     let target = x.map(f32::sin);
     let mut adam = Adam::new(1e-2);
     let mut cache = MlpCache::default();
@@ -269,4 +378,52 @@ fn mlp_with_adam_fits_sin_on_minus_pi_to_pi() {
         adam.step(&mut store).unwrap();
     }
     assert!(mse < 1e-3, "mse {mse}");
+}
+
+#[test]
+fn graph_encoders_are_invariant_to_relabelling_nodes() {
+    use smal::nn::graph::{mean_pool, ChebConv, GraphCache, MeanAggregation, SpectralConv};
+    let mut g = ChaCha8Rng::seed_from_u64(30);
+    let n = 6;
+    let mut store = ParamStore::<f64>::new();
+    let cheb1 = ChebConv::new(&mut store, "c1", 4, 8, 2, &mut g).unwrap();
+    let cheb2 = ChebConv::new(&mut store, "c2", 8, 5, 2, &mut g).unwrap();
+    let spec = SpectralConv::new(&mut store, "s", 4, 5, 3, &mut g).unwrap();
+    let mean = MeanAggregation::new(&mut store, "m", 4, 5, &mut g).unwrap();
+    let x: DMatrix<f64> = init::uniform(4, n, -1.0, 1.0, &mut g);
+    let adj: DMatrix<f64> = init::uniform(n, n, 0.0, 1.0, &mut g);
+    // ψ: 2-layer Chebyshev with ReLU, then mean over nodes; and the two alternatives
+    let encode = |x: &DMatrix<f64>, a: &DMatrix<f64>| -> Vec<DMatrix<f64>> {
+        let mut c = GraphCache::default();
+        let h = cheb1
+            .forward(&store, x, a, &mut c)
+            .unwrap()
+            .map(|v| v.max(0.0));
+        let y = cheb2
+            .forward(&store, &h, a, &mut c)
+            .unwrap()
+            .map(|v| v.max(0.0));
+        let s = spec.forward(&store, x, a, &mut c).unwrap().clone();
+        let m = mean.forward(&store, x, a, &mut c).unwrap().clone();
+        vec![mean_pool(&y), mean_pool(&s), mean_pool(&m)]
+    };
+    let base = encode(&x, &adj);
+    // relabel: node perm[i] of the new graph is node i of the old one
+    let perm = [3usize, 0, 5, 1, 4, 2];
+    let mut xp = x.clone();
+    let mut ap = adj.clone();
+    for i in 0..n {
+        xp.set_column(perm[i], &x.column(i));
+        for j in 0..n {
+            ap[(perm[i], perm[j])] = adj[(i, j)];
+        }
+    }
+    let relabelled = encode(&xp, &ap);
+    for (k, (a, b)) in base.iter().zip(&relabelled).enumerate() {
+        assert!((a - b).abs().max() < 1e-10, "encoder {k}: {a} vs {b}");
+        assert!(a.abs().max() > 1e-3);
+    }
+    // and a different graph gives a different g (the test can fail)
+    let other = encode(&x, &adj.map(|v| v * v));
+    assert!((&base[0] - &other[0]).abs().max() > 1e-6);
 }

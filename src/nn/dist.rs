@@ -56,7 +56,11 @@ pub fn gaussian_log_prob_backward<T: Scalar>(
 ) -> Result<()> {
     same("gaussian_log_prob_backward (log_std)", mean, log_std)?;
     same("gaussian_log_prob_backward (x)", mean, x)?;
-    check_shape("gaussian_log_prob_backward (dout)", (1, mean.ncols()), dout.shape())?;
+    check_shape(
+        "gaussian_log_prob_backward (dout)",
+        (1, mean.ncols()),
+        dout.shape(),
+    )?;
     let (d, b) = mean.shape();
     ensure_shape(dmean, d, b);
     ensure_shape(dlog_std, d, b);
@@ -126,7 +130,11 @@ pub fn gaussian_kl_backward<T: Scalar>(
     same("gaussian_kl_backward (log_std_p)", mean_p, log_std_p)?;
     same("gaussian_kl_backward (mean_q)", mean_p, mean_q)?;
     same("gaussian_kl_backward (log_std_q)", mean_p, log_std_q)?;
-    check_shape("gaussian_kl_backward (dout)", (1, mean_p.ncols()), dout.shape())?;
+    check_shape(
+        "gaussian_kl_backward (dout)",
+        (1, mean_p.ncols()),
+        dout.shape(),
+    )?;
     let (d, b) = mean_p.shape();
     for g in grads.iter_mut() {
         ensure_shape(g, d, b);
@@ -205,8 +213,16 @@ pub fn tanh_log_det<T: Scalar>(u: &DMatrix<T>, out: &mut DMatrix<T>) {
 }
 
 /// Gradient of [`tanh_log_det`] given dout (1, batch): `du = −2 tanh(u) · dout`, written to du (dim, batch).
-pub fn tanh_log_det_backward<T: Scalar>(u: &DMatrix<T>, dout: &DMatrix<T>, du: &mut DMatrix<T>) -> Result<()> {
-    check_shape_with(|| "tanh_log_det_backward (dout)".to_string(), (1, u.ncols()), dout.shape())?;
+pub fn tanh_log_det_backward<T: Scalar>(
+    u: &DMatrix<T>,
+    dout: &DMatrix<T>,
+    du: &mut DMatrix<T>,
+) -> Result<()> {
+    check_shape_with(
+        || "tanh_log_det_backward (dout)".to_string(),
+        (1, u.ncols()),
+        dout.shape(),
+    )?;
     ensure_shape(du, u.nrows(), u.ncols());
     for j in 0..u.ncols() {
         for i in 0..u.nrows() {
@@ -276,7 +292,10 @@ impl HardConcrete {
     // the stretched value before clamping, and s
     fn stretched<T: Scalar>(&self, logit: T, u: T) -> (T, T) {
         let s = sigmoid(((u.ln() - (T::one() - u).ln()) + logit) / T::of_f64(self.beta));
-        (s * T::of_f64(self.zeta - self.gamma) + T::of_f64(self.gamma), s)
+        (
+            s * T::of_f64(self.zeta - self.gamma) + T::of_f64(self.gamma),
+            s,
+        )
     }
 
     /// Uniform noise in (0, 1) for [`HardConcrete::sample`], kept away from 0 and 1.
@@ -302,7 +321,8 @@ impl HardConcrete {
 
     /// The deterministic gate used at evaluation, `clamp(σ(ℓ)(ζ − γ) + γ, 0, 1)`.
     pub fn deterministic<T: Scalar>(&self, logit: T) -> T {
-        (sigmoid(logit) * T::of_f64(self.zeta - self.gamma) + T::of_f64(self.gamma)).clamp(T::zero(), T::one())
+        (sigmoid(logit) * T::of_f64(self.zeta - self.gamma) + T::of_f64(self.gamma))
+            .clamp(T::zero(), T::one())
     }
 
     /// d/dℓ of [`HardConcrete::deterministic`]: `(ζ − γ) σ (1 − σ)` inside (0, 1), else 0.
@@ -329,6 +349,8 @@ impl HardConcrete {
 
     /// Expected number of non-zero gates over `logits` (the differentiable L0 penalty).
     pub fn expected_l0<T: Scalar>(&self, logits: &[T]) -> T {
-        logits.iter().fold(T::zero(), |a, &l| a + self.prob_nonzero(l))
+        logits
+            .iter()
+            .fold(T::zero(), |a, &l| a + self.prob_nonzero(l))
     }
 }

@@ -12,6 +12,7 @@ pub mod checkpoint;
 pub mod dist;
 pub mod error;
 pub mod gradcheck;
+pub mod graph;
 pub mod init;
 pub mod linear;
 pub mod mlp;
