@@ -466,3 +466,38 @@ fn spectral_filter_gradient_is_finite_on_repeated_eigenvalues() {
     )
     .unwrap();
 }
+
+#[test]
+fn lstm_backprop_through_time_over_six_steps() {
+    use smal::nn::lstm::{Lstm, LstmCache};
+    let mut g = rng(40);
+    let (inp, hid, b, steps) = (3, 4, 2, 6);
+    let mut store = ParamStore::new();
+    let lstm = Lstm::new(&mut store, "lstm", inp, hid, &mut g).unwrap();
+    let xs: Vec<_> = (0..steps).map(|_| rand_m(inp, b, &mut g)).collect();
+    let (h0, c0) = (rand_m(hid, b, &mut g), rand_m(hid, b, &mut g));
+    let rs: Vec<_> = (0..steps).map(|_| rand_m(hid, b, &mut g)).collect();
+    let rc = rand_m(hid, b, &mut g);
+    // loss = Σ_t r_t · h_t + rc · c_T
+    let loss = |s: &ParamStore<f64>, xs: &[DMatrix<f64>], h0: &DMatrix<f64>, c0: &DMatrix<f64>| {
+        let mut c = LstmCache::default();
+        let hs = lstm.forward(s, xs, h0, c0, &mut c).unwrap();
+        hs.iter().zip(&rs).map(|(h, r)| dot(h, r)).sum::<f64>() + dot(&c.cs[steps], &rc)
+    };
+    let mut cache = LstmCache::default();
+    lstm.forward(&store, &xs, &h0, &c0, &mut cache).unwrap();
+    lstm.backward(&mut store, &mut cache, &rs, Some(&rc)).unwrap();
+    for t in [0, 2, steps - 1] {
+        let num = numeric_matrix_gradient(&xs[t], STEP, |x| {
+            let mut v = xs.clone();
+            v[t] = x.clone();
+            loss(&store, &v, &h0, &c0)
+        });
+        compare_matrix(&format!("lstm dx_{t}"), &cache.grad_xs[t], &num, TOL).unwrap();
+    }
+    let num = numeric_matrix_gradient(&h0, STEP, |h| loss(&store, &xs, h, &c0));
+    compare_matrix("lstm dh0", &cache.grad_h0, &num, TOL).unwrap();
+    let num = numeric_matrix_gradient(&c0, STEP, |c| loss(&store, &xs, &h0, c));
+    compare_matrix("lstm dc0", &cache.grad_c0, &num, TOL).unwrap();
+    check_all_params("lstm", &mut store, |s| loss(s, &xs, &h0, &c0));
+}

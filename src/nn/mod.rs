@@ -15,6 +15,7 @@ pub mod gradcheck;
 pub mod graph;
 pub mod init;
 pub mod linear;
+pub mod lstm;
 pub mod mlp;
 pub mod optim;
 pub mod params;
