@@ -486,7 +486,8 @@ fn lstm_backprop_through_time_over_six_steps() {
     };
     let mut cache = LstmCache::default();
     lstm.forward(&store, &xs, &h0, &c0, &mut cache).unwrap();
-    lstm.backward(&mut store, &mut cache, &rs, Some(&rc)).unwrap();
+    lstm.backward(&mut store, &mut cache, &rs, Some(&rc))
+        .unwrap();
     for t in [0, 2, steps - 1] {
         let num = numeric_matrix_gradient(&xs[t], STEP, |x| {
             let mut v = xs.clone();

@@ -427,3 +427,112 @@ fn graph_encoders_are_invariant_to_relabelling_nodes() {
     let other = encode(&x, &adj.map(|v| v * v));
     assert!((&base[0] - &other[0]).abs().max() > 1e-6);
 }
+
+#[test]
+fn flat_vectors_round_trip_and_set_parameters() {
+    use smal::nn::flat::{flat_params, set_flat_params, unflatten};
+    let (mut store, _, _, _) = trained(50);
+    let v = flat_params(&store);
+    assert_eq!(v.len(), store.num_scalars());
+    let doubled = &v * 2.0;
+    set_flat_params(&mut store, &doubled).unwrap();
+    assert_eq!(flat_params(&store), doubled);
+    let parts = unflatten(&store, &v).unwrap();
+    let first = store.ids().next().unwrap();
+    assert_eq!(&parts[0] * 2.0, *store.value(first));
+    assert!(set_flat_params(&mut store, &nalgebra::DVector::zeros(3)).is_err());
+}
+
+#[test]
+fn conjugate_gradient_solves_a_random_spd_system() {
+    let mut g = ChaCha8Rng::seed_from_u64(51);
+    let n = 30;
+    let m: DMatrix<f64> = init::normal(n, n, 1.0, &mut g);
+    let a = m.transpose() * &m + DMatrix::identity(n, n) * 0.5;
+    let b = nalgebra::DVector::from_fn(n, |i, _| (i as f64 * 0.37).sin());
+    let res = smal::nn::flat::conjugate_gradient(|v| Ok(&a * v), &b, 200, 1e-12).unwrap();
+    let resid = (&a * &res.x - &b).norm();
+    assert!(
+        resid < 1e-8,
+        "residual {resid} after {} iterations",
+        res.iterations
+    );
+    let direct = a.clone().lu().solve(&b).unwrap();
+    assert!((&res.x - direct).abs().max() < 1e-8);
+}
+
+#[test]
+fn fisher_vector_product_matches_finite_differences_of_the_kl_gradient() {
+    use smal::nn::dist::{gaussian_kl, gaussian_kl_backward};
+    use smal::nn::flat::{
+        flat_grads, flat_params, gaussian_fisher_vector_product, set_flat_params,
+    };
+    use smal::nn::gradcheck::compare;
+    let mut g = ChaCha8Rng::seed_from_u64(52);
+    let mut store = ParamStore::<f64>::new();
+    let mlp = Mlp::new(
+        &mut store,
+        "pi",
+        &[4, 7, 2],
+        Activation::Tanh,
+        Activation::Identity,
+        &mut g,
+    )
+    .unwrap();
+    let log_std = store
+        .add("pi.log_std", init::uniform(2, 1, -0.5, 0.2, &mut g))
+        .unwrap();
+    let x: DMatrix<f64> = init::uniform(4, 9, -1.0, 1.0, &mut g);
+    let b = x.ncols();
+    // the old policy, fixed
+    let mut cache = MlpCache::default();
+    let mu_old = mlp.forward(&store, &x, &mut cache).unwrap().clone();
+    let ls_old = DMatrix::from_fn(2, b, |i, _| store.value(log_std)[(i, 0)]);
+    // ∇θ of mean KL(old ‖ θ), analytic
+    let kl_grad = |s: &ParamStore<f64>| -> nalgebra::DVector<f64> {
+        let mut s = s.clone();
+        s.zero_grad();
+        let mut c = MlpCache::default();
+        let mu = mlp.forward(&s, &x, &mut c).unwrap().clone();
+        let ls = DMatrix::from_fn(2, b, |i, _| s.value(log_std)[(i, 0)]);
+        let mut out = DMatrix::zeros(0, 0);
+        gaussian_kl(&mu_old, &ls_old, &mu, &ls, &mut out).unwrap();
+        let mut grads: [DMatrix<f64>; 4] = Default::default();
+        gaussian_kl_backward(
+            &mu_old,
+            &ls_old,
+            &mu,
+            &ls,
+            &DMatrix::from_element(1, b, 1.0 / b as f64),
+            &mut grads,
+        )
+        .unwrap();
+        mlp.backward(&mut s, &mut c, &grads[2]).unwrap();
+        let dls = grads[3].column_sum();
+        for i in 0..2 {
+            s.grad_mut(log_std)[(i, 0)] = dls[i];
+        }
+        flat_grads(&s)
+    };
+    let theta = flat_params(&store);
+    let v = nalgebra::DVector::from_fn(theta.len(), |i, _| ((i * 7 % 11) as f64 - 5.0) / 5.0);
+    let fv = gaussian_fisher_vector_product(&mlp, log_std, &store, &x, &v, 0.0).unwrap();
+    // Hessian of the KL at θ_old is the Fisher: central differences of its gradient along v
+    let h = 1e-5;
+    let mut s = store.clone();
+    set_flat_params(&mut s, &(&theta + &v * h)).unwrap();
+    let gp = kl_grad(&s);
+    set_flat_params(&mut s, &(&theta - &v * h)).unwrap();
+    let gm = kl_grad(&s);
+    let numeric = (gp - gm) / (2.0 * h);
+    compare(
+        "fisher-vector product",
+        fv.as_slice(),
+        numeric.as_slice(),
+        1e-6,
+    )
+    .unwrap();
+    // damping adds λ v
+    let fvd = gaussian_fisher_vector_product(&mlp, log_std, &store, &x, &v, 0.1).unwrap();
+    assert!((fvd - &fv - &v * 0.1).abs().max() < 1e-14);
+}

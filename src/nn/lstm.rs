@@ -60,9 +60,18 @@ impl Lstm {
         hidden: usize,
         rng: &mut R,
     ) -> Result<Self> {
-        let w_ih = store.add(&format!("{name}.w_ih"), init::uniform_fan_in(4 * hidden, in_dim, hidden, rng))?;
-        let w_hh = store.add(&format!("{name}.w_hh"), init::uniform_fan_in(4 * hidden, hidden, hidden, rng))?;
-        let bias = store.add(&format!("{name}.bias"), init::uniform_fan_in(4 * hidden, 1, hidden, rng))?;
+        let w_ih = store.add(
+            &format!("{name}.w_ih"),
+            init::uniform_fan_in(4 * hidden, in_dim, hidden, rng),
+        )?;
+        let w_hh = store.add(
+            &format!("{name}.w_hh"),
+            init::uniform_fan_in(4 * hidden, hidden, hidden, rng),
+        )?;
+        let bias = store.add(
+            &format!("{name}.bias"),
+            init::uniform_fan_in(4 * hidden, 1, hidden, rng),
+        )?;
         Ok(Self {
             name: name.to_string(),
             w_ih,
@@ -115,7 +124,11 @@ impl Lstm {
             for j in 0..b {
                 for k in 0..4 * h {
                     let v = z[(k, j)];
-                    z[(k, j)] = if (2 * h..3 * h).contains(&k) { v.tanh() } else { sigmoid(v) };
+                    z[(k, j)] = if (2 * h..3 * h).contains(&k) {
+                        v.tanh()
+                    } else {
+                        sigmoid(v)
+                    };
                 }
             }
             // the new cell and hidden state
@@ -126,7 +139,12 @@ impl Lstm {
             ensure_shape(h_new, h, b);
             for j in 0..b {
                 for k in 0..h {
-                    let (i, f, g, o) = (z[(k, j)], z[(h + k, j)], z[(2 * h + k, j)], z[(3 * h + k, j)]);
+                    let (i, f, g, o) = (
+                        z[(k, j)],
+                        z[(h + k, j)],
+                        z[(2 * h + k, j)],
+                        z[(3 * h + k, j)],
+                    );
                     let c = f * cs_head[t][(k, j)] + i * g;
                     c_new[(k, j)] = c;
                     h_new[(k, j)] = o * c.tanh();
@@ -157,12 +175,20 @@ impl Lstm {
         }
         let b = cache.hs[0].ncols();
         for d in dhs {
-            check_shape_with(|| format!("{} (output gradient)", self.name), (h, b), d.shape())?;
+            check_shape_with(
+                || format!("{} (output gradient)", self.name),
+                (h, b),
+                d.shape(),
+            )?;
         }
         let mut dh_next = DMatrix::<T>::zeros(h, b);
         let mut dc_next = match dc_last {
             Some(d) => {
-                check_shape_with(|| format!("{} (cell gradient)", self.name), (h, b), d.shape())?;
+                check_shape_with(
+                    || format!("{} (cell gradient)", self.name),
+                    (h, b),
+                    d.shape(),
+                )?;
                 d.clone()
             }
             None => DMatrix::zeros(h, b),
@@ -176,7 +202,12 @@ impl Lstm {
             // gate gradients, element by element
             for j in 0..b {
                 for k in 0..h {
-                    let (i, f, g, o) = (z[(k, j)], z[(h + k, j)], z[(2 * h + k, j)], z[(3 * h + k, j)]);
+                    let (i, f, g, o) = (
+                        z[(k, j)],
+                        z[(h + k, j)],
+                        z[(2 * h + k, j)],
+                        z[(3 * h + k, j)],
+                    );
                     let tc = c[(k, j)].tanh();
                     let dh = dhs[t][(k, j)] + dh_next[(k, j)];
                     let dc = dc_next[(k, j)] + dh * o * (T::one() - tc * tc);
@@ -188,8 +219,20 @@ impl Lstm {
                 }
             }
             // parameter gradients and the gradients flowing to x_t and h_{t−1}
-            gemm_nt(store.grad_mut(self.w_ih), T::one(), &dz, &cache.xs[t], T::one());
-            gemm_nt(store.grad_mut(self.w_hh), T::one(), &dz, &cache.hs[t], T::one());
+            gemm_nt(
+                store.grad_mut(self.w_ih),
+                T::one(),
+                &dz,
+                &cache.xs[t],
+                T::one(),
+            );
+            gemm_nt(
+                store.grad_mut(self.w_hh),
+                T::one(),
+                &dz,
+                &cache.hs[t],
+                T::one(),
+            );
             let db = store.grad_mut(self.bias);
             for j in 0..b {
                 for k in 0..4 * h {
@@ -199,7 +242,13 @@ impl Lstm {
             let dx = &mut cache.grad_xs[t];
             ensure_shape(dx, self.in_dim, b);
             gemm_tn(dx, T::one(), store.value(self.w_ih), &dz, T::zero());
-            gemm_tn(&mut dh_next, T::one(), store.value(self.w_hh), &dz, T::zero());
+            gemm_tn(
+                &mut dh_next,
+                T::one(),
+                store.value(self.w_hh),
+                &dz,
+                T::zero(),
+            );
         }
         cache.grad_h0 = dh_next;
         cache.grad_c0 = dc_next;

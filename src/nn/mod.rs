@@ -11,6 +11,7 @@ pub mod bench;
 pub mod checkpoint;
 pub mod dist;
 pub mod error;
+pub mod flat;
 pub mod gradcheck;
 pub mod graph;
 pub mod init;
