@@ -536,3 +536,44 @@ fn fisher_vector_product_matches_finite_differences_of_the_kl_gradient() {
     let fvd = gaussian_fisher_vector_product(&mlp, log_std, &store, &x, &v, 0.1).unwrap();
     assert!((fvd - &fv - &v * 0.1).abs().max() < 1e-14);
 }
+
+#[test]
+fn orthogonal_init_gives_orthonormal_rows_or_columns_and_default_init_is_bounded() {
+    let mut g = ChaCha8Rng::seed_from_u64(60);
+    for (r, c) in [(6, 4), (4, 6), (5, 5)] {
+        let w: DMatrix<f64> = init::orthogonal(r, c, 2.0, &mut g);
+        let gram = if r >= c {
+            w.transpose() * &w
+        } else {
+            &w * w.transpose()
+        };
+        let k = r.min(c);
+        assert!((gram - DMatrix::identity(k, k) * 4.0).abs().max() < 1e-12);
+    }
+    let mut store = ParamStore::<f64>::new();
+    let mlp = Mlp::new_orthogonal(
+        &mut store,
+        "o",
+        &[8, 16, 2],
+        Activation::Tanh,
+        Activation::Identity,
+        (2f64.sqrt(), 0.01),
+        &mut g,
+    )
+    .unwrap();
+    let w1 = store.value(mlp.layers[1].weight);
+    assert!(
+        (w1 * w1.transpose() - DMatrix::identity(2, 2) * 1e-4)
+            .abs()
+            .max()
+            < 1e-15
+    );
+    assert!(store.value(mlp.layers[0].bias).iter().all(|&b| b == 0.0));
+    let mut store = ParamStore::<f64>::new();
+    let lin = smal::nn::Linear::new(&mut store, "l", 25, 40, &mut g).unwrap();
+    let w = store.value(lin.weight);
+    assert!(
+        w.iter().all(|v| v.abs() < 0.2) && w.abs().max() > 0.15,
+        "U(−1/5, 1/5)"
+    );
+}

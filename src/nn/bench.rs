@@ -23,6 +23,15 @@ use super::mlp::{Mlp, MlpCache};
 use super::params::ParamStore;
 use super::scalar::{gemm_nt, gemm_tn};
 
+// one layer's buffers for the bare products: W, X, Y, dW, dX
+type LayerBufs = (
+    DMatrix<f32>,
+    DMatrix<f32>,
+    DMatrix<f32>,
+    DMatrix<f32>,
+    DMatrix<f32>,
+);
+
 /// What to measure.
 #[derive(Debug, Clone)]
 pub struct BenchOptions {
@@ -116,7 +125,7 @@ impl fmt::Display for BenchReport {
 
 /// Runs the benchmark described by `opts`.
 pub fn run(opts: &BenchOptions) -> Result<BenchReport> {
-    if opts.widths.len() < 2 || opts.batch == 0 || !(opts.seconds > 0.0) {
+    if opts.widths.len() < 2 || opts.batch == 0 || opts.seconds.is_nan() || opts.seconds <= 0.0 {
         return Err(NnError::InvalidArgument {
             what: "bench options".to_string(),
             message: format!(
@@ -162,13 +171,7 @@ pub fn run(opts: &BenchOptions) -> Result<BenchReport> {
         mlp.backward(store, cache, &dout)?;
         Ok(())
     };
-    let peak_call = |bufs: &mut Vec<(
-        DMatrix<f32>,
-        DMatrix<f32>,
-        DMatrix<f32>,
-        DMatrix<f32>,
-        DMatrix<f32>,
-    )>| {
+    let peak_call = |bufs: &mut Vec<LayerBufs>| {
         for (w, xin, y, dw, dx) in bufs.iter_mut() {
             y.gemm(1.0, w, xin, 0.0);
             gemm_nt(dw, 1.0, y, xin, 1.0);

@@ -51,21 +51,20 @@ impl Mlp {
         })
     }
 
-    /// An MLP with orthogonal weights (gain `hidden_gain`, last layer `output_gain`) and zero biases.
+    /// An MLP with orthogonal weights and zero biases; `gains` = (hidden layers, last layer).
     pub fn new_orthogonal<T: Scalar, R: Rng>(
         store: &mut ParamStore<T>,
         name: &str,
         widths: &[usize],
         hidden: Activation,
         output: Activation,
-        hidden_gain: f64,
-        output_gain: f64,
+        gains: (f64, f64),
         rng: &mut R,
     ) -> Result<Self> {
         let last = widths.len().saturating_sub(2);
         let mut k = 0;
         Self::build(store, name, widths, hidden, output, |s, n, i, o| {
-            let gain = if k == last { output_gain } else { hidden_gain };
+            let gain = if k == last { gains.1 } else { gains.0 };
             k += 1;
             Linear::new_orthogonal(s, n, i, o, gain, rng)
         })
