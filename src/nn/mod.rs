@@ -5,6 +5,16 @@
 //! [`ParamId`]s into a [`ParamStore`] that holds every tensor and its gradient. Everything is
 //! generic over [`Scalar`] (`f32` to train, `f64` for gradient checks). This module does not
 //! define losses or learners; those are built from these parts elsewhere.
+//!
+//! | module | what it holds |
+//! |---|---|
+//! | [`scalar`], [`error`], [`params`], [`init`] | the scalar trait, [`NnError`], the named store, initialisers |
+//! | [`linear`], [`activation`], [`mlp`], [`lstm`] | dense layers and the LSTM, forward and backward |
+//! | [`graph`] | Chebyshev, exact spectral and mean-aggregation graph layers for ψ |
+//! | [`dist`] | Gaussian, tanh squashing, Bernoulli, hard-concrete gate |
+//! | [`optim`], [`flat`] | Adam, RMSprop, clipping; flat vectors, CG, Fisher-vector product |
+//! | [`checkpoint`] | safetensors save and load of parameters and optimiser state |
+//! | [`gradcheck`], [`bench`] | finite-difference helpers; the `smal bench nn` measurement |
 
 pub mod activation;
 pub mod bench;
