@@ -2,7 +2,7 @@
 //!
 //! A file holds `param.{name}` for every tensor of a [`ParamStore`] (shape [rows, cols],
 //! row-major as safetensors requires), the optimiser's state tensors (`adam.m.{name}`,
-//! `adam.v.{name}`, and its step counter `adam.t` as a U64 tensor of shape [1]), and exactly one
+//! `adam.v.{name}`, and its step counter `adam.t` as a U64 tensor of shape `[1]`), and exactly one
 //! metadata key, `"config"`, whose value is the JSON of [`CheckpointMeta`] (config, step, RNG
 //! state, optimiser kind). Identical state gives identical bytes. Loading checks every name,
 //! dtype and shape before writing anything, and names the tensor that differs; a truncated or

@@ -14,7 +14,7 @@
 //! | [`dist`] | Gaussian, tanh squashing, Bernoulli, hard-concrete gate |
 //! | [`optim`], [`flat`] | Adam, RMSprop, clipping; flat vectors, CG, Fisher-vector product |
 //! | [`checkpoint`] | safetensors save and load of parameters and optimiser state |
-//! | [`gradcheck`], [`bench`] | finite-difference helpers; the `smal bench nn` measurement |
+//! | [`gradcheck`], [`bench`](mod@bench) | finite-difference helpers; the `smal bench nn` measurement |
 
 pub mod activation;
 pub mod bench;
