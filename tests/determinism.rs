@@ -119,9 +119,21 @@ fn bundled_models_stay_within_their_buffers() {
             }
         }
         let (s, c, e) = (d.maxuse_stack(), d.maxuse_con(), d.maxuse_efc());
-        assert!(s * 2 < model.nstack(), "{name}: stack {s} of {}", model.nstack());
-        assert!(c * 2 < model.nconmax(), "{name}: contacts {c} of {}", model.nconmax());
-        assert!(e * 2 < model.njmax(), "{name}: constraints {e} of {}", model.njmax());
+        assert!(
+            s * 2 < model.nstack(),
+            "{name}: stack {s} of {}",
+            model.nstack()
+        );
+        assert!(
+            c * 2 < model.nconmax(),
+            "{name}: contacts {c} of {}",
+            model.nconmax()
+        );
+        assert!(
+            e * 2 < model.njmax(),
+            "{name}: constraints {e} of {}",
+            model.njmax()
+        );
         let w = d.warnings();
         assert_eq!((w.contact_full, w.constraint_full), (0, 0), "{name}");
         eprintln!("{name}: stack {s}, contacts {c}, constraints {e}");

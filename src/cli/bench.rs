@@ -29,6 +29,18 @@ pub enum BenchWhat {
         #[arg(long)]
         json: bool,
     },
+    /// Forward + backward of the paper's MLP against bare matrix products of the same shapes.
+    Nn {
+        /// seconds of measurement
+        #[arg(long, default_value_t = 2.0)]
+        seconds: f64,
+        /// batch size
+        #[arg(long, default_value_t = 250)]
+        batch: usize,
+        /// also print a one-line JSON summary
+        #[arg(long)]
+        json: bool,
+    },
     /// Env steps/s with random actions on 1 and 2 threads; Multi-Ant against mujoco-testspeed.
     Envs {
         /// envs to run (default: all)
@@ -57,6 +69,21 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
                 steps: *steps,
                 rounds: *rounds,
                 ..PhysicsOptions::default()
+            })?;
+            super::outln!("{report}");
+            if *json {
+                super::outln!("{}", serde_json::to_string(&report)?);
+            }
+        }
+        BenchWhat::Nn {
+            seconds,
+            batch,
+            json,
+        } => {
+            let report = crate::nn::bench::run(&crate::nn::bench::BenchOptions {
+                seconds: *seconds,
+                batch: *batch,
+                ..crate::nn::bench::BenchOptions::default()
             })?;
             super::outln!("{report}");
             if *json {
