@@ -19,6 +19,7 @@
 
 use crate::agents::AgentsError;
 use crate::mujoco::MjError;
+pub mod waterworld;
 
 /// A stable agent id, unique within an episode.
 pub type AgentId = u32;
