@@ -469,6 +469,9 @@ fn reset_seed_gives_bitwise_identical_trajectories() {
     assert_ne!(first[1], other_actions[1]);
 }
 
+/// (acted, alive, joined, left, terminated) of one step.
+type Expected<'a> = (&'a [u32], &'a [u32], &'a [u32], &'a [u32], &'a [bool]);
+
 #[test]
 fn schedule_adds_and_removes_pursuers() {
     let cfg = WaterworldConfig {
@@ -504,34 +507,33 @@ fn schedule_adds_and_removes_pursuers() {
         assert_eq!(step.terminated.len(), step.acted.len());
         assert_eq!(step.obs.len(), step.alive.len() * OBS);
         assert!(step.obs.iter().all(|x| x.is_finite()));
-        let (acted, alive, joined, left, terminated): (&[u32], &[u32], &[u32], &[u32], &[bool]) =
-            match t {
-                3 => (
-                    &[0, 1, 2, 3],
-                    &[0, 1, 2, 3, 4, 5],
-                    &[4, 5],
-                    &[],
-                    &[false; 4],
-                ),
-                4 => (
-                    &[0, 1, 2, 3, 4, 5],
-                    &[0, 1, 2, 3, 4, 5],
-                    &[],
-                    &[],
-                    &[false; 6],
-                ),
-                5 => (
-                    &[0, 1, 2, 3, 4, 5],
-                    &[0, 1],
-                    &[],
-                    &[2, 3, 4, 5],
-                    &[false, false, true, true, true, true],
-                ),
-                6 => (&[0, 1], &[0, 1], &[], &[], &[false; 2]),
-                7 => (&[0, 1], &[0, 1, 6], &[6], &[], &[false; 2]),
-                8..=10 => (&[0, 1, 6], &[0, 1, 6], &[], &[], &[false; 3]),
-                _ => (&[0, 1, 2, 3], &[0, 1, 2, 3], &[], &[], &[false; 4]),
-            };
+        let (acted, alive, joined, left, terminated): Expected = match t {
+            3 => (
+                &[0, 1, 2, 3],
+                &[0, 1, 2, 3, 4, 5],
+                &[4, 5],
+                &[],
+                &[false; 4],
+            ),
+            4 => (
+                &[0, 1, 2, 3, 4, 5],
+                &[0, 1, 2, 3, 4, 5],
+                &[],
+                &[],
+                &[false; 6],
+            ),
+            5 => (
+                &[0, 1, 2, 3, 4, 5],
+                &[0, 1],
+                &[],
+                &[2, 3, 4, 5],
+                &[false, false, true, true, true, true],
+            ),
+            6 => (&[0, 1], &[0, 1], &[], &[], &[false; 2]),
+            7 => (&[0, 1], &[0, 1, 6], &[6], &[], &[false; 2]),
+            8..=10 => (&[0, 1, 6], &[0, 1, 6], &[], &[], &[false; 3]),
+            _ => (&[0, 1, 2, 3], &[0, 1, 2, 3], &[], &[], &[false; 4]),
+        };
         assert_eq!(step.acted, acted, "t {t}");
         assert_eq!(step.alive, alive, "t {t}");
         assert_eq!(step.joined, joined, "t {t}");

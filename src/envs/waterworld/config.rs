@@ -11,7 +11,7 @@ use serde::{Deserialize, Serialize};
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ScheduleEntry {
-    /// the env step (counted from 1) after whose rewards the change happens
+    /// the env step (counted from 1, at most max_cycles) after whose rewards the change happens
     pub after_step: usize,
     /// the number of pursuers alive from then on (≥ 1)
     pub n_pursuers: usize,

@@ -672,8 +672,8 @@ impl MultiAgentEnv for Waterworld {
         out
     }
 
-    /// The centralised state, shape (state_dim,) = (4·max_agents + 4·n_evaders + 4·n_poisons
-    /// + 2·n_obstacles,): for each pursuer id 0..max_agents `[x, y, vx, vy]` (zeros for ids not
+    /// The centralised state, shape (state_dim,) with
+    /// state_dim = 4·max_agents + 4·n_evaders + 4·n_poisons + 2·n_obstacles: for each pursuer id 0..max_agents `[x, y, vx, vy]` (zeros for ids not
     /// alive), then each food item `[x, y, vx, vy]`, each poison item `[x, y, vx, vy]`, each
     /// obstacle `[x, y]`; units and units/s.
     fn state(&self) -> Vec<f64> {
