@@ -9,6 +9,10 @@
 //! `n_coop` pursuers is captured and poison touched by a pursuer is hit; both respawn. Each
 //! pursuer then reads K world-frame range sensors ([`sensors`]).
 //!
+//! Spawns are drawn by rejection sampling; if 100 000 draws in a row land inside obstacles,
+//! `reset` or `step` returns [`EnvError::Config`] naming `obstacle_radius` (the obstacles leave
+//! no room), and the env must be reset.
+//!
 //! Not here: rendering, the MADRL variant (described in the spec only), any learning code.
 //!
 //! Observation of pursuer i, shape (8K + 2,) = (242,) with speed features (5K + 2 without):
