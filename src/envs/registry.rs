@@ -3,11 +3,12 @@
 
 use super::generic::Generic;
 use super::multiant::{MultiAnt, MultiAntConfig};
+use super::waterworld::{Waterworld, WaterworldConfig};
 use super::{EnvError, MultiAgentEnv, Result};
 use serde::de::DeserializeOwned;
 
 /// The paper's environments, by command-line name.
-pub const ALL_ENVS: [&str; 1] = ["multiant"];
+pub const ALL_ENVS: [&str; 2] = ["waterworld", "multiant"];
 
 /// Parses an env config from TOML text: unknown keys, wrong types and bad values are errors
 /// naming the key.
@@ -49,6 +50,13 @@ pub fn is_model_path(name: &str) -> bool {
 /// generic robot env when `name` is a path to a model file (its options live in the sidecar).
 pub fn make(name: &str, config: Option<&str>) -> Result<Box<dyn MultiAgentEnv>> {
     match name {
+        "waterworld" => {
+            let cfg = match config {
+                Some(text) => WaterworldConfig::from_toml(text)?,
+                None => WaterworldConfig::default(),
+            };
+            Ok(Box::new(Waterworld::new(cfg)?))
+        }
         "multiant" => Ok(Box::new(MultiAnt::new(parse_config::<MultiAntConfig>(
             config,
         )?)?)),
