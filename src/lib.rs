@@ -15,6 +15,8 @@
 //! | [`nn`] | networks, graph layers, distributions and optimisers on nalgebra, with hand-written backward passes |
 //! | [`envs`] | the multi-agent environments on one contract |
 //! | [`bench`](mod@bench) | the measurements behind `smal bench` |
+//! | [`algos`] | SMAL: model, learners, training loop, evaluation, checkpoints |
+//! | [`record`] | run directories, metrics CSV files, atomic writes |
 //! | [`cli`] | the `smal` command line (the only place that uses `anyhow`) |
 //!
 //! Data flows from a model file (a path, or a bundled name) through [`mujoco::Model::load`] to
@@ -24,6 +26,7 @@
 #![warn(missing_docs)]
 
 pub mod agents;
+pub mod algos;
 pub mod bench;
 pub mod cli;
 pub mod envs;

@@ -1,0 +1,7 @@
+//! Learning algorithms. Shared pieces ([`replay`], [`returns`]) live here once; each algorithm
+//! has its own folder with `config.rs`, `networks.rs`, `losses.rs`, `train.rs` and
+//! `checkpoint.rs`, and a doc page in `docs/algorithms/`.
+
+pub mod replay;
+pub mod returns;
+pub mod smal;

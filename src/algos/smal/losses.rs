@@ -1,0 +1,476 @@
+//! The SMAL losses as pure functions of a [`Batch`]: critic, actor (π and f through the
+//! messages) and graph (φ and ψ through v → m̄ → π, plus λ J2), for both learners.
+//!
+//! Stop-gradients are made explicit: every term reads the parameters it trains from `live` and
+//! everything it must not train from `frozen` (a copy of the same values; the backward passes
+//! through frozen networks write their parameter gradients into `frozen`, which the caller
+//! throws away). So the returned total is exactly the function whose gradient w.r.t. `live` is
+//! accumulated, which is what the finite-difference test checks.
+
+use nalgebra::DMatrix;
+
+use super::config::{GraphKind, Learner};
+use super::networks::{messages, messages_backward, rows_of, shared_rewards, vstack};
+use super::networks::{Arch, Layout, PolicyHead, Stores};
+use super::Result;
+use crate::nn::mlp::MlpCache;
+use crate::nn::scalar::Scalar;
+
+/// One minibatch: K env steps, B agent columns (see [`Layout`]).
+#[derive(Clone, Debug, Default)]
+pub struct Batch<T: Scalar> {
+    /// where each step's agents are
+    pub layout: Layout,
+    /// observations (obs, B)
+    pub obs: DMatrix<T>,
+    /// latent roles h as acted (h, B)
+    pub h: DMatrix<T>,
+    /// messages m as acted (m, B)
+    pub m: DMatrix<T>,
+    /// received messages m̄ as acted (m, B)
+    pub mbar: DMatrix<T>,
+    /// pre-tanh actions u (act, B); the env got tanh(u)
+    pub u: DMatrix<T>,
+    /// raw rewards (1, B)
+    pub r: DMatrix<T>,
+    /// 1 where the agent terminated (1, B)
+    pub done: DMatrix<T>,
+    /// next observations (obs, B)
+    pub next_obs: DMatrix<T>,
+    /// next h (h, B)
+    pub next_h: DMatrix<T>,
+    /// next received messages (m, B)
+    pub next_mbar: DMatrix<T>,
+    /// the graph the agents acted with, per step (n, n)
+    pub v: Vec<DMatrix<T>>,
+    /// the current graph's deterministic edges for R̂ (stop-gradient), per step
+    pub v_share: Vec<DMatrix<T>>,
+    /// the h the acted graph was inferred from (h, B)
+    pub h_src: DMatrix<T>,
+    /// the previous graph ψ read at that inference, per step
+    pub g_src: Vec<DMatrix<T>>,
+    /// whether column c has a stored previous step (for truncated BPTT through f)
+    pub has_prev: Vec<bool>,
+    /// f's input at the previous step `[h; m; o; a]` (f_in, B), zero where none
+    pub prev_in: DMatrix<T>,
+    /// policy noise for the target action (act, B) (ac)
+    pub eps_next: DMatrix<T>,
+    /// policy noise for the actor's action (act, B) (ac)
+    pub eps_act: DMatrix<T>,
+    /// policy noise for the graph term's action (act, B) (ac)
+    pub eps_graph: DMatrix<T>,
+    /// gate noise u ∈ (0,1), one per ordered pair (see [`Layout::pairs`])
+    pub gate_noise: Vec<T>,
+    /// log π of u when acting (1, B) (pg)
+    pub logp_old: DMatrix<T>,
+    /// advantage on R̂ (1, B) (pg)
+    pub adv: DMatrix<T>,
+    /// return target on R̂ (1, B) (pg)
+    pub ret_s: DMatrix<T>,
+    /// return target on raw R (1, B) (pg)
+    pub ret_r: DMatrix<T>,
+    /// the raw team advantage of the column's step (1, B) (pg)
+    pub adv_team: DMatrix<T>,
+    /// whether the graph term is part of this loss
+    pub train_graph: bool,
+}
+
+/// Scalars of one loss evaluation.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct LossStats {
+    /// total J = critic + actor + graph terms
+    pub total: f64,
+    /// critic (Q or V) regression loss
+    pub critic: f64,
+    /// actor loss (J1 on R̂)
+    pub actor: f64,
+    /// graph loss (−team value (ac) or score surrogate (pg), plus λ J2); 0 if not trained
+    pub graph: f64,
+    /// J2 per step (expected non-zero edges / N(N−1)), when the graph term ran
+    pub j2: f64,
+    /// mean Gaussian entropy of π
+    pub entropy: f64,
+    /// mean Q (or V) on R̂
+    pub value: f64,
+}
+
+fn row<T: Scalar>(m: &DMatrix<T>, r: usize) -> Vec<T> {
+    m.row(r).iter().copied().collect()
+}
+
+/// h and m after truncated BPTT: f re-run on the stored previous step where there is one.
+fn bptt_inputs<T: Scalar>(
+    arch: &Arch,
+    agent: &crate::nn::params::ParamStore<T>,
+    b: &Batch<T>,
+    cache: &mut MlpCache<T>,
+) -> Result<(DMatrix<T>, DMatrix<T>, bool)> {
+    let d = &arch.dims;
+    let mut h = b.h.clone();
+    let mut m = b.m.clone();
+    if arch.cfg.bptt == 0 || !b.has_prev.iter().any(|&p| p) {
+        return Ok((h, m, false));
+    }
+    let fo = arch.f.forward(agent, &b.prev_in, cache)?;
+    for (c, &p) in b.has_prev.iter().enumerate() {
+        if p {
+            h.column_mut(c).copy_from(&fo.column(c).rows(0, d.h));
+            m.column_mut(c).copy_from(&fo.column(c).rows(d.h, d.m));
+        }
+    }
+    Ok((h, m, true))
+}
+
+/// Back into f from dL/dh and dL/dm of the BPTT outputs.
+fn bptt_backward<T: Scalar>(
+    arch: &Arch,
+    agent: &mut crate::nn::params::ParamStore<T>,
+    b: &Batch<T>,
+    cache: &mut MlpCache<T>,
+    dh: &DMatrix<T>,
+    dm: &DMatrix<T>,
+) -> Result<()> {
+    let d = &arch.dims;
+    let mut dfo = DMatrix::zeros(d.h + d.m, b.h.ncols());
+    for (c, &p) in b.has_prev.iter().enumerate() {
+        if p {
+            dfo.column_mut(c).rows_mut(0, d.h).copy_from(&dh.column(c));
+            dfo.column_mut(c)
+                .rows_mut(d.h, d.m)
+                .copy_from(&dm.column(c));
+        }
+    }
+    arch.f.backward(agent, cache, &dfo)?;
+    Ok(())
+}
+
+fn received<T: Scalar>(arch: &Arch, b: &Batch<T>, m: &DMatrix<T>, v: &[DMatrix<T>]) -> DMatrix<T> {
+    if arch.cfg.share_messages {
+        messages(arch.cfg.message_norm, arch.cfg.mode, &b.layout, m, v)
+    } else {
+        DMatrix::zeros(m.nrows(), m.ncols())
+    }
+}
+
+/// The critic input `[o; h; m̄; a]` (ac) or `[o; h; m̄]` (pg).
+pub fn critic_input<T: Scalar>(
+    o: &DMatrix<T>,
+    h: &DMatrix<T>,
+    mbar: &DMatrix<T>,
+    a: Option<&DMatrix<T>>,
+) -> DMatrix<T> {
+    match a {
+        Some(a) => vstack(&[o, h, mbar, a]),
+        None => vstack(&[o, h, mbar]),
+    }
+}
+
+/// The off-policy actor-critic loss; accumulates gradients into `live` (not zeroed here).
+///
+/// - critic: `½ mean[(Q̂ − y_s)² + (Q_raw − y_r)²]`, `y_s = R̂ + γ(1−d)(Q̂'(s', a') − α log π(a'))`,
+///   `y_r = R + γ(1−d) Q_raw'(s', a')`, a' ~ π_frozen, Q' the target critic, R̂ with `v_share`;
+/// - actor: `mean[α log π(ã) − Q̂_frozen(o, h, m̄, ã)]`, ã reparameterised from
+///   π(o, h̃, m̄(m̃, v)) where (h̃, m̃) come from f on the stored previous step (BPTT);
+/// - graph: `−(1/K) Σ Q_raw_frozen(o, h, m̄, ã(v)) + (λ/K) Σ_k J2_k` with v re-inferred by the
+///   live φ, ψ with gate noise, messages as stored, π frozen.
+pub fn ac_loss<T: Scalar>(
+    arch: &Arch,
+    live: &mut Stores<T>,
+    frozen: &mut Stores<T>,
+    b: &Batch<T>,
+) -> Result<LossStats> {
+    let d = &arch.dims;
+    let cfg = &arch.cfg;
+    let cols = b.obs.ncols();
+    let inv_b = T::one() / T::of_f64(cols as f64);
+    let (gamma, alpha) = (T::of_f64(cfg.gamma), T::of_f64(cfg.alpha));
+    let mut st = LossStats::default();
+
+    // --- critic target (stop-gradient) ---
+    let mut c_next = MlpCache::default();
+    let xn = arch.pi_input(&b.layout, &b.next_obs, &b.next_h, &b.next_mbar);
+    let outn = arch.pi.forward(&frozen.agent, &xn, &mut c_next)?.clone();
+    let headn = PolicyHead::sample(&outn, &b.eps_next, false);
+    let mut c_tq = MlpCache::default();
+    let qn_in = critic_input(&b.next_obs, &b.next_h, &b.next_mbar, Some(&headn.a));
+    let qn = arch
+        .critic
+        .forward(&frozen.target, &qn_in, &mut c_tq)?
+        .clone();
+    let rhat = shared_rewards(&b.layout, &b.r, &b.v_share, cfg.share_rewards);
+
+    // --- critic ---
+    let a_stored = b.u.map(|x| x.tanh());
+    let q_in = critic_input(&b.obs, &b.h, &b.mbar, Some(&a_stored));
+    let mut c_q = MlpCache::default();
+    let q = arch.critic.forward(&live.critic, &q_in, &mut c_q)?.clone();
+    let mut dq = DMatrix::zeros(2, cols);
+    let half = T::of_f64(0.5);
+    let mut lc = T::zero();
+    for c in 0..cols {
+        let cont = gamma * (T::one() - b.done[(0, c)]);
+        let ys = rhat[(0, c)] + cont * (qn[(0, c)] - alpha * headn.logp[(0, c)]);
+        let yr = b.r[(0, c)] + cont * qn[(1, c)];
+        let (es, er) = (q[(0, c)] - ys, q[(1, c)] - yr);
+        lc += half * (es * es + er * er) * inv_b;
+        dq[(0, c)] = es * inv_b;
+        dq[(1, c)] = er * inv_b;
+    }
+    arch.critic.backward(&mut live.critic, &mut c_q, &dq)?;
+    st.critic = lc.as_f64();
+    st.value = row(&q, 0).iter().map(|x| x.as_f64()).sum::<f64>() / cols as f64;
+
+    // --- actor (π and f) ---
+    let mut c_f = MlpCache::default();
+    let (h_use, m_use, ran_f) = bptt_inputs(arch, &live.agent, b, &mut c_f)?;
+    let mbar_a = received(arch, b, &m_use, &b.v);
+    let xa = arch.pi_input(&b.layout, &b.obs, &h_use, &mbar_a);
+    let mut c_pi = MlpCache::default();
+    let outa = arch.pi.forward(&live.agent, &xa, &mut c_pi)?.clone();
+    let heada = PolicyHead::sample(&outa, &b.eps_act, false);
+    let qa_in = critic_input(&b.obs, &b.h, &b.mbar, Some(&heada.a));
+    let mut c_qa = MlpCache::default();
+    let qa = arch
+        .critic
+        .forward(&frozen.critic, &qa_in, &mut c_qa)?
+        .clone();
+    let mut la = T::zero();
+    for c in 0..cols {
+        la += (alpha * heada.logp[(0, c)] - qa[(0, c)]) * inv_b;
+    }
+    let mut dqa = DMatrix::zeros(2, cols);
+    dqa.row_mut(0).fill(-inv_b);
+    let dxq = arch.critic.backward(&mut frozen.critic, &mut c_qa, &dqa)?;
+    let da = rows_of(dxq, d.obs + d.h + d.m, d.act);
+    let dlogp = DMatrix::from_element(1, cols, alpha * inv_b);
+    let dout = heada.backward_rsample(Some(&da), Some(&dlogp));
+    let dxa = arch.pi.backward(&mut live.agent, &mut c_pi, &dout)?.clone();
+    if ran_f {
+        let dh = rows_of(&dxa, d.obs, d.h);
+        let dmbar = rows_of(&dxa, d.obs + d.h, d.m);
+        let mut dm = DMatrix::zeros(d.m, cols);
+        if cfg.share_messages {
+            messages_backward(
+                cfg.message_norm,
+                cfg.mode,
+                &b.layout,
+                &m_use,
+                &b.v,
+                &dmbar,
+                Some(&mut dm),
+            );
+        }
+        bptt_backward(arch, &mut live.agent, b, &mut c_f, &dh, &dm)?;
+    }
+    st.actor = la.as_f64();
+    st.entropy = row(&heada.entropy(), 0)
+        .iter()
+        .map(|x| x.as_f64())
+        .sum::<f64>()
+        / cols as f64;
+
+    // --- graph (φ and ψ) ---
+    if b.train_graph && cfg.graph == GraphKind::Learned {
+        let k = b.layout.steps();
+        let inv_k = T::one() / T::of_f64(k as f64);
+        let lam = T::of_f64(cfg.lambda);
+        let mut ef = arch.infer_edges(
+            &live.graph,
+            &b.layout,
+            &b.h_src,
+            &b.g_src,
+            Some(&b.gate_noise),
+        )?;
+        let j2 = arch.j2(&b.layout, &ef);
+        let mbar_g = received(arch, b, &b.m, &ef.v);
+        let xg = arch.pi_input(&b.layout, &b.obs, &b.h, &mbar_g);
+        let mut c_pg = MlpCache::default();
+        let outg = arch.pi.forward(&frozen.agent, &xg, &mut c_pg)?.clone();
+        let headg = PolicyHead::sample(&outg, &b.eps_graph, false);
+        let qg_in = critic_input(&b.obs, &b.h, &b.mbar, Some(&headg.a));
+        let mut c_qg = MlpCache::default();
+        let qg = arch
+            .critic
+            .forward(&frozen.critic, &qg_in, &mut c_qg)?
+            .clone();
+        let lg = -(row(&qg, 1).iter().fold(T::zero(), |s, &x| s + x)) * inv_k + lam * j2 * inv_k;
+        let mut dqg = DMatrix::zeros(2, cols);
+        dqg.row_mut(1).fill(-inv_k);
+        let dxq = arch.critic.backward(&mut frozen.critic, &mut c_qg, &dqg)?;
+        let da = rows_of(dxq, d.obs + d.h + d.m, d.act);
+        let dout = headg.backward_rsample(Some(&da), None);
+        let dxg = arch.pi.backward(&mut frozen.agent, &mut c_pg, &dout)?;
+        let dmbar = rows_of(dxg, d.obs + d.h, d.m);
+        let dv = if cfg.share_messages {
+            messages_backward(
+                cfg.message_norm,
+                cfg.mode,
+                &b.layout,
+                &b.m,
+                &ef.v,
+                &dmbar,
+                None,
+            )
+        } else {
+            b.layout.n.iter().map(|&n| DMatrix::zeros(n, n)).collect()
+        };
+        arch.infer_edges_backward(&mut live.graph, &b.layout, &mut ef, &dv, lam * inv_k)?;
+        st.graph = lg.as_f64();
+        st.j2 = j2.as_f64() / k as f64;
+    }
+    st.total = st.critic + st.actor + st.graph;
+    Ok(st)
+}
+
+/// The on-policy loss; accumulates gradients into `live`.
+///
+/// - critic: `½ mean[(V̂ − ret_s)² + (V_raw − ret_r)²]`;
+/// - actor (eq 9 with a baseline): `−mean[log π(u | o, h̃, m̄) · A]` or, with `pg.clip` > 0, the
+///   PPO surrogate `−mean[min(ρA, clip(ρ, 1±ε)A)]`, ρ = exp(log π − log π_old); minus
+///   `entropy_coef · mean(entropy)`; (h̃, m̃) from f on the previous step (BPTT);
+/// - graph: `−(1/K) Σ log π_frozen(u | m̄(v)) · A_team + (λ/K) Σ_k J2_k`, v re-inferred with the
+///   stored gate noise.
+pub fn pg_loss<T: Scalar>(
+    arch: &Arch,
+    live: &mut Stores<T>,
+    frozen: &mut Stores<T>,
+    b: &Batch<T>,
+) -> Result<LossStats> {
+    let d = &arch.dims;
+    let cfg = &arch.cfg;
+    let cols = b.obs.ncols();
+    let inv_b = T::one() / T::of_f64(cols as f64);
+    let mut st = LossStats::default();
+
+    // --- critic ---
+    let v_in = critic_input(&b.obs, &b.h, &b.mbar, None);
+    let mut c_v = MlpCache::default();
+    let v = arch.critic.forward(&live.critic, &v_in, &mut c_v)?.clone();
+    let mut dv = DMatrix::zeros(2, cols);
+    let half = T::of_f64(0.5);
+    let mut lc = T::zero();
+    for c in 0..cols {
+        let (es, er) = (v[(0, c)] - b.ret_s[(0, c)], v[(1, c)] - b.ret_r[(0, c)]);
+        lc += half * (es * es + er * er) * inv_b;
+        dv[(0, c)] = es * inv_b;
+        dv[(1, c)] = er * inv_b;
+    }
+    arch.critic.backward(&mut live.critic, &mut c_v, &dv)?;
+    st.critic = lc.as_f64();
+    st.value = row(&v, 0).iter().map(|x| x.as_f64()).sum::<f64>() / cols as f64;
+
+    // --- actor (π and f) ---
+    let mut c_f = MlpCache::default();
+    let (h_use, m_use, ran_f) = bptt_inputs(arch, &live.agent, b, &mut c_f)?;
+    let mbar_a = received(arch, b, &m_use, &b.v);
+    let xa = arch.pi_input(&b.layout, &b.obs, &h_use, &mbar_a);
+    let mut c_pi = MlpCache::default();
+    let outa = arch.pi.forward(&live.agent, &xa, &mut c_pi)?.clone();
+    let head = PolicyHead::score(&outa, &b.u);
+    let ent = head.entropy();
+    let clip = T::of_f64(cfg.pg.clip);
+    let beta = T::of_f64(cfg.pg.entropy_coef);
+    let mut la = T::zero();
+    let mut dlogp = DMatrix::zeros(1, cols);
+    for c in 0..cols {
+        let a = b.adv[(0, c)];
+        let lp = head.logp[(0, c)];
+        if cfg.pg.clip > 0.0 {
+            let ratio = (lp - b.logp_old[(0, c)]).exp();
+            let clipped = ratio.clamp(T::one() - clip, T::one() + clip);
+            let (s1, s2) = (ratio * a, clipped * a);
+            if s1 <= s2 {
+                la -= s1 * inv_b;
+                dlogp[(0, c)] = -a * ratio * inv_b;
+            } else {
+                la -= s2 * inv_b;
+            }
+        } else {
+            la -= lp * a * inv_b;
+            dlogp[(0, c)] = -a * inv_b;
+        }
+        la -= beta * ent[(0, c)] * inv_b;
+    }
+    let dent = DMatrix::from_element(1, cols, -beta * inv_b);
+    let dout = head.backward_score(&dlogp, Some(&dent));
+    let dxa = arch.pi.backward(&mut live.agent, &mut c_pi, &dout)?.clone();
+    if ran_f {
+        let dh = rows_of(&dxa, d.obs, d.h);
+        let dmbar = rows_of(&dxa, d.obs + d.h, d.m);
+        let mut dm = DMatrix::zeros(d.m, cols);
+        if cfg.share_messages {
+            messages_backward(
+                cfg.message_norm,
+                cfg.mode,
+                &b.layout,
+                &m_use,
+                &b.v,
+                &dmbar,
+                Some(&mut dm),
+            );
+        }
+        bptt_backward(arch, &mut live.agent, b, &mut c_f, &dh, &dm)?;
+    }
+    st.actor = la.as_f64();
+    st.entropy = row(&ent, 0).iter().map(|x| x.as_f64()).sum::<f64>() / cols as f64;
+
+    // --- graph (φ and ψ) ---
+    if b.train_graph && cfg.graph == GraphKind::Learned {
+        let k = b.layout.steps();
+        let inv_k = T::one() / T::of_f64(k as f64);
+        let lam = T::of_f64(cfg.lambda);
+        let mut ef = arch.infer_edges(
+            &live.graph,
+            &b.layout,
+            &b.h_src,
+            &b.g_src,
+            Some(&b.gate_noise),
+        )?;
+        let j2 = arch.j2(&b.layout, &ef);
+        let mbar_g = received(arch, b, &b.m, &ef.v);
+        let xg = arch.pi_input(&b.layout, &b.obs, &b.h, &mbar_g);
+        let mut c_pg = MlpCache::default();
+        let outg = arch.pi.forward(&frozen.agent, &xg, &mut c_pg)?.clone();
+        let headg = PolicyHead::score(&outg, &b.u);
+        let mut lg = lam * j2 * inv_k;
+        let mut dl = DMatrix::zeros(1, cols);
+        for c in 0..cols {
+            lg -= headg.logp[(0, c)] * b.adv_team[(0, c)] * inv_k;
+            dl[(0, c)] = -b.adv_team[(0, c)] * inv_k;
+        }
+        let dout = headg.backward_score(&dl, None);
+        let dxg = arch.pi.backward(&mut frozen.agent, &mut c_pg, &dout)?;
+        let dmbar = rows_of(dxg, d.obs + d.h, d.m);
+        let dvv = if cfg.share_messages {
+            messages_backward(
+                cfg.message_norm,
+                cfg.mode,
+                &b.layout,
+                &b.m,
+                &ef.v,
+                &dmbar,
+                None,
+            )
+        } else {
+            b.layout.n.iter().map(|&n| DMatrix::zeros(n, n)).collect()
+        };
+        arch.infer_edges_backward(&mut live.graph, &b.layout, &mut ef, &dvv, lam * inv_k)?;
+        st.graph = lg.as_f64();
+        st.j2 = j2.as_f64() / k as f64;
+    }
+    st.total = st.critic + st.actor + st.graph;
+    Ok(st)
+}
+
+/// The learner's loss: [`ac_loss`] or [`pg_loss`] by `arch.cfg.learner`.
+pub fn loss<T: Scalar>(
+    arch: &Arch,
+    live: &mut Stores<T>,
+    frozen: &mut Stores<T>,
+    b: &Batch<T>,
+) -> Result<LossStats> {
+    match arch.cfg.learner {
+        Learner::Ac => ac_loss(arch, live, frozen, b),
+        Learner::Pg => pg_loss(arch, live, frozen, b),
+    }
+}

@@ -1,0 +1,953 @@
+//! The SMAL training loop and evaluation, read top to bottom. One env, one thread: the run is a
+//! pure function of (env, config, seed), and a run resumed from a checkpoint continues bit for
+//! bit (checkpoints are taken at episode boundaries, with the replay buffer and the RNG).
+//!
+//! Per env step (stage banners match `docs/algorithms/smal.md`): `rollout` (receive, act,
+//! predict, graph), `store`, then every `update_every` steps after warm-up an `update` (ac) or,
+//! when a rollout is full, an on-policy update (pg); the graph term joins the first update after
+//! each multiple of `graph_schedule.train_every` (`graph update`); then `log` and, at an
+//! episode boundary, `checkpoint`.
+
+use std::time::Instant;
+
+use nalgebra::DMatrix;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use super::config::{GraphKind, Learner, SmalConfig};
+use super::losses::{critic_input, loss, Batch, LossStats};
+use super::networks::{build, messages, shared_rewards, Arch, Layout, PolicyHead, Stores};
+use super::{AlgoError, Result};
+use crate::algos::replay::{Replay, StepRecord};
+use crate::algos::returns::gae;
+use crate::envs::vec::copy_seed;
+use crate::envs::{registry, AgentId, MultiAgentEnv};
+use crate::nn::dist::HardConcrete;
+use crate::nn::init::standard_normal;
+use crate::nn::mlp::MlpCache;
+use crate::nn::optim::{clip_grad_norm, Adam};
+use crate::nn::params::ParamStore;
+
+/// What a run is: env, its config, seed, budget and the SMAL config.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RunSpec {
+    /// env name (or model path)
+    pub env: String,
+    /// the env's TOML table as text ("" for defaults)
+    pub env_toml: String,
+    /// the run's seed
+    pub seed: u64,
+    /// total env steps
+    pub steps: u64,
+    /// the SMAL hyper-parameters
+    pub smal: SmalConfig,
+}
+
+/// One finished episode.
+#[derive(Clone, Debug, PartialEq)]
+pub struct EpisodeRow {
+    /// episode index from 0
+    pub episode: u64,
+    /// env steps taken in the run when it ended
+    pub step: u64,
+    /// its length in env steps
+    pub length: usize,
+    /// Σ over agents and steps of the raw rewards
+    pub team_return: f64,
+    /// team return / number of distinct agents that took part
+    pub agent_return: f64,
+    /// Σ over agents and steps of each reward term (the env's `reward_terms` order)
+    pub terms: Vec<f64>,
+    /// mean over steps of the number of non-zero edges
+    pub edges: f64,
+}
+
+/// One update.
+#[derive(Clone, Debug, PartialEq)]
+pub struct UpdateRow {
+    /// update index from 0
+    pub update: u64,
+    /// env steps taken when it ran
+    pub step: u64,
+    /// the loss scalars
+    pub loss: LossStats,
+    /// mean non-zero edges of the batch's acted graphs
+    pub edges: f64,
+    /// whether φ and ψ were stepped
+    pub graph_step: bool,
+    /// env steps per second of wall time since the last update row (not deterministic)
+    pub sps: f64,
+}
+
+/// Where the training loop sends what it produces.
+pub trait Observer {
+    /// An episode ended.
+    fn episode(&mut self, row: &EpisodeRow) -> Result<()>;
+    /// An update ran.
+    fn update(&mut self, row: &UpdateRow) -> Result<()>;
+    /// A checkpoint is due: `bytes` is the file (see [`super::checkpoint`]); `resumable` is
+    /// true at episode boundaries.
+    fn checkpoint(&mut self, step: u64, bytes: Vec<u8>, resumable: bool) -> Result<()>;
+    /// Called after every env step (for progress display).
+    fn progress(&mut self, _step: u64, _total: u64) {}
+    /// Whether checkpoints should be built at all (false skips their serialisation).
+    fn wants_checkpoints(&self) -> bool {
+        true
+    }
+}
+
+/// An observer that drops everything (benchmarks).
+pub struct NullObserver;
+
+impl Observer for NullObserver {
+    fn episode(&mut self, _: &EpisodeRow) -> Result<()> {
+        Ok(())
+    }
+    fn update(&mut self, _: &UpdateRow) -> Result<()> {
+        Ok(())
+    }
+    fn checkpoint(&mut self, _: u64, _: Vec<u8>, _: bool) -> Result<()> {
+        Ok(())
+    }
+    fn wants_checkpoints(&self) -> bool {
+        false
+    }
+}
+
+/// Counters and flags that a checkpoint restores.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Counters {
+    /// env steps taken
+    pub step: u64,
+    /// episodes started
+    pub episode: u64,
+    /// updates done
+    pub updates: u64,
+    /// graph (φ, ψ) steps done
+    pub graph_updates: u64,
+    /// a graph step is due at the next update
+    pub graph_due: bool,
+    /// next step at which a checkpoint is due
+    pub next_ckpt: u64,
+    /// exponentially smoothed team return (for the ε stop)
+    pub smoothed: Option<f64>,
+    /// the ε convergence stop fired
+    pub converged: bool,
+}
+
+/// The state of the running episode.
+#[derive(Clone, Debug, Default)]
+struct Episode {
+    running: bool,
+    rng: Option<ChaCha8Rng>,
+    ids: Vec<AgentId>,
+    h: DMatrix<f32>,
+    m: DMatrix<f32>,
+    mbar: DMatrix<f32>,
+    v: DMatrix<f32>,
+    h_src: DMatrix<f32>,
+    g_src: DMatrix<f32>,
+    gate_noise: Vec<f32>,
+    since_infer: usize,
+    prev_seq: Option<u64>,
+    t: usize,
+    team_return: f64,
+    terms: Vec<f64>,
+    edges: f64,
+    agents_seen: std::collections::BTreeSet<AgentId>,
+}
+
+/// A SMAL learner bound to one env.
+pub struct Trainer {
+    /// the run
+    pub spec: RunSpec,
+    /// the env
+    pub env: Box<dyn MultiAgentEnv>,
+    /// network shapes
+    pub arch: Arch,
+    /// parameters
+    pub stores: Stores<f32>,
+    /// Adam of π and f
+    pub opt_agent: Adam<f32>,
+    /// Adam of φ and ψ
+    pub opt_graph: Adam<f32>,
+    /// Adam of the critic
+    pub opt_critic: Adam<f32>,
+    /// the learner's RNG (batches and update noise); episodes have their own seeded streams
+    pub rng: ChaCha8Rng,
+    /// replay buffer (ac) or rollout buffer (pg)
+    pub replay: Replay,
+    /// counters
+    pub counters: Counters,
+    graph_version: u64,
+    v_cache: std::collections::HashMap<u64, (u64, Vec<f32>)>,
+    ep: Episode,
+    last_time: Option<(Instant, u64)>,
+}
+
+fn to_mat(data: &[f32], rows: usize, cols: usize) -> DMatrix<f32> {
+    DMatrix::from_column_slice(rows, cols, &data[..rows * cols])
+}
+
+impl Trainer {
+    /// Builds the env and fresh networks; the networks' init is drawn from the run's seed.
+    pub fn new(spec: RunSpec) -> Result<Self> {
+        spec.smal.validate()?;
+        let env_cfg = (!spec.env_toml.trim().is_empty()).then_some(spec.env_toml.as_str());
+        let env = registry::make(&spec.env, env_cfg)?;
+        let es = env.spec().clone();
+        let mut init_rng = ChaCha8Rng::seed_from_u64(copy_seed(spec.seed, u64::MAX));
+        let (arch, stores) = build::<f32, _>(
+            &spec.smal,
+            es.obs_dim,
+            es.act_dim,
+            es.max_agents,
+            &mut init_rng,
+        )?;
+        let c = &spec.smal;
+        let capacity = match c.learner {
+            Learner::Ac => c.buffer,
+            Learner::Pg => usize::MAX,
+        };
+        Ok(Self {
+            env,
+            arch,
+            stores,
+            opt_agent: Adam::new(c.lr_policy),
+            opt_graph: Adam::new(c.lr_graph),
+            opt_critic: Adam::new(c.lr_critic),
+            rng: ChaCha8Rng::seed_from_u64(copy_seed(spec.seed, u64::MAX - 1)),
+            replay: Replay::new(capacity),
+            counters: Counters {
+                next_ckpt: c.checkpoint_every as u64,
+                ..Default::default()
+            },
+            graph_version: 0,
+            v_cache: Default::default(),
+            ep: Episode::default(),
+            last_time: None,
+            spec,
+        })
+    }
+
+    /// Whether the loop is at an episode boundary (no episode running).
+    pub fn at_boundary(&self) -> bool {
+        !self.ep.running
+    }
+
+    /// Infers the graph over the episode's current agents from (h_src, g_src), stochastic
+    /// (training) or deterministic.
+    fn infer(&mut self, deterministic: bool) -> Result<()> {
+        let n = self.ep.ids.len();
+        if self.arch.cfg.graph == GraphKind::Mean || n < 2 {
+            self.ep.v = Arch::dense(n);
+            self.ep.gate_noise = vec![0.0; n * n.saturating_sub(1)];
+            return Ok(());
+        }
+        let rng = self.ep.rng.as_mut().expect("episode rng");
+        let noise: Vec<f32> = (0..n * (n - 1)).map(|_| HardConcrete::noise(rng)).collect();
+        let layout = Layout::from_counts(&[n]);
+        let ef = self.arch.infer_edges(
+            &self.stores.graph,
+            &layout,
+            &self.ep.h_src,
+            std::slice::from_ref(&self.ep.g_src),
+            (!deterministic).then_some(noise.as_slice()),
+        )?;
+        self.ep.v = ef.v[0].clone();
+        self.ep.gate_noise = noise;
+        Ok(())
+    }
+
+    fn received(&self, m: &DMatrix<f32>, v: &DMatrix<f32>) -> DMatrix<f32> {
+        if self.arch.cfg.share_messages {
+            let layout = Layout::from_counts(&[m.ncols()]);
+            messages(
+                self.arch.cfg.message_norm,
+                self.arch.cfg.mode,
+                &layout,
+                m,
+                std::slice::from_ref(v),
+            )
+        } else {
+            DMatrix::zeros(m.nrows(), m.ncols())
+        }
+    }
+
+    fn random_state(&mut self, rows: usize, cols: usize) -> DMatrix<f32> {
+        let std = self.arch.cfg.init_std;
+        let rng = self.ep.rng.as_mut().expect("episode rng");
+        DMatrix::from_fn(rows, cols, |_, _| (std * standard_normal(rng)) as f32)
+    }
+
+    /// Resets the env for episode `counters.episode` with its own seed stream.
+    fn start_episode(&mut self, seed: u64, deterministic: bool) -> Result<()> {
+        let step = self.env.reset(copy_seed(seed, self.counters.episode))?;
+        let ids = step.alive.clone();
+        let d = self.arch.dims.clone();
+        let n = ids.len();
+        self.ep = Episode {
+            running: true,
+            rng: Some(ChaCha8Rng::seed_from_u64(copy_seed(
+                seed ^ 0x5EED_0F_E915_0DE5,
+                self.counters.episode,
+            ))),
+            ids,
+            terms: vec![0.0; self.env.spec().reward_terms.len()],
+            ..Default::default()
+        };
+        self.ep.h = self.random_state(d.h, n);
+        self.ep.m = self.random_state(d.m, n);
+        // G_0 is all ones; the first graph is inferred from it at once
+        self.ep.g_src = Arch::dense(n);
+        self.ep.h_src = self.ep.h.clone();
+        self.infer(deterministic)?;
+        self.ep.mbar = self.received(&self.ep.m, &self.ep.v);
+        self.counters.episode += 1;
+        Ok(())
+    }
+
+    /// One env step of the running episode; returns the record and whether the episode ended.
+    fn env_step(&mut self, deterministic: bool) -> Result<(StepRecord, bool)> {
+        let d = self.arch.dims.clone();
+        let cfg = self.arch.cfg.clone();
+        let n = self.ep.ids.len();
+        let od = self.env.spec().obs_dim;
+        let obs64 = self.env.last().obs.clone();
+        let obs = DMatrix::from_fn(od, n, |r, c| obs64[c * od + r] as f32);
+        // --- rollout: act ---
+        let layout = Layout::from_counts(&[n]);
+        let x = self.arch.pi_input(&layout, &obs, &self.ep.h, &self.ep.mbar);
+        let mut cache = MlpCache::default();
+        let out = self
+            .arch
+            .pi
+            .forward(&self.stores.agent, &x, &mut cache)?
+            .clone();
+        let eps = {
+            let rng = self.ep.rng.as_mut().expect("episode rng");
+            DMatrix::from_fn(d.act, n, |_, _| standard_normal(rng) as f32)
+        };
+        let head = PolicyHead::sample(&out, &eps, deterministic);
+        let actions: Vec<f64> = head.a.iter().map(|&a| a as f64).collect();
+        // --- rollout: predict ---
+        let f_in = super::networks::vstack(&[&self.ep.h, &self.ep.m, &obs, &head.a]);
+        let mut fc = MlpCache::default();
+        let fo = self
+            .arch
+            .f
+            .forward(&self.stores.agent, &f_in, &mut fc)?
+            .clone();
+        let step = self.env.step(&actions)?.clone();
+        // --- rollout: next state over the new alive set ---
+        let acted: Vec<AgentId> = self.ep.ids.clone();
+        let alive = step.alive.clone();
+        let na = alive.len();
+        let mut h_next = self.random_state(d.h, na);
+        let mut m_next = self.random_state(d.m, na);
+        for (k, id) in alive.iter().enumerate() {
+            if let Some(c) = acted.iter().position(|a| a == id) {
+                h_next.column_mut(k).copy_from(&fo.column(c).rows(0, d.h));
+                m_next.column_mut(k).copy_from(&fo.column(c).rows(d.h, d.m));
+            }
+        }
+        // --- rollout: graph ---
+        let (v_acted, h_src, g_src, noise) = (
+            self.ep.v.clone(),
+            self.ep.h_src.clone(),
+            self.ep.g_src.clone(),
+            self.ep.gate_noise.clone(),
+        );
+        self.ep.since_infer += 1;
+        let changed = alive != acted;
+        if !step.done() && (changed || self.ep.since_infer >= cfg.graph_schedule.infer_every) {
+            // ψ reads the previous graph, mapped onto the new ids (new agents: edges of 1)
+            let g_prev = DMatrix::from_fn(na, na, |i, j| {
+                if i == j {
+                    return 0.0;
+                }
+                match (
+                    acted.iter().position(|a| *a == alive[i]),
+                    acted.iter().position(|a| *a == alive[j]),
+                ) {
+                    (Some(a), Some(b)) => v_acted[(a, b)],
+                    _ => 1.0,
+                }
+            });
+            self.ep.ids = alive.clone();
+            self.ep.g_src = g_prev;
+            self.ep.h_src = h_next.clone();
+            self.infer(deterministic)?;
+            self.ep.since_infer = 0;
+        } else {
+            self.ep.ids = alive.clone();
+        }
+        let mbar_next = self.received(&m_next, &self.ep.v);
+        // --- store: the transition of every agent that acted ---
+        let mut rec = StepRecord {
+            ids: acted.clone(),
+            prev: self.ep.prev_seq,
+            last: step.done(),
+            ..Default::default()
+        };
+        for (c, id) in acted.iter().enumerate() {
+            rec.obs.extend(obs.column(c).iter());
+            rec.h.extend(x_col(&x, c, d.obs, d.h));
+            rec.m.extend(x_col(&f_in, c, d.h, d.m));
+            rec.mbar.extend(x.column(c).rows(d.obs + d.h, d.m).iter());
+            rec.u.extend(head.u.column(c).iter());
+            rec.logp.push(head.logp[(0, c)]);
+            rec.r.push(step.reward[c] as f32);
+            rec.done.push(if step.terminated[c] { 1.0 } else { 0.0 });
+            match alive
+                .iter()
+                .position(|a| a == id)
+                .filter(|_| !step.terminated[c])
+            {
+                Some(k) => {
+                    rec.next_obs
+                        .extend(step.obs_row(k, od).iter().map(|&v| v as f32));
+                    rec.next_h.extend(h_next.column(k).iter());
+                    rec.next_mbar.extend(mbar_next.column(k).iter());
+                }
+                None => {
+                    rec.next_obs.extend(std::iter::repeat_n(0.0, od));
+                    rec.next_h.extend(fo.column(c).rows(0, d.h).iter());
+                    rec.next_mbar.extend(std::iter::repeat_n(0.0, d.m));
+                }
+            }
+        }
+        rec.v = v_acted.transpose().iter().copied().collect();
+        rec.h_src = h_src.iter().copied().collect();
+        rec.g_src = g_src.transpose().iter().copied().collect();
+        rec.gate_noise = noise;
+        // --- log: episode sums ---
+        self.ep.t += 1;
+        self.ep.team_return += step.team_reward;
+        for (s, t) in self.ep.terms.iter_mut().zip(&step.terms) {
+            *s += t;
+        }
+        self.ep.edges += self.arch.edge_count(&v_acted) as f64;
+        self.ep.agents_seen.extend(acted.iter().copied());
+        self.ep.h = h_next;
+        self.ep.m = m_next;
+        self.ep.mbar = mbar_next;
+        Ok((rec, step.done()))
+    }
+
+    fn finish_episode(&mut self) -> EpisodeRow {
+        self.ep.running = false;
+        let agents = self.ep.agents_seen.len().max(1) as f64;
+        EpisodeRow {
+            episode: self.counters.episode - 1,
+            step: self.counters.step,
+            length: self.ep.t,
+            team_return: self.ep.team_return,
+            agent_return: self.ep.team_return / agents,
+            terms: self.ep.terms.clone(),
+            edges: self.ep.edges / self.ep.t.max(1) as f64,
+        }
+    }
+
+    /// Trains until `spec.steps` env steps (or the ε stop), sending rows and checkpoints to
+    /// `obs`. A final checkpoint is always written.
+    pub fn run(&mut self, obs: &mut dyn Observer) -> Result<()> {
+        let total = self.spec.steps;
+        let cfg = self.arch.cfg.clone();
+        self.last_time = Some((Instant::now(), self.counters.step));
+        while self.counters.step < total && !self.counters.converged {
+            if !self.ep.running {
+                self.start_episode(self.spec.seed, false)?;
+            }
+            // --- rollout ---
+            let (rec, done) = self.env_step(false)?;
+            // --- store ---
+            let seq = self.replay.push(rec);
+            self.ep.prev_seq = Some(seq);
+            self.counters.step += 1;
+            let step = self.counters.step;
+            if step % cfg.graph_schedule.train_every as u64 == 0 && cfg.graph == GraphKind::Learned
+            {
+                self.counters.graph_due = true;
+            }
+            // --- update ---
+            match cfg.learner {
+                Learner::Ac => {
+                    if step >= cfg.warmup as u64 && step % cfg.update_every as u64 == 0 {
+                        let row = self.update_ac()?;
+                        obs.update(&row)?;
+                    }
+                }
+                Learner::Pg => {
+                    if self.replay.len() >= cfg.pg.rollout {
+                        let row = self.update_pg()?;
+                        obs.update(&row)?;
+                    }
+                }
+            }
+            obs.progress(step, total);
+            // --- log ---
+            if done {
+                let row = self.finish_episode();
+                if cfg.epsilon > 0.0 {
+                    let prev = self.counters.smoothed;
+                    let s = prev.map_or(row.team_return, |p| 0.9 * p + 0.1 * row.team_return);
+                    self.counters.smoothed = Some(s);
+                    if prev.is_some_and(|p| (s - p).abs() < cfg.epsilon)
+                        && step >= cfg.warmup as u64
+                    {
+                        self.counters.converged = true;
+                    }
+                }
+                obs.episode(&row)?;
+                // --- checkpoint ---
+                if step >= self.counters.next_ckpt && obs.wants_checkpoints() {
+                    while self.counters.next_ckpt <= step {
+                        self.counters.next_ckpt += cfg.checkpoint_every as u64;
+                    }
+                    let bytes = super::checkpoint::to_bytes(self, true)?;
+                    obs.checkpoint(step, bytes, true)?;
+                }
+            }
+        }
+        if !obs.wants_checkpoints() {
+            return Ok(());
+        }
+        let boundary = self.at_boundary();
+        let bytes = super::checkpoint::to_bytes(self, boundary)?;
+        obs.checkpoint(self.counters.step, bytes, boundary)?;
+        Ok(())
+    }
+
+    /// Fills `v_share` for the records: the current graph's deterministic edges, cached per
+    /// graph version.
+    fn current_edges(&mut self, seqs: &[u64]) -> Result<Vec<DMatrix<f32>>> {
+        let d = self.arch.dims.clone();
+        let mut stale: Vec<u64> = Vec::new();
+        for &s in seqs {
+            let fresh = self
+                .v_cache
+                .get(&s)
+                .is_some_and(|(ver, _)| *ver == self.graph_version);
+            if !fresh && !stale.contains(&s) {
+                stale.push(s);
+            }
+        }
+        // one record at a time, so a record's edges never depend on which others are stale
+        for &s in &stale {
+            let r = self.replay.get(s).expect("held");
+            let n = r.n();
+            let v = if self.arch.cfg.graph == GraphKind::Mean || n < 2 {
+                Arch::dense(n)
+            } else {
+                let layout = Layout::from_counts(&[n]);
+                let h_src = DMatrix::from_column_slice(d.h, n, &r.h_src);
+                let g_src = DMatrix::from_row_slice(n, n, &r.g_src);
+                self.arch
+                    .infer_edges(
+                        &self.stores.graph,
+                        &layout,
+                        &h_src,
+                        std::slice::from_ref(&g_src),
+                        None,
+                    )?
+                    .v
+                    .swap_remove(0)
+            };
+            self.v_cache.insert(
+                s,
+                (self.graph_version, v.transpose().iter().copied().collect()),
+            );
+        }
+        // drop cache entries of records that left the buffer
+        let first = self.replay.first_seq;
+        if self.v_cache.len() > 2 * self.replay.len() + 64 {
+            self.v_cache.retain(|s, _| *s >= first);
+        }
+        Ok(seqs
+            .iter()
+            .map(|s| {
+                let (_, v) = &self.v_cache[s];
+                let n = (v.len() as f64).sqrt() as usize;
+                DMatrix::from_row_slice(n, n, v)
+            })
+            .collect())
+    }
+
+    /// Assembles a batch of the records `seqs`, drawing its noise from the learner RNG.
+    fn batch(&mut self, seqs: &[u64], train_graph: bool) -> Result<Batch<f32>> {
+        let d = self.arch.dims.clone();
+        let v_share = self.current_edges(seqs)?;
+        let recs: Vec<&StepRecord> = seqs
+            .iter()
+            .map(|&s| self.replay.get(s).expect("held"))
+            .collect();
+        let ns: Vec<usize> = recs.iter().map(|r| r.n()).collect();
+        let layout = Layout::from_counts(&ns);
+        let cols = layout.cols();
+        let cat = |f: &dyn Fn(&StepRecord) -> &Vec<f32>, rows: usize| {
+            let data: Vec<f32> = recs.iter().flat_map(|r| f(r).iter().copied()).collect();
+            to_mat(&data, rows, cols)
+        };
+        let mut b = Batch {
+            obs: cat(&|r| &r.obs, d.obs),
+            h: cat(&|r| &r.h, d.h),
+            m: cat(&|r| &r.m, d.m),
+            mbar: cat(&|r| &r.mbar, d.m),
+            u: cat(&|r| &r.u, d.act),
+            r: cat(&|r| &r.r, 1),
+            done: cat(&|r| &r.done, 1),
+            next_obs: cat(&|r| &r.next_obs, d.obs),
+            next_h: cat(&|r| &r.next_h, d.h),
+            next_mbar: cat(&|r| &r.next_mbar, d.m),
+            h_src: cat(&|r| &r.h_src, d.h),
+            logp_old: cat(&|r| &r.logp, 1),
+            v: recs
+                .iter()
+                .map(|r| DMatrix::from_row_slice(r.n(), r.n(), &r.v))
+                .collect(),
+            g_src: recs
+                .iter()
+                .map(|r| DMatrix::from_row_slice(r.n(), r.n(), &r.g_src))
+                .collect(),
+            v_share,
+            train_graph,
+            ..Default::default()
+        };
+        // the previous step's f input per agent, for truncated BPTT
+        b.has_prev = vec![false; cols];
+        b.prev_in = DMatrix::zeros(d.f_in(), cols);
+        for (k, r) in recs.iter().enumerate() {
+            let Some(prev) = r.prev.and_then(|p| self.replay.get(p)) else {
+                continue;
+            };
+            for (i, id) in r.ids.iter().enumerate() {
+                if let Some(j) = prev.ids.iter().position(|p| p == id) {
+                    let c = layout.off[k] + i;
+                    b.has_prev[c] = true;
+                    let mut col = b.prev_in.column_mut(c);
+                    let mut at = 0;
+                    for (src, len) in [(&prev.h, d.h), (&prev.m, d.m), (&prev.obs, d.obs)] {
+                        for q in 0..len {
+                            col[at + q] = src[j * len + q];
+                        }
+                        at += len;
+                    }
+                    for q in 0..d.act {
+                        col[at + q] = prev.u[j * d.act + q].tanh();
+                    }
+                }
+            }
+        }
+        b.gate_noise = recs
+            .iter()
+            .flat_map(|r| r.gate_noise.iter().copied())
+            .collect();
+        let rng = &mut self.rng;
+        let mut normal =
+            |rows: usize| DMatrix::from_fn(rows, cols, |_, _| standard_normal(rng) as f32);
+        b.eps_next = normal(d.act);
+        b.eps_act = normal(d.act);
+        b.eps_graph = normal(d.act);
+        if self.arch.cfg.learner == Learner::Ac {
+            // fresh gate noise for the graph term
+            for u in b.gate_noise.iter_mut() {
+                *u = HardConcrete::noise(&mut self.rng);
+            }
+        }
+        b.layout = layout;
+        Ok(b)
+    }
+
+    /// One gradient step of every group from a batch (frozen copy for the stop-gradients).
+    fn step_on(&mut self, b: &Batch<f32>) -> Result<LossStats> {
+        let mut frozen = self.stores.clone();
+        for s in [
+            &mut self.stores.agent,
+            &mut self.stores.graph,
+            &mut self.stores.critic,
+        ] {
+            s.zero_grad();
+        }
+        let stats = loss(&self.arch, &mut self.stores, &mut frozen, b)?;
+        let clip = self.arch.cfg.max_grad_norm;
+        if clip > 0.0 {
+            clip_grad_norm(&mut self.stores.agent, clip)?;
+            clip_grad_norm(&mut self.stores.critic, clip)?;
+            clip_grad_norm(&mut self.stores.graph, clip)?;
+        }
+        self.opt_agent.step(&mut self.stores.agent)?;
+        self.opt_critic.step(&mut self.stores.critic)?;
+        if b.train_graph && self.arch.cfg.graph == GraphKind::Learned {
+            self.opt_graph.step(&mut self.stores.graph)?;
+        }
+        Ok(stats)
+    }
+
+    fn update_row(&mut self, loss: LossStats, b: &Batch<f32>) -> UpdateRow {
+        let edges =
+            b.v.iter()
+                .map(|v| self.arch.edge_count(v) as f64)
+                .sum::<f64>()
+                / b.v.len().max(1) as f64;
+        let now = Instant::now();
+        let sps = match self.last_time {
+            Some((t, s)) => {
+                (self.counters.step - s) as f64 / now.duration_since(t).as_secs_f64().max(1e-9)
+            }
+            None => 0.0,
+        };
+        self.last_time = Some((now, self.counters.step));
+        let row = UpdateRow {
+            update: self.counters.updates,
+            step: self.counters.step,
+            loss,
+            edges,
+            graph_step: b.train_graph,
+            sps,
+        };
+        self.counters.updates += 1;
+        row
+    }
+
+    fn take_graph_due(&mut self) -> bool {
+        let due = self.counters.graph_due;
+        if due {
+            self.counters.graph_due = false;
+            self.counters.graph_updates += 1;
+            self.graph_version += 1;
+        }
+        due
+    }
+
+    /// One off-policy update (ac).
+    fn update_ac(&mut self) -> Result<UpdateRow> {
+        let seqs = self.replay.sample(self.arch.cfg.batch, &mut self.rng);
+        let train_graph = self.counters.graph_due;
+        let b = self.batch(&seqs, train_graph)?;
+        if train_graph {
+            self.take_graph_due();
+        }
+        let stats = self.step_on(&b)?;
+        // polyak target
+        let tau = self.arch.cfg.tau as f32;
+        let ids: Vec<_> = self.stores.critic.ids().collect();
+        for id in ids {
+            let src = self.stores.critic.value(id).clone();
+            let dst = self.stores.target.value_mut(id);
+            dst.zip_apply(&src, |t, s| *t = (1.0 - tau) * *t + tau * s);
+        }
+        Ok(self.update_row(stats, &b))
+    }
+
+    /// One on-policy update (pg) on the whole rollout, then the rollout is cleared.
+    fn update_pg(&mut self) -> Result<UpdateRow> {
+        let cfg = self.arch.cfg.clone();
+        let seqs: Vec<u64> = (self.replay.first_seq..self.replay.next_seq()).collect();
+        let train_graph = self.counters.graph_due;
+        let mut b = self.batch(&seqs, train_graph)?;
+        if train_graph {
+            self.take_graph_due();
+        }
+        // values of every state and next state with the current critic (stop-gradient)
+        let mut c = MlpCache::default();
+        let v = self
+            .arch
+            .critic
+            .forward(
+                &self.stores.critic,
+                &critic_input(&b.obs, &b.h, &b.mbar, None),
+                &mut c,
+            )?
+            .clone();
+        let vn = self
+            .arch
+            .critic
+            .forward(
+                &self.stores.critic,
+                &critic_input(&b.next_obs, &b.next_h, &b.next_mbar, None),
+                &mut c,
+            )?
+            .clone();
+        let rhat = shared_rewards(&b.layout, &b.r, &b.v, cfg.share_rewards);
+        // each agent's next transition: the same id in the following record of the episode
+        let cols = b.layout.cols();
+        let mut next = vec![None; cols];
+        for k in 0..b.layout.steps().saturating_sub(1) {
+            let (r0, r1) = (
+                self.replay.get(seqs[k]).expect("held"),
+                self.replay.get(seqs[k + 1]).expect("held"),
+            );
+            if r1.prev != Some(seqs[k]) {
+                continue;
+            }
+            for (i, id) in r0.ids.iter().enumerate() {
+                if let Some(j) = r1.ids.iter().position(|x| x == id) {
+                    next[b.layout.off[k] + i] = Some(b.layout.off[k + 1] + j);
+                }
+            }
+        }
+        let done: Vec<bool> = b.done.iter().map(|&x| x > 0.5).collect();
+        let f64s =
+            |m: &DMatrix<f32>, r: usize| m.row(r).iter().map(|&x| x as f64).collect::<Vec<_>>();
+        let (adv, ret_s) = gae(
+            &f64s(&rhat, 0),
+            &done,
+            &f64s(&v, 0),
+            &f64s(&vn, 0),
+            &next,
+            cfg.gamma,
+            cfg.pg.gae_lambda,
+        );
+        let (adv_r, ret_r) = gae(
+            &f64s(&b.r, 0),
+            &done,
+            &f64s(&v, 1),
+            &f64s(&vn, 1),
+            &next,
+            cfg.gamma,
+            cfg.pg.gae_lambda,
+        );
+        let mean = adv.iter().sum::<f64>() / cols as f64;
+        let std = (adv.iter().map(|a| (a - mean).powi(2)).sum::<f64>() / cols as f64)
+            .sqrt()
+            .max(1e-8);
+        let row_of = |x: Vec<f64>| {
+            DMatrix::from_row_slice(1, cols, &x.iter().map(|&v| v as f32).collect::<Vec<_>>())
+        };
+        b.adv = row_of(adv.iter().map(|a| (a - mean) / std).collect());
+        b.ret_s = row_of(ret_s);
+        b.ret_r = row_of(ret_r);
+        let mut team = vec![0.0; cols];
+        for (&off, &n) in b.layout.off.iter().zip(&b.layout.n) {
+            let s: f64 = adv_r[off..off + n].iter().sum();
+            team[off..off + n].iter_mut().for_each(|t| *t = s);
+        }
+        b.adv_team = row_of(team);
+        let epochs = if cfg.pg.clip > 0.0 { cfg.pg.epochs } else { 1 };
+        let mut stats = LossStats::default();
+        for e in 0..epochs {
+            b.train_graph = train_graph && e == 0;
+            let s = self.step_on(&b)?;
+            if e == 0 {
+                stats = s;
+            }
+        }
+        b.train_graph = train_graph;
+        self.replay.clear();
+        Ok(self.update_row(stats, &b))
+    }
+}
+
+fn x_col(m: &DMatrix<f32>, c: usize, at: usize, len: usize) -> Vec<f32> {
+    m.column(c).rows(at, len).iter().copied().collect()
+}
+
+/// Mean ± std of deterministic evaluation episodes.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct EvalSummary {
+    /// team return per episode
+    pub returns: Vec<f64>,
+    /// mean non-zero edges per episode
+    pub edges: Vec<f64>,
+    /// episode lengths
+    pub lengths: Vec<usize>,
+    /// mean of `returns`
+    pub return_mean: f64,
+    /// standard deviation of `returns`
+    pub return_std: f64,
+    /// mean of `edges`
+    pub edges_mean: f64,
+    /// standard deviation of `edges`
+    pub edges_std: f64,
+}
+
+fn mean_std(x: &[f64]) -> (f64, f64) {
+    let n = x.len().max(1) as f64;
+    let m = x.iter().sum::<f64>() / n;
+    (
+        m,
+        (x.iter().map(|v| (v - m).powi(2)).sum::<f64>() / n).sqrt(),
+    )
+}
+
+/// Runs `episodes` episodes with the deterministic policy (mean action, deterministic gate),
+/// episode k seeded from `copy_seed(seed, k)`. The trainer's counters are left as they were.
+pub fn evaluate(tr: &mut Trainer, episodes: usize, seed: u64) -> Result<EvalSummary> {
+    let saved = tr.counters.clone();
+    let (mut returns, mut edges, mut lengths) = (Vec::new(), Vec::new(), Vec::new());
+    for k in 0..episodes {
+        tr.counters.episode = k as u64;
+        tr.start_episode(seed, true)?;
+        loop {
+            let (_, done) = tr.env_step(true)?;
+            if done {
+                break;
+            }
+        }
+        let row = tr.finish_episode();
+        returns.push(row.team_return);
+        edges.push(row.edges);
+        lengths.push(row.length);
+    }
+    tr.counters = saved;
+    let (return_mean, return_std) = mean_std(&returns);
+    let (edges_mean, edges_std) = mean_std(&edges);
+    Ok(EvalSummary {
+        returns,
+        edges,
+        lengths,
+        return_mean,
+        return_std,
+        edges_mean,
+        edges_std,
+    })
+}
+
+/// Trains SMAL with the default config on `env_name` for about `seconds` of wall time after a
+/// warm-up of the replay buffer, and returns env steps per second including updates (the
+/// default schedule: one update of batch 250 every 25 env steps). For `smal bench train`.
+pub fn bench_train(env_name: &str, seconds: f64) -> Result<f64> {
+    let smal = SmalConfig {
+        warmup: 1000,
+        checkpoint_every: usize::MAX / 2,
+        ..Default::default()
+    };
+    let spec = RunSpec {
+        env: env_name.to_string(),
+        env_toml: String::new(),
+        seed: 0,
+        steps: 1000,
+        smal,
+    };
+    let mut tr = Trainer::new(spec)?;
+    tr.run(&mut NullObserver)?;
+    // timed part: chunks of 500 steps until the time is spent
+    let start = Instant::now();
+    let first = tr.counters.step;
+    while start.elapsed().as_secs_f64() < seconds {
+        tr.spec.steps = tr.counters.step + 500;
+        tr.run(&mut NullObserver)?;
+    }
+    Ok((tr.counters.step - first) as f64 / start.elapsed().as_secs_f64())
+}
+
+/// The parameter stores of a trainer in f32 (for tests and tools).
+pub fn stores(tr: &Trainer) -> [&ParamStore<f32>; 4] {
+    [
+        &tr.stores.agent,
+        &tr.stores.graph,
+        &tr.stores.critic,
+        &tr.stores.target,
+    ]
+}
+
+impl From<std::io::Error> for AlgoError {
+    fn from(source: std::io::Error) -> Self {
+        AlgoError::Io {
+            path: std::path::PathBuf::new(),
+            source,
+        }
+    }
+}
