@@ -33,3 +33,4 @@ pub mod envs;
 pub mod models;
 pub mod mujoco;
 pub mod nn;
+pub mod record;

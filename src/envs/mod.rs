@@ -238,6 +238,7 @@ pub fn push_f64s(out: &mut Vec<u8>, values: &[f64]) {
     }
 }
 
+pub mod fast;
 pub mod generic;
 pub mod multiant;
 pub mod registry;

@@ -60,6 +60,9 @@ pub fn make(name: &str, config: Option<&str>) -> Result<Box<dyn MultiAgentEnv>> 
         "multiant" => Ok(Box::new(MultiAnt::new(parse_config::<MultiAntConfig>(
             config,
         )?)?)),
+        // the tiny envs of the learning tests (not part of ALL_ENVS)
+        "signal" => Ok(Box::new(super::fast::Fast::signal(parse_config(config)?)?)),
+        "share" => Ok(Box::new(super::fast::Fast::share(parse_config(config)?)?)),
         _ if is_model_path(name) => {
             if config.is_some_and(|c| !c.trim().is_empty()) {
                 return Err(EnvError::Config {

@@ -7,12 +7,14 @@
 //! | [`networks`] | π, f, φ, ψ, the critic, messages, shared rewards, the gate, with backward passes |
 //! | [`losses`] | the actor-critic and policy-gradient losses as pure functions of a batch |
 //! | [`train`] | the training loop (rollout → store → update → graph update → log → checkpoint) and evaluation |
+//! | [`run`] | a run directory: config, metrics CSV files, checkpoints, resume |
 //! | [`checkpoint`] | one safetensors file with every parameter, optimiser state, the replay buffer and the RNG |
 
 pub mod checkpoint;
 pub mod config;
 pub mod losses;
 pub mod networks;
+pub mod run;
 pub mod train;
 
 pub use config::SmalConfig;
