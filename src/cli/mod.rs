@@ -2,9 +2,11 @@
 //! typed, and here they become one message and a non-zero exit status.
 
 mod bench;
+mod eval;
 mod inspect;
 mod models;
 mod rollout;
+mod train;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -29,6 +31,10 @@ pub enum Command {
     Models(models::ModelsArgs),
     /// Drive an env with a fixed policy and record every step to CSV.
     Rollout(rollout::RolloutArgs),
+    /// Train SMAL on an env (or resume a run).
+    Train(train::TrainArgs),
+    /// Evaluate a trained SMAL policy deterministically.
+    Eval(eval::EvalArgs),
 }
 
 /// Prints a line to stdout; a closed pipe (`smal … | head`) ends the program quietly.
@@ -66,5 +72,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Bench(a) => bench::run(&a),
         Command::Models(a) => models::run(&a),
         Command::Rollout(a) => rollout::run(&a),
+        Command::Train(a) => train::run(&a),
+        Command::Eval(a) => eval::run(&a),
     }
 }

@@ -1,0 +1,59 @@
+//! `smal eval`: the deterministic policy (mean action, deterministic gate) of a checkpoint or
+//! of a run directory's newest checkpoint; mean ± std of the team return and the edge count, and
+//! a per-episode CSV.
+
+use super::outln;
+use crate::algos::smal::{checkpoint, evaluate};
+use anyhow::Context;
+use std::path::PathBuf;
+
+/// Arguments of `smal eval`.
+#[derive(Debug, clap::Args)]
+pub struct EvalArgs {
+    /// a run directory (its newest checkpoint) or a checkpoint file
+    pub run: PathBuf,
+    /// episodes to run
+    #[arg(long, default_value_t = 10)]
+    pub episodes: usize,
+    /// seed of the evaluation episodes
+    #[arg(long, default_value_t = 12345)]
+    pub seed: u64,
+    /// per-episode CSV (default: `eval_<seed>.csv` beside the checkpoint)
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+}
+
+/// Runs `smal eval`.
+pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
+    let ckpt = if args.run.is_dir() {
+        crate::record::checkpoints(&args.run)?
+            .pop()
+            .map(|(_, p)| p)
+            .with_context(|| format!("no checkpoint in {}", args.run.display()))?
+    } else {
+        args.run.clone()
+    };
+    let mut tr = checkpoint::restore(&ckpt).with_context(|| format!("load {}", ckpt.display()))?;
+    let ev = evaluate(&mut tr, args.episodes, args.seed)?;
+    let out = args.out.clone().unwrap_or_else(|| {
+        ckpt.parent()
+            .unwrap_or(std::path::Path::new("."))
+            .join(format!("eval_{}.csv", args.seed))
+    });
+    let mut csv = String::from("episode,length,team_return,edges\n");
+    for (k, ((r, e), l)) in ev.returns.iter().zip(&ev.edges).zip(&ev.lengths).enumerate() {
+        csv.push_str(&format!("{k},{l},{r:?},{e:?}\n"));
+    }
+    crate::record::atomic_write(&out, csv.as_bytes())?;
+    outln!("checkpoint {} (step {})", ckpt.display(), tr.counters.step);
+    outln!(
+        "return {:.4} ± {:.4}   edges {:.3} ± {:.3}   over {} episodes",
+        ev.return_mean,
+        ev.return_std,
+        ev.edges_mean,
+        ev.edges_std,
+        args.episodes
+    );
+    outln!("per-episode CSV {}", out.display());
+    Ok(())
+}
