@@ -41,7 +41,13 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
             .join(format!("eval_{}.csv", args.seed))
     });
     let mut csv = String::from("episode,length,team_return,edges\n");
-    for (k, ((r, e), l)) in ev.returns.iter().zip(&ev.edges).zip(&ev.lengths).enumerate() {
+    for (k, ((r, e), l)) in ev
+        .returns
+        .iter()
+        .zip(&ev.edges)
+        .zip(&ev.lengths)
+        .enumerate()
+    {
         csv.push_str(&format!("{k},{l},{r:?},{e:?}\n"));
     }
     crate::record::atomic_write(&out, csv.as_bytes())?;

@@ -69,7 +69,10 @@ impl Progress for Bar {
             b.set_position(step);
             if step % 100 == 0 {
                 let msg = last.map_or(String::new(), |e| {
-                    format!("{sps:.0} steps/s  return {:.2}  edges {:.2}", e.team_return, e.edges)
+                    format!(
+                        "{sps:.0} steps/s  return {:.2}  edges {:.2}",
+                        e.team_return, e.edges
+                    )
                 });
                 b.set_message(msg);
             }
@@ -95,8 +98,10 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
         bar: std::io::stderr().is_terminal().then(|| {
             let b = indicatif::ProgressBar::new(args.steps.unwrap_or(0));
             b.set_style(
-                indicatif::ProgressStyle::with_template("{bar:30} {pos}/{len} {elapsed_precise} {msg}")
-                    .expect("template"),
+                indicatif::ProgressStyle::with_template(
+                    "{bar:30} {pos}/{len} {elapsed_precise} {msg}",
+                )
+                .expect("template"),
             );
             b
         }),
@@ -111,7 +116,8 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
     }
     let file = match &args.config {
         Some(p) => {
-            let text = std::fs::read_to_string(p).with_context(|| format!("cannot read {}", p.display()))?;
+            let text = std::fs::read_to_string(p)
+                .with_context(|| format!("cannot read {}", p.display()))?;
             parse_file(&text).with_context(|| format!("config {}", p.display()))?
         }
         None => TrainFile::default(),
@@ -144,14 +150,21 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
         .duration_since(std::time::UNIX_EPOCH)
         .map(|d| d.as_secs())
         .unwrap_or(0);
-    let dir = args.out.join(crate::record::run_name(&args.env, "smal", args.seed, now));
+    let dir = args
+        .out
+        .join(crate::record::run_name(&args.env, "smal", args.seed, now));
     outln!("run directory {}", dir.display());
     outln!("config:\n{config_toml}");
     let tr = train_in_dir(&dir, Some((&spec, &config_toml)), None, &mut bar).context("train")?;
     if let Some(b) = &bar.bar {
         b.finish_and_clear();
     }
-    outln!("done: {} env steps, {} updates, {} episodes", tr.counters.step, tr.counters.updates, tr.counters.episode);
+    outln!(
+        "done: {} env steps, {} updates, {} episodes",
+        tr.counters.step,
+        tr.counters.updates,
+        tr.counters.episode
+    );
     outln!("{}", dir.display());
     Ok(())
 }

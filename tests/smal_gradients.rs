@@ -1,0 +1,184 @@
+//! Finite differences (f64) of the whole SMAL loss J = critic + actor + graph terms, for both
+//! learners and the main options, on a tiny instance (N = 3, two steps): every parameter of π,
+//! f, φ, ψ and the critic, with the paths through the messages (f via BPTT, φ/ψ via v → m̄ → π)
+//! and λ J2. Stop-gradient inputs come from a frozen copy of the base point.
+
+use nalgebra::DMatrix;
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use smal::algos::smal::config::{
+    Gate, GraphEncoder, Learner, MessageNorm, Mode, PgConfig, SmalConfig,
+};
+use smal::algos::smal::losses::{loss, Batch};
+use smal::algos::smal::networks::{build, Arch, Layout, Stores};
+use smal::nn::gradcheck::{compare, STEP};
+use smal::nn::params::ParamStore;
+
+fn rand_mat(r: usize, c: usize, s: f64, rng: &mut ChaCha8Rng) -> DMatrix<f64> {
+    DMatrix::from_fn(r, c, |_, _| rng.random_range(-s..s))
+}
+
+fn graph(n: usize, lo: f64, rng: &mut ChaCha8Rng) -> DMatrix<f64> {
+    DMatrix::from_fn(n, n, |i, j| {
+        if i == j {
+            0.0
+        } else {
+            rng.random_range(lo..1.0)
+        }
+    })
+}
+
+fn tiny_batch(arch: &Arch, ns: &[usize], rng: &mut ChaCha8Rng) -> Batch<f64> {
+    let d = &arch.dims;
+    let layout = Layout::from_counts(ns);
+    let b = layout.cols();
+    let pairs = layout.pairs().len();
+    let lo = if arch.cfg.mode == Mode::Competitive {
+        -1.0
+    } else {
+        0.05
+    };
+    Batch {
+        obs: rand_mat(d.obs, b, 1.0, rng),
+        h: rand_mat(d.h, b, 0.5, rng),
+        m: rand_mat(d.m, b, 0.8, rng),
+        mbar: rand_mat(d.m, b, 0.5, rng),
+        u: rand_mat(d.act, b, 1.0, rng),
+        r: rand_mat(1, b, 1.0, rng),
+        done: DMatrix::from_fn(1, b, |_, c| if c == 1 { 1.0 } else { 0.0 }),
+        next_obs: rand_mat(d.obs, b, 1.0, rng),
+        next_h: rand_mat(d.h, b, 0.5, rng),
+        next_mbar: rand_mat(d.m, b, 0.5, rng),
+        v: ns.iter().map(|&n| graph(n, lo, rng)).collect(),
+        v_share: ns.iter().map(|&n| graph(n, lo, rng)).collect(),
+        h_src: rand_mat(d.h, b, 0.5, rng),
+        g_src: ns.iter().map(|&n| graph(n, 0.2, rng)).collect(),
+        has_prev: (0..b).map(|c| c % 3 != 2).collect(),
+        prev_in: rand_mat(d.f_in(), b, 0.8, rng),
+        eps_next: rand_mat(d.act, b, 1.0, rng),
+        eps_act: rand_mat(d.act, b, 1.0, rng),
+        eps_graph: rand_mat(d.act, b, 1.0, rng),
+        gate_noise: (0..pairs).map(|_| rng.random_range(0.35..0.65)).collect(),
+        logp_old: rand_mat(1, b, 1.0, rng).map(|x| x - 1.0),
+        adv: rand_mat(1, b, 1.0, rng),
+        ret_s: rand_mat(1, b, 1.0, rng),
+        ret_r: rand_mat(1, b, 1.0, rng),
+        adv_team: rand_mat(1, b, 1.0, rng),
+        train_graph: true,
+        layout,
+    }
+}
+
+fn tiny(cfg: SmalConfig, seed: u64) -> (Arch, Stores<f64>) {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let cfg = SmalConfig {
+        hidden: 8,
+        h_dim: 2,
+        m_dim: 2,
+        g_dim: 4,
+        alpha: 0.1,
+        lambda: 0.7,
+        ..cfg
+    };
+    let (arch, mut stores) = build::<f64, _>(&cfg, 2, 1, 3, &mut rng).unwrap();
+    // logits near 0 so the gates are inside (0, 1) and carry gradient
+    let last = arch.phi.layers[arch.phi.layers.len() - 1].bias;
+    stores.graph.value_mut(last).fill(0.0);
+    // a target different from the critic
+    for id in stores.target.ids().collect::<Vec<_>>() {
+        stores.target.value_mut(id).apply(|x| *x *= 0.9);
+    }
+    (arch, stores)
+}
+
+fn total(arch: &Arch, live: &Stores<f64>, base: &Stores<f64>, b: &Batch<f64>) -> f64 {
+    let mut live = live.clone();
+    let mut frozen = base.clone();
+    loss(arch, &mut live, &mut frozen, b).unwrap().total
+}
+
+fn group(s: &mut Stores<f64>, g: usize) -> &mut ParamStore<f64> {
+    match g {
+        0 => &mut s.agent,
+        1 => &mut s.graph,
+        _ => &mut s.critic,
+    }
+}
+
+fn check(cfg: SmalConfig, label: &str) {
+    let (arch, base) = tiny(cfg, 11);
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let b = tiny_batch(&arch, &[3, 3], &mut rng);
+    let mut live = base.clone();
+    let mut frozen = base.clone();
+    for g in 0..3 {
+        group(&mut live, g).zero_grad();
+    }
+    loss(&arch, &mut live, &mut frozen, &b).unwrap();
+    for g in 0..3 {
+        let names: Vec<_> = group(&mut live.clone(), g).ids().collect();
+        for id in names {
+            let analytic = group(&mut live, g).grad(id).clone();
+            let mut numeric = DMatrix::zeros(analytic.nrows(), analytic.ncols());
+            let mut probe = base.clone();
+            for k in 0..analytic.len() {
+                let x0 = group(&mut probe, g).value(id).as_slice()[k];
+                group(&mut probe, g).value_mut(id).as_mut_slice()[k] = x0 + STEP;
+                let fp = total(&arch, &probe, &base, &b);
+                group(&mut probe, g).value_mut(id).as_mut_slice()[k] = x0 - STEP;
+                let fm = total(&arch, &probe, &base, &b);
+                group(&mut probe, g).value_mut(id).as_mut_slice()[k] = x0;
+                numeric.as_mut_slice()[k] = (fp - fm) / (2.0 * STEP);
+            }
+            let name = format!("{label}: {}", group(&mut live, g).name(id));
+            assert!(
+                analytic.iter().any(|&x| x != 0.0),
+                "{name}: zero gradient (path not covered)"
+            );
+            compare(&name, analytic.as_slice(), numeric.as_slice(), 1e-4).unwrap();
+        }
+    }
+}
+
+#[test]
+fn ac_loss_matches_finite_differences() {
+    check(SmalConfig::default(), "ac");
+}
+
+#[test]
+fn ac_options_match_finite_differences() {
+    check(
+        SmalConfig {
+            mode: Mode::Competitive,
+            message_norm: MessageNorm::Weighted,
+            graph_encoder: GraphEncoder::Spectral,
+            agent_id_input: true,
+            ..Default::default()
+        },
+        "ac competitive weighted spectral",
+    );
+    check(
+        SmalConfig {
+            gate: Gate::Sigmoid,
+            message_norm: MessageNorm::Sum,
+            graph_encoder: GraphEncoder::Mean,
+            ..Default::default()
+        },
+        "ac sigmoid sum mean-encoder",
+    );
+}
+
+#[test]
+fn pg_loss_matches_finite_differences() {
+    let pg = |clip| SmalConfig {
+        learner: Learner::Pg,
+        pg: PgConfig {
+            clip,
+            entropy_coef: 0.05,
+            ..Default::default()
+        },
+        ..Default::default()
+    };
+    check(pg(0.0), "pg");
+    check(pg(0.5), "pg clipped");
+}
