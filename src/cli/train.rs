@@ -67,7 +67,7 @@ impl Progress for Bar {
         if let Some(b) = &self.bar {
             b.set_length(total);
             b.set_position(step);
-            if step % 100 == 0 {
+            if step.is_multiple_of(100) {
                 let msg = last.map_or(String::new(), |e| {
                     format!(
                         "{sps:.0} steps/s  return {:.2}  edges {:.2}",

@@ -687,11 +687,9 @@ impl Arch {
         };
         ef.g = DMatrix::zeros(d.g, layout.steps());
         ef.psi_caches = vec![PsiCache::default(); layout.steps()];
-        for k in 0..layout.steps() {
+        for (k, (src, cache)) in g_src.iter().zip(ef.psi_caches.iter_mut()).enumerate() {
             let hk = h_src.columns(layout.off[k], layout.n[k]).into_owned();
-            let g = self
-                .psi
-                .forward(graph, &hk, &g_src[k], &mut ef.psi_caches[k])?;
+            let g = self.psi.forward(graph, &hk, src, cache)?;
             ef.g.set_column(k, &g.column(0));
         }
         let mut x = DMatrix::zeros(2 * d.h + d.g, pairs.len());

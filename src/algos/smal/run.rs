@@ -130,7 +130,7 @@ impl Observer for RunFiles<'_> {
     fn progress(&mut self, step: u64, total: u64) {
         self.progress
             .step(step, total, self.last_ep.as_ref(), self.last_sps);
-        if step % self.log_every == 0 || step == total {
+        if step.is_multiple_of(self.log_every) || step == total {
             let ep = self
                 .last_ep
                 .as_ref()

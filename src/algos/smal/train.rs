@@ -290,7 +290,7 @@ impl Trainer {
         self.ep = Episode {
             running: true,
             rng: Some(ChaCha8Rng::seed_from_u64(copy_seed(
-                seed ^ 0x5EED_0F_E915_0DE5,
+                seed ^ 0x005E_ED0F_E915_0DE5,
                 self.counters.episode,
             ))),
             ids,
@@ -467,14 +467,14 @@ impl Trainer {
             self.ep.prev_seq = Some(seq);
             self.counters.step += 1;
             let step = self.counters.step;
-            if step % cfg.graph_schedule.train_every as u64 == 0 && cfg.graph == GraphKind::Learned
+            if step.is_multiple_of(cfg.graph_schedule.train_every as u64) && cfg.graph == GraphKind::Learned
             {
                 self.counters.graph_due = true;
             }
             // --- update ---
             match cfg.learner {
                 Learner::Ac => {
-                    if step >= cfg.warmup as u64 && step % cfg.update_every as u64 == 0 {
+                    if step >= cfg.warmup as u64 && step.is_multiple_of(cfg.update_every as u64) {
                         let row = self.update_ac()?;
                         obs.update(&row)?;
                     }
