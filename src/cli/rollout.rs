@@ -75,6 +75,14 @@ pub fn run(args: &RolloutArgs) -> anyhow::Result<()> {
         let (tm, ts) = mean_std(&v);
         super::outln!("  reward/{t}: {tm:.3} ± {ts:.3}");
     }
+    super::outln!(
+        "  spaces: up to {} agents, obs {}, act {} in [-1, 1], dt {} s, max_steps {}",
+        spec.max_agents,
+        spec.obs_dim,
+        spec.act_dim,
+        spec.dt,
+        spec.max_steps
+    );
     if args.json {
         super::outln!("{}", serde_json::to_string(&episodes)?);
     }
