@@ -236,3 +236,4 @@ pub fn push_f64s(out: &mut Vec<u8>, values: &[f64]) {
         out.extend_from_slice(&v.to_le_bytes());
     }
 }
+pub mod multiwalker;

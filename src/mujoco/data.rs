@@ -303,6 +303,56 @@ impl<M: Deref<Target = Model>> Data<M> {
         }
     }
 
+    /// Casts a ray like [`Data::ray`], seeing only geoms whose group `g` has `geomgroup[g] != 0`
+    /// (`mj_ray` with a geomgroup filter, shape (mjNGROUP = 6,)).
+    /// Returns the distance in units of `|vec|` and the geom hit, or `None`.
+    pub fn ray_group(
+        &self,
+        pnt: [f64; 3],
+        vec: [f64; 3],
+        geomgroup: &[u8; sys::mjNGROUP as usize],
+        exclude_body: Option<usize>,
+        include_static: bool,
+    ) -> Option<(f64, usize)> {
+        let mut geom: i32 = -1;
+        let mut dist: f64 = -1.0;
+        let exclude = exclude_body.map(|b| b as i32).unwrap_or(-1);
+        // SAFETY: pnt and vec hold 3 values each, geomgroup mjNGROUP bytes; the data is a valid
+        // data of this model; errors are trapped (none are expected).
+        let rc = unsafe {
+            sys::smal_ray(
+                self.model.raw(),
+                self.ptr.as_ptr(),
+                pnt.as_ptr(),
+                vec.as_ptr(),
+                geomgroup.as_ptr(),
+                include_static as u8,
+                exclude,
+                &mut geom,
+                &mut dist,
+            )
+        };
+        if rc != 0 || geom < 0 || dist < 0.0 {
+            None
+        } else {
+            Some((dist, geom as usize))
+        }
+    }
+
+    /// The geom pair (geom1, geom2) of each active contact, without allocating.
+    pub fn contact_geoms(&self) -> impl Iterator<Item = (usize, usize)> + '_ {
+        // SAFETY: contact holds at least ncon entries (ncon <= nconmax) while self is borrowed.
+        let c = unsafe { slice(self.d().contact, self.ncon()) };
+        c.iter().map(|c| (c.geom1 as usize, c.geom2 as usize))
+    }
+
+    /// Joint-space inertia matrix in MuJoCo's sparse form, shape (nM,); the diagonal entry of
+    /// dof `j` is at `dof_madr()[j]` (`qM`, computed by `mj_forward` / `mj_step`).
+    pub fn qm(&self) -> &[f64] {
+        // SAFETY: qM holds nM values while self lives.
+        unsafe { slice(self.d().qM, self.model.nm()) }
+    }
+
     /// Simulation time, s.
     pub fn time(&self) -> f64 {
         self.d().time
@@ -460,6 +510,8 @@ arrays! {
     xipos, xipos_mut, xipos, |m| 3 * m.nbody();
     /// Geom positions, world frame, m, shape (ngeom, 3).
     geom_xpos, geom_xpos_mut, geom_xpos, |m| 3 * m.ngeom();
+    /// Geom orientations as rotation matrices, world frame, shape (ngeom, 3, 3) row-major.
+    geom_xmat, geom_xmat_mut, geom_xmat, |m| 9 * m.ngeom();
     /// Site positions, world frame, m, shape (nsite, 3).
     site_xpos, site_xpos_mut, site_xpos, |m| 3 * m.nsite();
     /// External (contact) force on each body, com-based [torque, force], shape (nbody, 6);

@@ -608,6 +608,89 @@ impl Model {
         unsafe { slice(self.m().key_act, self.nkey() * self.na()) }
     }
 
+    /// Number of entries of the joint-space inertia matrix in sparse form (`nM`).
+    pub fn nm(&self) -> usize {
+        self.m().nM as usize
+    }
+    /// Address of each dof's diagonal entry in `qM`, shape (nv,) (`dof_Madr`).
+    pub fn dof_madr(&self) -> &[i32] {
+        // SAFETY: dof_Madr holds nv ints for the model's lifetime.
+        unsafe { slice(self.m().dof_Madr, self.nv()) }
+    }
+    /// Diagonal inertia of each body in its inertial frame, kg·m², shape (nbody, 3) flattened.
+    pub fn body_inertia(&self) -> &[f64] {
+        // SAFETY: body_inertia holds nbody x 3 values.
+        unsafe { slice(self.m().body_inertia, 3 * self.nbody()) }
+    }
+    /// Centre of mass of each body in its body frame, m, shape (nbody, 3) flattened.
+    pub fn body_ipos(&self) -> &[f64] {
+        // SAFETY: body_ipos holds nbody x 3 values.
+        unsafe { slice(self.m().body_ipos, 3 * self.nbody()) }
+    }
+    /// Visual group of each geom (0..6, used by `mj_ray`'s filter), shape (ngeom,).
+    pub fn geom_group(&self) -> &[i32] {
+        // SAFETY: geom_group holds ngeom ints.
+        unsafe { slice(self.m().geom_group, self.ngeom()) }
+    }
+    /// Colour of each geom, rgba in [0, 1], shape (ngeom, 4) flattened.
+    pub fn geom_rgba(&self) -> &[f32] {
+        // SAFETY: geom_rgba holds ngeom x 4 floats.
+        unsafe { slice(self.m().geom_rgba, 4 * self.ngeom()) }
+    }
+    /// Number of heightfields (`nhfield`).
+    pub fn nhfield(&self) -> usize {
+        self.m().nhfield as usize
+    }
+    /// Rows (along y) and columns (along x) of heightfield `h`; `None` when `h >= nhfield`.
+    pub fn hfield_shape(&self, h: usize) -> Option<(usize, usize)> {
+        if h >= self.nhfield() {
+            return None;
+        }
+        // SAFETY: hfield_nrow and hfield_ncol hold nhfield ints; h is in range.
+        let (r, c) = unsafe {
+            (
+                slice(self.m().hfield_nrow, self.nhfield())[h],
+                slice(self.m().hfield_ncol, self.nhfield())[h],
+            )
+        };
+        Some((r as usize, c as usize))
+    }
+    /// Size of heightfield `h`: (x half, y half, z top, z bottom), m; `None` when out of range.
+    pub fn hfield_size(&self, h: usize) -> Option<[f64; 4]> {
+        if h >= self.nhfield() {
+            return None;
+        }
+        // SAFETY: hfield_size holds nhfield x 4 values; h is in range.
+        let s = unsafe { slice(self.m().hfield_size, 4 * self.nhfield()) };
+        Some([s[4 * h], s[4 * h + 1], s[4 * h + 2], s[4 * h + 3]])
+    }
+    /// Elevations of heightfield `h` in [0, 1] (times z top), shape (nrow, ncol) row-major;
+    /// `None` when out of range.
+    pub fn hfield_data(&self, h: usize) -> Option<&[f32]> {
+        let (r, c) = self.hfield_shape(h)?;
+        // SAFETY: hfield_adr holds nhfield ints; hfield_data holds nhfielddata floats, of which
+        // heightfield h owns nrow x ncol from its address (sizes as in mjmodel.h).
+        unsafe {
+            let adr = slice(self.m().hfield_adr, self.nhfield())[h] as usize;
+            let all = slice(self.m().hfield_data, self.m().nhfielddata as usize);
+            all.get(adr..adr + r * c)
+        }
+    }
+    /// Mutable elevations of heightfield `h`, shape (nrow, ncol) row-major; `None` when out of
+    /// range. Needs `&mut self`: write on a private copy ([`Model::try_clone`]) that no
+    /// [`Data`](super::Data) is stepping on another thread; the values are read at the next
+    /// collision or ray.
+    pub fn hfield_data_mut(&mut self, h: usize) -> Option<&mut [f32]> {
+        let (r, c) = self.hfield_shape(h)?;
+        // SAFETY: as in hfield_data; &mut self gives exclusive access to the model's arrays.
+        unsafe {
+            let m = self.ptr.as_mut();
+            let adr = slice(m.hfield_adr, m.nhfield as usize)[h] as usize;
+            let all = super::slice_mut(m.hfield_data, m.nhfielddata as usize);
+            all.get_mut(adr..adr + r * c)
+        }
+    }
+
     /// Whether `other` is this very model (same `mjModel`).
     pub fn same_as(&self, other: &Model) -> bool {
         self.ptr == other.ptr
