@@ -174,9 +174,8 @@ fn rot(a: f64, (x, z): (f64, f64)) -> (f64, f64) {
 /// 0, knees −0.1), m (positive).
 pub fn start_foot_drop() -> f64 {
     let mut lowest: f64 = 0.0;
-    for side in 0..2 {
+    for phi in THIGH_REF {
         let hip = (0.0, HIP_Z);
-        let phi = THIGH_REF[side];
         let knee = {
             let d = rot(phi, (0.0, -LEG_H));
             (hip.0 + d.0, hip.1 + d.1)
@@ -238,6 +237,8 @@ pub struct MultiWalker {
     /// the initial hull forces are still applied (first step of the episode)
     initial_force: bool,
     blowups: usize,
+    /// hull centre of mass (x, z) in the body frame, m
+    hull_com: (f64, f64),
 }
 
 impl MultiWalker {
@@ -313,6 +314,7 @@ impl MultiWalker {
             action_buf: Vec::with_capacity(ACT_DIM * n),
             initial_force: false,
             blowups: 0,
+            hull_com: model::hull_mass_props().com,
             config,
         })
     }
@@ -417,8 +419,8 @@ impl MultiWalker {
         let pose = [
             hull[0], hull[1], hull[2], joints[0], joints[1], joints[2], joints[3],
         ];
-        for k in 0..7 {
-            d.qpos_mut()[w.qpos[k]] = pose[k];
+        for (k, v) in pose.into_iter().enumerate() {
+            d.qpos_mut()[w.qpos[k]] = v;
             d.qvel_mut()[w.dof[k]] = 0.0;
         }
         d.forward()?;
@@ -511,11 +513,11 @@ impl MultiWalker {
         let package = self.package.clone();
         let poses = self.start_pose.clone();
         let d = self.data_mut();
-        for (i, w) in walkers.iter().enumerate() {
-            for k in 0..7 {
-                d.qpos_mut()[w.qpos[k]] = poses[i][k];
+        for ((w, pose), force) in walkers.iter().zip(&poses).zip(&forces) {
+            for (&adr, &v) in w.qpos.iter().zip(pose) {
+                d.qpos_mut()[adr] = v;
             }
-            d.xfrc_applied_mut()[6 * w.hull_body] = forces[i];
+            d.xfrc_applied_mut()[6 * w.hull_body] = *force;
         }
         for (k, v) in [mean_x, package_z, 0.0].into_iter().enumerate() {
             d.qpos_mut()[package.qpos[k]] = v;
@@ -529,8 +531,8 @@ impl MultiWalker {
         self.game_over = false;
         self.initial_force = true;
         self.t = 0;
-        for i in 0..n {
-            self.prev_shaping[i] = -ANGLE_SHAPING * poses[i][2].abs();
+        for (prev, pose) in self.prev_shaping.iter_mut().zip(&poses) {
+            *prev = -ANGLE_SHAPING * pose[2].abs();
         }
         self.prev_package_x = mean_x;
         // --- result ---
@@ -561,16 +563,12 @@ impl MultiWalker {
                     d.ctrl_mut()[a] = 0.0;
                 }
             } else {
-                for j in 0..ACT_DIM {
+                let actions = &self.actions[ACT_DIM * i..ACT_DIM * (i + 1)];
+                for (j, (&a, &speed)) in actions.iter().zip(&SPEEDS).enumerate() {
                     let dof = w.dof[3 + j];
                     let m_jj = d.qm()[self.model.dof_madr()[dof] as usize];
                     let k = motor::feedback_gain(gain, m_jj, h);
-                    let tau = motor::motor_torque(
-                        self.actions[ACT_DIM * i + j],
-                        SPEEDS[j],
-                        d.qvel()[dof],
-                        k,
-                    );
+                    let tau = motor::motor_torque(a, speed, d.qvel()[dof], k);
                     d.ctrl_mut()[w.act[j]] = tau;
                 }
             }
@@ -624,7 +622,7 @@ impl MultiWalker {
         let angle = q[w.qpos[2]];
         let omega = v[w.dof[2]];
         // centre-of-mass velocity: origin velocity + ω × r_COM (counter-clockwise ω)
-        let com = model::hull_mass_props().com;
+        let com = self.hull_com;
         let r = rot(angle, com);
         let vx = v[w.dof[0]] - omega * r.1;
         let vz = v[w.dof[1]] + omega * r.0;
@@ -704,8 +702,8 @@ impl MultiWalker {
         let w = self.walkers[i].clone();
         let pose = self.start_pose[i];
         let d = self.data_mut();
-        for k in 0..7 {
-            d.qpos_mut()[w.qpos[k]] = pose[k] + park_offset(i, k);
+        for (k, v) in pose.into_iter().enumerate() {
+            d.qpos_mut()[w.qpos[k]] = v + park_offset(i, k);
             d.qvel_mut()[w.dof[k]] = 0.0;
         }
         for &a in &w.act {
