@@ -609,6 +609,12 @@ fn config_validation_names_the_key() {
     );
     assert_eq!(
         key_of(MultiWalkerConfig::from_toml(
+            "terrain = { seed = 1, rocks = 2 }"
+        )),
+        "terrain"
+    );
+    assert_eq!(
+        key_of(MultiWalkerConfig::from_toml(
             "max_cycles = 10\nshared_reward = 3"
         )),
         "shared_reward"

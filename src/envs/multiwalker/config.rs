@@ -28,10 +28,15 @@ enum TerrainRaw {
     /// `"per_episode"`
     Name(String),
     /// `{ seed = S }`
-    Seed {
-        /// terrain seed
-        seed: u64,
-    },
+    Seed(SeedTable),
+}
+
+/// The table form `{ seed = S }`.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct SeedTable {
+    /// terrain seed
+    seed: u64,
 }
 
 impl TryFrom<TerrainRaw> for TerrainMode {
@@ -42,7 +47,7 @@ impl TryFrom<TerrainRaw> for TerrainMode {
             TerrainRaw::Name(n) => Err(format!(
                 "unknown terrain {n:?}: use \"per_episode\" or {{ seed = S }}"
             )),
-            TerrainRaw::Seed { seed } => Ok(TerrainMode::Fixed { seed }),
+            TerrainRaw::Seed(t) => Ok(TerrainMode::Fixed { seed: t.seed }),
         }
     }
 }
@@ -51,7 +56,7 @@ impl From<TerrainMode> for TerrainRaw {
     fn from(t: TerrainMode) -> Self {
         match t {
             TerrainMode::PerEpisode => TerrainRaw::Name("per_episode".into()),
-            TerrainMode::Fixed { seed } => TerrainRaw::Seed { seed },
+            TerrainMode::Fixed { seed } => TerrainRaw::Seed(SeedTable { seed }),
         }
     }
 }

@@ -13,8 +13,18 @@
 //! Reward terms (per agent, summing to its reward): `forward` (package progress, 130/30 per
 //! metre × forward_reward), `angle` (change of −5|hull angle|), `fall`, `terminate`.
 //!
+//! A neighbour (observation entries 24–27) exists while it is in the scene: a fallen walker
+//! that is not removed still counts, as in PettingZoo; [`MultiAgentEnv::neighbours`] lists
+//! only pairs of acting walkers.
+//!
 //! Where we depart from the spec or from Box2D, because of MuJoCo 2.2.2:
-//! - contacts and joint limits are soft, the motor is the explicit feedback of [`motor`];
+//! - contacts and joint limits are soft, the motor is the explicit feedback of [`motor`]
+//!   (`k = motor_gain·M_jj/h` as specified; see its stability note);
+//! - the lidar re-casts past an own leg from where the ray *leaves* that leg's box, with the
+//!   hull still excluded, rather than from just past the hit with the leg excluded: `mj_ray`
+//!   excludes one body only, so the spec's rule could stop inside another own leg (the four
+//!   boxes overlap under the hull) or re-hit the hull; ours needs at most 4 re-casts and never
+//!   reports the walker's own body;
 //! - `hfield_data` is `f32`: terrain heights are stored to ≈ 1e-6 m;
 //! - `mj_step` computes positions and contacts before integrating, so the contacts read after
 //!   a substep are those of the state at its start, and the lidar after the step sees the
@@ -389,11 +399,12 @@ impl MultiWalker {
     /// and experiments (e.g. [`terrain::flat`]).
     pub fn fix_terrain(&mut self, heights: Option<Vec<f64>>) -> Result<()> {
         if let Some(h) = &heights {
-            if h.len() != self.config.terrain_length || h.iter().any(|v| !v.is_finite()) {
+            let inside = |v: &f64| v.is_finite() && (0.0..=TERRAIN_Z_TOP).contains(v);
+            if h.len() != self.config.terrain_length || !h.iter().all(inside) {
                 return Err(EnvError::Config {
                     key: "terrain".into(),
                     message: format!(
-                        "need {} finite heights, got {}",
+                        "need {} heights in [0, {TERRAIN_Z_TOP:.4}] m, got {}",
                         self.config.terrain_length,
                         h.len()
                     ),
