@@ -141,6 +141,18 @@ fn fallen_walker_leaves_and_its_penalty_is_paid_once() {
 }
 
 #[test]
+fn hulls_touching_each_other_both_fall() {
+    let mut env = flat_env(MultiWalkerConfig::default(), 13);
+    let (x0, z0) = env.hull_position(0);
+    // walker 1's hull overlaps walker 0's by 0.6 m
+    env.pose_walker(1, [x0 + 1.5, z0, 0.0], [0.0, -0.1, 0.0, -0.1])
+        .unwrap();
+    let step = env.step(&zeros(&env)).unwrap();
+    assert_eq!(step.left, vec![0, 1]);
+    assert_eq!(step.alive, vec![2, 3]);
+}
+
+#[test]
 fn a_fall_ends_everything_when_terminate_on_fall() {
     let config = MultiWalkerConfig {
         terminate_on_fall: true,
