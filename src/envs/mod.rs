@@ -240,6 +240,7 @@ pub fn push_f64s(out: &mut Vec<u8>, values: &[f64]) {
 
 pub mod generic;
 pub mod multiant;
+pub mod multiwalker;
 pub mod registry;
 mod robot;
 pub mod rollout;
