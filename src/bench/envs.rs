@@ -40,11 +40,14 @@ pub struct EnvRate {
     pub steps_per_s_1_thread: f64,
     /// env steps/s summed over 2 copies on 2 threads
     pub steps_per_s_2_threads: f64,
+    /// env steps/s, one thread, driven by testspeed's control pattern (Multi-Ant only), so the
+    /// physics is in the same regime as testspeed's (the ant stands instead of tumbling)
+    pub steps_per_s_testspeed_controls: Option<f64>,
     /// physics steps/s of `mujoco-testspeed` on the same model (MuJoCo envs only)
     pub testspeed_physics_steps_per_s: Option<f64>,
     /// physics steps per env step (MuJoCo envs only)
     pub frame_skip: Option<usize>,
-    /// (env steps/s × frame_skip) / testspeed's physics steps/s, one thread
+    /// (env steps/s with testspeed's controls × frame_skip) / testspeed's physics steps/s
     pub ratio_to_testspeed: Option<f64>,
 }
 
@@ -59,11 +62,15 @@ pub struct EnvsReport {
 
 impl std::fmt::Display for EnvsReport {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        writeln!(f, "envs: env steps/s with random actions")?;
         writeln!(
             f,
-            "  {:<14} {:>6} {:>12} {:>12} {:>14} {:>7}",
-            "env", "agents", "1 thread", "2 threads", "testspeed", "ratio"
+            "envs: env steps/s with random actions; Multi-Ant also with testspeed's controls, \
+             compared with mujoco-testspeed's physics steps/s / 5"
+        )?;
+        writeln!(
+            f,
+            "  {:<14} {:>6} {:>12} {:>12} {:>12} {:>12} {:>7}",
+            "env", "agents", "1 thread", "2 threads", "ts controls", "testspeed", "ratio"
         )?;
         for e in &self.envs {
             let ts = e
@@ -74,10 +81,14 @@ impl std::fmt::Display for EnvsReport {
                 .ratio_to_testspeed
                 .map(|v| format!("{v:.3}"))
                 .unwrap_or_else(|| "-".into());
+            let tc = e
+                .steps_per_s_testspeed_controls
+                .map(|v| format!("{v:.0}"))
+                .unwrap_or_else(|| "-".into());
             writeln!(
                 f,
-                "  {:<14} {:>6} {:>12.0} {:>12.0} {:>14} {:>7}",
-                e.env, e.agents, e.steps_per_s_1_thread, e.steps_per_s_2_threads, ts, r
+                "  {:<14} {:>6} {:>12.0} {:>12.0} {:>12} {:>12} {:>7}",
+                e.env, e.agents, e.steps_per_s_1_thread, e.steps_per_s_2_threads, tc, ts, r
             )?;
         }
         Ok(())
@@ -112,6 +123,35 @@ fn rate(env: &mut dyn MultiAgentEnv, seconds: f64, seed: u64) -> crate::envs::Re
     Ok(steps as f64 / start.elapsed().as_secs_f64())
 }
 
+/// Steps Multi-Ant with `mujoco-testspeed`'s control pattern (Halton noise of amplitude 0.01
+/// around the middle of each ctrlrange, one value per env step) for about `seconds`.
+fn rate_testspeed_controls(env: &mut dyn MultiAgentEnv, seconds: f64) -> crate::envs::Result<f64> {
+    let act_dim = env.spec().act_dim;
+    let mut alive = env.reset(0)?.alive.len();
+    let mut actions = Vec::new();
+    let mut steps = 0usize;
+    let start = Instant::now();
+    loop {
+        for _ in 0..100 {
+            actions.clear();
+            actions.extend(
+                (0..alive * act_dim)
+                    .map(|j| 0.01 * (2.0 * crate::mujoco::halton(steps, j + 2) - 1.0)),
+            );
+            let s = env.step(&actions)?;
+            steps += 1;
+            alive = s.alive.len();
+            if s.done() {
+                alive = env.reset(steps as u64)?.alive.len();
+            }
+        }
+        if start.elapsed().as_secs_f64() >= seconds {
+            break;
+        }
+    }
+    Ok(steps as f64 / start.elapsed().as_secs_f64())
+}
+
 /// Runs the env benchmark.
 pub fn run(opts: &EnvsOptions) -> Result<EnvsReport, BenchError> {
     let mut out = Vec::new();
@@ -137,7 +177,7 @@ pub fn run(opts: &EnvsOptions) -> Result<EnvsReport, BenchError> {
         });
         let two: f64 = rates.iter().sum();
         // the MuJoCo reference, for Multi-Ant
-        let (ts, fs) = if name == "multiant" {
+        let (ts, fs, tc) = if name == "multiant" {
             let fs = 5;
             let file = crate::models::Source::resolve("ant")?;
             let path = match &file {
@@ -151,20 +191,22 @@ pub fn run(opts: &EnvsOptions) -> Result<EnvsReport, BenchError> {
                     p
                 }
             };
-            let steps = ((one * fs as f64 * opts.seconds) as usize).max(1000);
+            let tc = rate_testspeed_controls(env.as_mut(), opts.seconds).map_err(env_err)?;
+            let steps = ((tc * fs as f64 * opts.seconds) as usize).max(1000);
             let ts = testspeed_rate(&path, steps, 0.01)?;
-            (Some(ts), Some(fs))
+            (Some(ts), Some(fs), Some(tc))
         } else {
-            (None, None)
+            (None, None, None)
         };
         out.push(EnvRate {
             env: name.clone(),
             agents,
             steps_per_s_1_thread: one,
             steps_per_s_2_threads: two,
+            steps_per_s_testspeed_controls: tc,
             testspeed_physics_steps_per_s: ts,
             frame_skip: fs,
-            ratio_to_testspeed: ts.zip(fs).map(|(t, f)| one * f as f64 / t),
+            ratio_to_testspeed: ts.zip(fs).zip(tc).map(|((t, f), c)| c * f as f64 / t),
         });
     }
     Ok(EnvsReport {
