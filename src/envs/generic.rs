@@ -6,7 +6,7 @@
 //! ctrl_cost_weight, healthy_z_range, healthy_reward, reset_noise).
 //!
 //! - **Observation** of agent i: its joints' qpos and qvel, each neighbour's joint qpos, then the
-//!   root's free-joint qpos[2:7] and qvel[0:6] (nothing for a fixed base); smaller agents are
+//!   root's free-joint `qpos[2:7]` and `qvel[0:6]` (nothing for a fixed base); smaller agents are
 //!   zero-padded to the largest.
 //! - **Action**: [−1, 1] per actuator, mapped linearly onto its ctrlrange; padded entries of
 //!   agents with fewer actuators are ignored.

@@ -12,7 +12,7 @@
 //! | 20, 21 | hip_j qpos, qvel |
 //! | 22–27 | cfrc_ext of the torso, clipped |
 //! | 28… | the neighbours' hip qpos (k ≥ 1), then their ankle qpos (k = 2) |
-//! | last 11 | torso qpos[2:7] (z, quaternion), qvel[0:6] |
+//! | last 11 | torso `qpos[2:7]` (z, quaternion), `qvel[0:6]` |
 //!
 //! Rewards add up to Ant-v5's exactly: `r = Δx_torso/dt + healthy − 0.5Σa² − 5e-4·Σ clip(cfrc_ext)²`
 //! with leg i taking `1/N` of the forward and healthy terms, its own control cost, the contact
