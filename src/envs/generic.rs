@@ -202,9 +202,7 @@ impl Generic {
     }
 
     fn healthy(&self) -> bool {
-        let d = &self.robot.data;
-        let finite =
-            d.qpos().iter().all(|v| v.is_finite()) && d.qvel().iter().all(|v| v.is_finite());
+        let finite = self.robot.finite();
         match self.sidecar.healthy_z_range {
             Some([lo, hi]) => finite && (lo..=hi).contains(&self.root_pos(2)),
             None => finite,
@@ -292,17 +290,12 @@ impl MultiAgentEnv for Generic {
 
         // --- termination ---
         let terminated = !blowup && !healthy;
-        self.step.terminated.resize(n, terminated);
-        self.step.blowup = blowup;
-        self.step.truncated = blowup || (!terminated && self.step.t >= self.sidecar.max_steps);
-        if terminated {
-            self.step.left.extend(0..n as AgentId);
-            self.step.alive.clear();
-            self.step.obs.clear();
-        } else {
+        self.step
+            .end_together(terminated, blowup, self.sidecar.max_steps);
+        if !terminated {
             self.observe();
         }
-        self.running = !(terminated || self.step.truncated);
+        self.running = !self.step.done();
         Ok(&self.step)
     }
 
@@ -315,16 +308,10 @@ impl MultiAgentEnv for Generic {
     }
 
     fn state(&self) -> Vec<f64> {
-        let d = &self.robot.data;
-        let mut s = d.qpos().to_vec();
-        s.extend_from_slice(d.qvel());
-        s
+        self.robot.state()
     }
 
     fn state_bytes(&self) -> Vec<u8> {
-        let mut out = Vec::new();
-        self.robot.state_bytes(&mut out);
-        out.extend_from_slice(&self.rng.get_word_pos().to_le_bytes());
-        out
+        self.robot.state_bytes(&self.rng)
     }
 }

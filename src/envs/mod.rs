@@ -160,6 +160,22 @@ impl Step {
         self.blowup = false;
     }
 
+    /// Closes a step in which every acting agent shares one fate (a robot): all terminate
+    /// together (they leave, and no observation follows), or the episode is truncated by a
+    /// blow-up or at `max_steps`. The caller observes afterwards unless `terminated`.
+    pub fn end_together(&mut self, terminated: bool, blowup: bool, max_steps: usize) {
+        let n = self.acted.len();
+        self.terminated.clear();
+        self.terminated.resize(n, terminated);
+        self.blowup = blowup;
+        self.truncated = blowup || (!terminated && self.t >= max_steps);
+        if terminated {
+            self.left.extend_from_slice(&self.acted);
+            self.alive.clear();
+            self.obs.clear();
+        }
+    }
+
     /// Fills `reward`, `terms` and `team_reward` from `agent_terms` (each agent's reward is the
     /// sum of its terms).
     pub fn finish_rewards(&mut self, n_terms: usize) {

@@ -117,14 +117,26 @@ impl Robot {
         let before = self.data.warnings();
         self.data.step(self.frame_skip)?;
         self.data.rne_post_constraint()?;
-        let finite = self.data.qpos().iter().all(|v| v.is_finite())
-            && self.data.qvel().iter().all(|v| v.is_finite());
-        Ok(self.data.warnings().blew_up_since(&before) || !finite)
+        Ok(self.data.warnings().blew_up_since(&before) || !self.finite())
     }
 
-    /// Canonical bytes of the simulator state: qpos, qvel, act, qacc_warmstart, time, ctrl,
-    /// xfrc_applied.
-    pub fn state_bytes(&self, out: &mut Vec<u8>) {
+    /// Whether qpos and qvel are finite.
+    pub fn finite(&self) -> bool {
+        self.data.qpos().iter().all(|v| v.is_finite())
+            && self.data.qvel().iter().all(|v| v.is_finite())
+    }
+
+    /// The centralised state: qpos then qvel, shape (nq + nv,).
+    pub fn state(&self) -> Vec<f64> {
+        let mut s = self.data.qpos().to_vec();
+        s.extend_from_slice(self.data.qvel());
+        s
+    }
+
+    /// Canonical bytes of the simulator state: qpos, qvel, act, qacc_warmstart, ctrl,
+    /// xfrc_applied, time, then the env RNG's word position.
+    pub fn state_bytes(&self, rng: &ChaCha8Rng) -> Vec<u8> {
+        let mut out = Vec::new();
         let d = &self.data;
         for part in [
             d.qpos(),
@@ -134,8 +146,10 @@ impl Robot {
             d.ctrl(),
             d.xfrc_applied(),
         ] {
-            crate::envs::push_f64s(out, part);
+            crate::envs::push_f64s(&mut out, part);
         }
-        crate::envs::push_f64s(out, &[d.time()]);
+        crate::envs::push_f64s(&mut out, &[d.time()]);
+        out.extend_from_slice(&rng.get_word_pos().to_le_bytes());
+        out
     }
 }

@@ -210,10 +210,8 @@ impl MultiAnt {
     }
 
     fn healthy(&self) -> bool {
-        let d = &self.robot.data;
-        let finite =
-            d.qpos().iter().all(|v| v.is_finite()) && d.qvel().iter().all(|v| v.is_finite());
-        let z = d.qpos()[self.root_adr.0 + 2];
+        let finite = self.robot.finite();
+        let z = self.robot.data.qpos()[self.root_adr.0 + 2];
         let [lo, hi] = self.config.healthy_z_range;
         finite && (lo..=hi).contains(&z)
     }
@@ -345,17 +343,12 @@ impl MultiAgentEnv for MultiAnt {
 
         // --- termination ---
         let terminated = !blowup && !healthy && self.config.terminate_when_unhealthy;
-        self.step.terminated.resize(n, terminated);
-        self.step.blowup = blowup;
-        self.step.truncated = blowup || (!terminated && self.step.t >= self.config.max_steps);
-        if terminated {
-            self.step.left.extend(0..n as AgentId);
-            self.step.alive.clear();
-            self.step.obs.clear();
-        } else {
+        self.step
+            .end_together(terminated, blowup, self.config.max_steps);
+        if !terminated {
             self.observe();
         }
-        self.running = !(terminated || self.step.truncated);
+        self.running = !self.step.done();
         Ok(&self.step)
     }
 
@@ -378,16 +371,10 @@ impl MultiAgentEnv for MultiAnt {
     }
 
     fn state(&self) -> Vec<f64> {
-        let d = &self.robot.data;
-        let mut s = d.qpos().to_vec();
-        s.extend_from_slice(d.qvel());
-        s
+        self.robot.state()
     }
 
     fn state_bytes(&self) -> Vec<u8> {
-        let mut out = Vec::new();
-        self.robot.state_bytes(&mut out);
-        out.extend_from_slice(&self.rng.get_word_pos().to_le_bytes());
-        out
+        self.robot.state_bytes(&self.rng)
     }
 }
