@@ -3,12 +3,13 @@
 
 use super::generic::Generic;
 use super::multiant::{MultiAnt, MultiAntConfig};
+use super::multiwalker::{MultiWalker, MultiWalkerConfig};
 use super::waterworld::{Waterworld, WaterworldConfig};
 use super::{EnvError, MultiAgentEnv, Result};
 use serde::de::DeserializeOwned;
 
 /// The paper's environments, by command-line name.
-pub const ALL_ENVS: [&str; 2] = ["waterworld", "multiant"];
+pub const ALL_ENVS: [&str; 3] = ["waterworld", "multiwalker", "multiant"];
 
 /// Parses an env config from TOML text: unknown keys, wrong types and bad values are errors
 /// naming the key.
@@ -56,6 +57,13 @@ pub fn make(name: &str, config: Option<&str>) -> Result<Box<dyn MultiAgentEnv>> 
                 None => WaterworldConfig::default(),
             };
             Ok(Box::new(Waterworld::new(cfg)?))
+        }
+        "multiwalker" => {
+            let cfg = match config {
+                Some(text) => MultiWalkerConfig::from_toml(text)?,
+                None => MultiWalkerConfig::default(),
+            };
+            Ok(Box::new(MultiWalker::new(cfg)?))
         }
         "multiant" => Ok(Box::new(MultiAnt::new(parse_config::<MultiAntConfig>(
             config,
