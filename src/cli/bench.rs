@@ -41,6 +41,19 @@ pub enum BenchWhat {
         #[arg(long)]
         json: bool,
     },
+    /// SMAL training env-steps/s, updates included, at the default schedule (one update of
+    /// batch 250 every 25 env steps).
+    Train {
+        /// envs to run (default: waterworld, multiwalker, multiant)
+        #[arg(long = "env")]
+        envs: Vec<String>,
+        /// seconds per env
+        #[arg(long, default_value_t = 10.0)]
+        seconds: f64,
+        /// also print a one-line JSON summary
+        #[arg(long)]
+        json: bool,
+    },
     /// Env steps/s with random actions on 1 and 2 threads; Multi-Ant against mujoco-testspeed.
     Envs {
         /// envs to run (default: all)
@@ -88,6 +101,32 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
             super::outln!("{report}");
             if *json {
                 super::outln!("{}", serde_json::to_string(&report)?);
+            }
+        }
+        BenchWhat::Train {
+            envs: names,
+            seconds,
+            json,
+        } => {
+            let names: Vec<String> = if names.is_empty() {
+                crate::envs::registry::ALL_ENVS
+                    .iter()
+                    .map(|s| s.to_string())
+                    .collect()
+            } else {
+                names.clone()
+            };
+            let mut rows = Vec::new();
+            super::outln!("train: SMAL (default config), env steps/s including updates");
+            for name in &names {
+                let rate = crate::algos::smal::bench_train(name, *seconds)?;
+                super::outln!("  {name:<14} {rate:>10.0}");
+                rows.push(
+                    serde_json::json!({ "env": name, "algo": "smal", "env_steps_per_s": rate }),
+                );
+            }
+            if *json {
+                super::outln!("{}", serde_json::json!({ "bench": "train", "runs": rows }));
             }
         }
         BenchWhat::Envs {

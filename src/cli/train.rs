@@ -165,6 +165,11 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
         tr.counters.updates,
         tr.counters.episode
     );
+    let returns = crate::record::curve::read_column(&dir.join("episodes.csv"), "team_return")?;
+    outln!(
+        "{}",
+        crate::record::curve::ascii(&returns, 60, 12, "team return per episode").trim_end()
+    );
     outln!("{}", dir.display());
     Ok(())
 }

@@ -3,6 +3,7 @@
 //! atomically (a temporary file in the same directory, then a rename). It knows nothing about
 //! what is trained.
 
+pub mod curve;
 pub mod metrics;
 
 use std::io::Write;

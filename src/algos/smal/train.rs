@@ -467,7 +467,8 @@ impl Trainer {
             self.ep.prev_seq = Some(seq);
             self.counters.step += 1;
             let step = self.counters.step;
-            if step.is_multiple_of(cfg.graph_schedule.train_every as u64) && cfg.graph == GraphKind::Learned
+            if step.is_multiple_of(cfg.graph_schedule.train_every as u64)
+                && cfg.graph == GraphKind::Learned
             {
                 self.counters.graph_due = true;
             }
