@@ -114,6 +114,17 @@ impl Observer for RunFiles<'_> {
     fn checkpoint(&mut self, step: u64, bytes: Vec<u8>, resumable: bool) -> Result<()> {
         let path = self.dir.join(record::checkpoint_name(step));
         record::atomic_write(&path, &bytes)?;
+        // a resumable checkpoint carries the replay buffer (large): keep only the newest one
+        if resumable {
+            for (s, old) in record::checkpoints(&self.dir)? {
+                if s < step && checkpoint::read_meta(&old)?.resumable {
+                    std::fs::remove_file(&old).map_err(|source| RecordError::Io {
+                        path: old.clone(),
+                        source,
+                    })?;
+                }
+            }
+        }
         self.progress.line(&format!(
             "checkpoint {} ({}, {:.1} MB)",
             path.display(),
