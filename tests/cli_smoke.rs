@@ -135,3 +135,84 @@ fn bench_physics_reports_both_rates() {
     assert!(v["testspeed_steps_per_s"].as_f64().unwrap() > 0.0);
     assert!(v["ratio"].as_f64().unwrap() > 0.0);
 }
+
+#[test]
+fn rollout_records_and_replays_and_names_the_agent_of_a_bad_row() {
+    let dir = tempfile::tempdir().unwrap();
+    let csv = dir.path().join("r.csv");
+    let out = smal(
+        dir.path(),
+        &[
+            "rollout",
+            "--env",
+            "multiant",
+            "--episodes",
+            "2",
+            "--seed",
+            "3",
+            "--out",
+            csv.to_str().unwrap(),
+        ],
+    );
+    let (first, stderr) = text(&out);
+    assert!(out.status.success(), "{stderr}");
+    let spec = format!("actions:{}", csv.display());
+    let out = smal(
+        dir.path(),
+        &[
+            "rollout",
+            "--env",
+            "multiant",
+            "--episodes",
+            "2",
+            "--seed",
+            "3",
+            "--policy",
+            &spec,
+        ],
+    );
+    let (second, _) = text(&out);
+    assert!(out.status.success());
+    // the replayed actions give the same returns
+    assert_eq!(
+        first.lines().next(),
+        second
+            .lines()
+            .next()
+            .map(|l| l.replace(&spec, "random"))
+            .as_deref()
+    );
+    // a row with a missing action entry is refused, naming the agent
+    let text_csv = std::fs::read_to_string(&csv).unwrap();
+    let header = text_csv.lines().next().unwrap().replace("a0,a1,", "a0,");
+    let mut bad = vec![header];
+    for line in text_csv.lines().skip(1) {
+        let mut f: Vec<&str> = line.split(',').collect();
+        f.remove(4);
+        bad.push(f.join(","));
+    }
+    std::fs::write(&csv, bad.join("\n")).unwrap();
+    let out = smal(
+        dir.path(),
+        &["rollout", "--env", "multiant", "--policy", &spec],
+    );
+    let (_, stderr) = text(&out);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(
+        stderr.contains("agent 0") && stderr.contains("has 1 values"),
+        "{stderr}"
+    );
+}
+
+#[test]
+fn rollout_on_an_unknown_env_lists_the_valid_names() {
+    let out = smal(&common::root(), &["rollout", "--env", "pong"]);
+    let (_, stderr) = text(&out);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(
+        stderr.contains("waterworld")
+            && stderr.contains("multiwalker")
+            && stderr.contains("multiant"),
+        "{stderr}"
+    );
+}

@@ -164,11 +164,14 @@ pub fn rollout(
                             ),
                         })?;
                         if a.len() != spec.act_dim {
-                            return Err(EnvError::ActionLength {
-                                expected: spec.act_dim,
-                                got: a.len(),
-                                agents: 1,
-                                act_dim: spec.act_dim,
+                            return Err(EnvError::Config {
+                                key: "policy".into(),
+                                message: format!(
+                                    "the recorded action of agent {id} (episode {e}, t {t}) has {} \
+                                     values; the env takes {}",
+                                    a.len(),
+                                    spec.act_dim
+                                ),
                             });
                         }
                         actions.extend_from_slice(a);
