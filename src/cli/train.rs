@@ -150,9 +150,10 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
         .duration_since(std::time::UNIX_EPOCH)
         .map(|d| d.as_secs())
         .unwrap_or(0);
-    let dir = args
-        .out
-        .join(crate::record::run_name(&args.env, "smal", args.seed, now));
+    let dir = crate::record::claim_run_dir(
+        &args.out,
+        &crate::record::run_name(&args.env, "smal", args.seed, now),
+    )?;
     outln!("run directory {}", dir.display());
     outln!("config:\n{config_toml}");
     let tr = train_in_dir(&dir, Some((&spec, &config_toml)), None, &mut bar).context("train")?;

@@ -98,3 +98,28 @@ pub fn checkpoints(dir: &Path) -> Result<Vec<(u64, PathBuf)>> {
 pub fn checkpoint_name(step: u64) -> String {
     format!("ckpt_{step}.safetensors")
 }
+
+/// Creates a new run directory `parent/name`, or `parent/name-1`, `-2`, … if that one exists,
+/// and returns it: two runs started in the same second never share a directory.
+pub fn claim_run_dir(parent: &Path, name: &str) -> Result<PathBuf> {
+    std::fs::create_dir_all(parent).map_err(|source| RecordError::Io {
+        path: parent.to_path_buf(),
+        source,
+    })?;
+    for k in 0..10_000 {
+        let dir = if k == 0 {
+            parent.join(name)
+        } else {
+            parent.join(format!("{name}-{k}"))
+        };
+        match std::fs::create_dir(&dir) {
+            Ok(()) => return Ok(dir),
+            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => continue,
+            Err(source) => return Err(RecordError::Io { path: dir, source }),
+        }
+    }
+    Err(RecordError::Format {
+        path: parent.join(name),
+        message: "too many run directories with this name".into(),
+    })
+}
