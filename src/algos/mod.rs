@@ -2,6 +2,8 @@
 //! has its own folder with `config.rs`, `networks.rs`, `losses.rs`, `train.rs` and
 //! `checkpoint.rs`, and a doc page in `docs/algorithms/`.
 
+pub mod maddpg;
 pub mod replay;
 pub mod returns;
+pub mod run;
 pub mod smal;

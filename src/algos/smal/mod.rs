@@ -10,6 +10,7 @@
 //! | [`run`] | a run directory: config, metrics CSV files, checkpoints, resume |
 //! | [`checkpoint`] | one safetensors file with every parameter, optimiser state, the replay buffer and the RNG |
 
+pub mod algo;
 pub mod checkpoint;
 pub mod config;
 pub mod losses;

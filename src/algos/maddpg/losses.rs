@@ -1,0 +1,211 @@
+//! The MADDPG losses as pure functions of a batch, with hand-written backward passes (checked
+//! against finite differences in `tests/maddpg_gradients.rs`). Batch as columns, B samples;
+//! `mask` (1, B) is 1 where the group's agent acted in the sampled step and 0 where its slot
+//! was empty; every mean is over the masked samples.
+//!
+//! - critic: `L_Q = Σ_b mask_b (Q(x_b) − y_b)² / Σ_b mask_b`, with the target
+//!   `y = r + γ(1 − terminated)·Q'(x')` computed by [`critic_target`] (no gradient);
+//! - actor: `L_μ = Σ_b mask_b (−Q(x_b with a_g ← act(μ(o_b))) + reg·mean_rows(μ(o_b)²)) /
+//!   Σ_b mask_b`, the other agents' actions taken from the replay (as the official code).
+
+use std::ops::Range;
+
+use nalgebra::DMatrix;
+
+use super::config::ActorMode;
+use super::networks::Arch;
+use super::Result;
+use crate::nn::mlp::{Mlp, MlpCache};
+use crate::nn::params::ParamStore;
+use crate::nn::Scalar;
+
+/// The action of an actor head. `p` (head, B) is the actor's output, `eps` (group_act, B) the
+/// standard normal noise of the gaussian mode (ignored by tanh); returns (group_act, B).
+///
+/// gaussian: `a = p[..d] + e^{p[d..]}·ε` (or `p[..d]` when `deterministic`); tanh:
+/// `a = tanh(p)`.
+pub fn head_action<T: Scalar>(
+    mode: ActorMode,
+    p: &DMatrix<T>,
+    eps: &DMatrix<T>,
+    deterministic: bool,
+) -> DMatrix<T> {
+    match mode {
+        ActorMode::Gaussian => {
+            let d = p.nrows() / 2;
+            let mut a = p.rows(0, d).into_owned();
+            if !deterministic {
+                for c in 0..p.ncols() {
+                    for r in 0..d {
+                        a[(r, c)] += p[(d + r, c)].exp() * eps[(r, c)];
+                    }
+                }
+            }
+            a
+        }
+        ActorMode::Tanh => p.map(|x| x.tanh()),
+    }
+}
+
+/// Gradient w.r.t. the head output `p` (head, B) of a (stochastic) [`head_action`] given
+/// `da` (group_act, B).
+pub fn head_backward<T: Scalar>(
+    mode: ActorMode,
+    p: &DMatrix<T>,
+    eps: &DMatrix<T>,
+    da: &DMatrix<T>,
+) -> DMatrix<T> {
+    match mode {
+        ActorMode::Gaussian => {
+            let d = p.nrows() / 2;
+            let mut dp = DMatrix::zeros(p.nrows(), p.ncols());
+            for c in 0..p.ncols() {
+                for r in 0..d {
+                    dp[(r, c)] = da[(r, c)];
+                    dp[(d + r, c)] = da[(r, c)] * p[(d + r, c)].exp() * eps[(r, c)];
+                }
+            }
+            dp
+        }
+        ActorMode::Tanh => p.zip_map(da, |x, g| {
+            let t = x.tanh();
+            g * (T::one() - t * t)
+        }),
+    }
+}
+
+/// Critic targets `y = r + γ(1 − done)·Q'(x')`; `x_next` (critic_in, B) holds the next
+/// observations and the target actors' next actions, `r` and `done` (1, B); returns (1, B).
+pub fn critic_target<T: Scalar>(
+    critic: &Mlp,
+    target: &ParamStore<T>,
+    x_next: &DMatrix<T>,
+    r: &DMatrix<T>,
+    done: &DMatrix<T>,
+    gamma: f64,
+) -> Result<DMatrix<T>> {
+    let mut cache = MlpCache::default();
+    let q = critic.forward(target, x_next, &mut cache)?;
+    let g = T::of_f64(gamma);
+    Ok(DMatrix::from_fn(1, r.ncols(), |_, c| {
+        r[(0, c)] + g * (T::one() - done[(0, c)]) * q[(0, c)]
+    }))
+}
+
+/// Scalars of one critic step.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct CriticStats {
+    /// L_Q
+    pub loss: f64,
+    /// mean Q over the masked samples
+    pub q: f64,
+}
+
+fn count<T: Scalar>(mask: &DMatrix<T>) -> T {
+    let n = mask.iter().fold(T::zero(), |a, &m| a + m);
+    if n > T::zero() {
+        n
+    } else {
+        T::one()
+    }
+}
+
+/// The critic loss L_Q on `x` (critic_in, B) against `y` (1, B); accumulates dL_Q/dθ_Q into
+/// `store`.
+pub fn critic_loss<T: Scalar>(
+    critic: &Mlp,
+    store: &mut ParamStore<T>,
+    x: &DMatrix<T>,
+    y: &DMatrix<T>,
+    mask: &DMatrix<T>,
+) -> Result<CriticStats> {
+    let n = count(mask);
+    let mut cache = MlpCache::default();
+    let q = critic.forward(store, x, &mut cache)?.clone();
+    let diff = DMatrix::from_fn(1, q.ncols(), |_, c| (q[(0, c)] - y[(0, c)]) * mask[(0, c)]);
+    let loss = diff.iter().fold(T::zero(), |a, &d| a + d * d) / n;
+    let qm = q.zip_fold(mask, T::zero(), |a, q, m| a + q * m) / n;
+    let dq = diff.map(|d| T::of_f64(2.0) * d / n);
+    critic.backward(store, &mut cache, &dq)?;
+    Ok(CriticStats {
+        loss: loss.as_f64(),
+        q: qm.as_f64(),
+    })
+}
+
+/// Scalars of one actor step.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct ActorStats {
+    /// L_μ
+    pub loss: f64,
+    /// mean Q at the actor's action
+    pub q: f64,
+    /// mean entropy of the Gaussian head (0 in tanh mode)
+    pub entropy: f64,
+}
+
+/// The actor loss L_μ of one group. `actor_in` (actor_in, B); `x` (critic_in, B) holds the
+/// replayed joint input, whose rows `rows` are replaced by the actor's action; `eps`
+/// (group_act, B). Accumulates dL_μ/dθ_μ into `actor_store`; the critic's parameter gradients
+/// are accumulated into `critic_store` too and must be discarded by the caller.
+#[allow(clippy::too_many_arguments)]
+pub fn actor_loss<T: Scalar>(
+    arch: &Arch,
+    actor_store: &mut ParamStore<T>,
+    critic_store: &mut ParamStore<T>,
+    actor_in: &DMatrix<T>,
+    x: &DMatrix<T>,
+    rows: Range<usize>,
+    eps: &DMatrix<T>,
+    mask: &DMatrix<T>,
+) -> Result<ActorStats> {
+    let mode = arch.cfg.actor;
+    let reg = T::of_f64(arch.cfg.actor_reg);
+    let n = count(mask);
+    let b = x.ncols();
+    let mut ac = MlpCache::default();
+    let p = arch.actor.forward(actor_store, actor_in, &mut ac)?.clone();
+    let a = head_action(mode, &p, eps, false);
+    let mut xa = x.clone();
+    xa.rows_mut(rows.start, rows.len()).copy_from(&a);
+    let mut cc = MlpCache::default();
+    let q = arch.critic.forward(critic_store, &xa, &mut cc)?.clone();
+    let width = T::of_f64(p.nrows() as f64);
+    let mut loss = T::zero();
+    let mut qm = T::zero();
+    for c in 0..b {
+        let sq = p.column(c).iter().fold(T::zero(), |s, &v| s + v * v);
+        loss += mask[(0, c)] * (reg * sq / width - q[(0, c)]);
+        qm += mask[(0, c)] * q[(0, c)];
+    }
+    let dq = mask.map(|m| -m / n);
+    let dx = arch.critic.backward(critic_store, &mut cc, &dq)?;
+    let da = dx.rows(rows.start, rows.len()).into_owned();
+    let mut dp = head_backward(mode, &p, eps, &da);
+    let two = T::of_f64(2.0);
+    for c in 0..b {
+        let k = mask[(0, c)] * reg * two / (width * n);
+        for r in 0..p.nrows() {
+            dp[(r, c)] += k * p[(r, c)];
+        }
+    }
+    arch.actor.backward(actor_store, &mut ac, &dp)?;
+    let entropy = match mode {
+        ActorMode::Gaussian => {
+            let d = p.nrows() / 2;
+            let c0 = T::of_f64(0.5 * (1.0 + (2.0 * std::f64::consts::PI).ln()));
+            let mut e = T::zero();
+            for c in 0..b {
+                let s = (0..d).fold(T::zero(), |s, r| s + p[(d + r, c)] + c0);
+                e += mask[(0, c)] * s;
+            }
+            (e / n).as_f64()
+        }
+        ActorMode::Tanh => 0.0,
+    };
+    Ok(ActorStats {
+        loss: (loss / n).as_f64(),
+        q: (qm / n).as_f64(),
+        entropy,
+    })
+}

@@ -1,0 +1,826 @@
+//! The MADDPG / C-MADDPG training loop and evaluation, read top to bottom. One env; the run is
+//! a pure function of (env, config, seed) whatever the thread count (the per-group updates run
+//! in parallel, but each reads only shared inputs and writes only its own group, and all noise
+//! is drawn before them), and a run resumed from a checkpoint continues bit for bit.
+//!
+//! Per env step (stage banners match `docs/algorithms/maddpg.md`): `act`, `env step`,
+//! `store`, then every `update_every` steps after warm-up an update (`update: batch`,
+//! `update: target actions`, per group `update: critic` and `update: actor`, `update:
+//! targets`); then `log` and, at an episode boundary, `checkpoint`.
+
+use std::time::Instant;
+
+use nalgebra::DMatrix;
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use super::config::{ActorMode, Clip, MaddpgConfig};
+use super::losses::{actor_loss, critic_loss, critic_target, head_action, ActorStats, CriticStats};
+use super::networks::{build, polyak, Arch, Group};
+use super::Result;
+use crate::algos::replay::{Replay, StepRecord};
+use crate::algos::run::Algorithm;
+use crate::algos::smal::losses::LossStats;
+use crate::algos::smal::train::{EpisodeRow, EvalSummary, NullObserver, Observer, UpdateRow};
+use crate::algos::smal::AlgoError;
+use crate::envs::vec::copy_seed;
+use crate::envs::{registry, AgentId, MultiAgentEnv};
+use crate::nn::init::standard_normal;
+use crate::nn::mlp::MlpCache;
+use crate::nn::optim::{clip_grad_norm, clip_grad_norm_per_tensor, Adam};
+use crate::nn::params::ParamStore;
+
+/// What a run is: env, its config, seed, budget and the MADDPG config.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RunSpec {
+    /// env name (or model path)
+    pub env: String,
+    /// the env's TOML table as text ("" for defaults)
+    pub env_toml: String,
+    /// the run's seed
+    pub seed: u64,
+    /// total env steps
+    pub steps: u64,
+    /// the hyper-parameters (`centralised` picks C-MADDPG)
+    pub maddpg: MaddpgConfig,
+}
+
+impl RunSpec {
+    /// `maddpg` or `cmaddpg`.
+    pub fn algo_name(&self) -> &'static str {
+        if self.maddpg.centralised {
+            "cmaddpg"
+        } else {
+            "maddpg"
+        }
+    }
+}
+
+/// Counters that a checkpoint restores.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Counters {
+    /// env steps taken
+    pub step: u64,
+    /// episodes started
+    pub episode: u64,
+    /// updates done
+    pub updates: u64,
+    /// next step at which a checkpoint is due
+    pub next_ckpt: u64,
+}
+
+/// The state of the running episode.
+#[derive(Clone, Debug, Default)]
+struct Episode {
+    running: bool,
+    rng: Option<ChaCha8Rng>,
+    /// OU state per slot, (slots·act) (tanh mode)
+    ou: Vec<f64>,
+    t: usize,
+    team_return: f64,
+    terms: Vec<f64>,
+    agents_seen: std::collections::BTreeSet<AgentId>,
+}
+
+/// A MADDPG (or C-MADDPG) learner bound to one env.
+pub struct Trainer {
+    /// the run
+    pub spec: RunSpec,
+    /// the env
+    pub env: Box<dyn MultiAgentEnv>,
+    /// network shapes
+    pub arch: Arch,
+    /// parameters of every group (one per slot, or one for C-MADDPG)
+    pub groups: Vec<Group<f32>>,
+    /// Adam of each group's actor
+    pub opt_actor: Vec<Adam<f32>>,
+    /// Adam of each group's critic
+    pub opt_critic: Vec<Adam<f32>>,
+    /// the learner's RNG (batches and update noise); episodes have their own seeded streams
+    pub rng: ChaCha8Rng,
+    /// replay of joint transitions: one record per env step with every acting agent
+    pub replay: Replay,
+    /// counters
+    pub counters: Counters,
+    ep: Episode,
+    last_time: Option<(Instant, u64)>,
+}
+
+/// Whether an env (by name and config) keeps a fixed set of agents for its whole episode, as
+/// C-MADDPG needs; `Err` names what lets agents leave or join. Envs not known here are checked
+/// at run time instead (the first change of the alive set stops the run).
+pub fn check_fixed_agents(env: &str, env_toml: &str) -> Result<()> {
+    let cfg = (!env_toml.trim().is_empty()).then_some(env_toml);
+    let fail = |message: String| {
+        Err(AlgoError::Config {
+            key: "cmaddpg".into(),
+            message,
+        })
+    };
+    match env {
+        "multiwalker" => {
+            let c = match cfg {
+                Some(t) => crate::envs::multiwalker::MultiWalkerConfig::from_toml(t)?,
+                None => Default::default(),
+            };
+            if !c.terminate_on_fall {
+                return fail(
+                    "C-MADDPG needs a fixed set of agents, but on multiwalker a walker that \
+                     falls leaves the episode (terminate_on_fall = false); set \
+                     terminate_on_fall = true in [env], or use maddpg"
+                        .into(),
+                );
+            }
+        }
+        "waterworld" => {
+            let c = match cfg {
+                Some(t) => crate::envs::waterworld::WaterworldConfig::from_toml(t)?,
+                None => Default::default(),
+            };
+            if !c.schedule.is_empty() {
+                return fail(
+                    "C-MADDPG needs a fixed set of agents, but this waterworld config has a \
+                     schedule that changes the pursuers; remove [[schedule]], or use maddpg"
+                        .into(),
+                );
+            }
+        }
+        _ => {}
+    }
+    Ok(())
+}
+
+fn row_mat(v: &[f32]) -> DMatrix<f32> {
+    DMatrix::from_row_slice(1, v.len(), v)
+}
+
+/// A sampled batch, laid out for every group (M slots, B samples, see [`super::networks`]).
+#[derive(Clone, Debug)]
+pub struct Batch {
+    /// joint critic input with the replayed actions, (M·o + M·d + M, B)
+    pub x: DMatrix<f32>,
+    /// joint next input; the action rows are filled by the target actors, (same, B)
+    pub x_next: DMatrix<f32>,
+    /// each slot acted in the sampled step, (M, B)
+    pub acted: DMatrix<f32>,
+    /// each slot is alive in the next step, (M, B)
+    pub next_alive: DMatrix<f32>,
+    /// scaled reward of each slot, (M, B)
+    pub r: DMatrix<f32>,
+    /// each slot terminated, (M, B)
+    pub done: DMatrix<f32>,
+}
+
+impl Trainer {
+    /// Builds the env and fresh networks; the networks' init is drawn from the run's seed.
+    pub fn new(spec: RunSpec) -> Result<Self> {
+        spec.maddpg.validate()?;
+        if spec.maddpg.centralised {
+            check_fixed_agents(&spec.env, &spec.env_toml)?;
+        }
+        let env_cfg = (!spec.env_toml.trim().is_empty()).then_some(spec.env_toml.as_str());
+        let env = registry::make(&spec.env, env_cfg)?;
+        let es = env.spec().clone();
+        let mut init_rng = ChaCha8Rng::seed_from_u64(copy_seed(spec.seed, u64::MAX));
+        let (arch, groups) = build::<f32, _>(
+            &spec.maddpg,
+            es.obs_dim,
+            es.act_dim,
+            es.max_agents,
+            &mut init_rng,
+        )?;
+        let c = &spec.maddpg;
+        let g = groups.len();
+        Ok(Self {
+            env,
+            arch,
+            groups,
+            opt_actor: (0..g).map(|_| Adam::new(c.lr_actor)).collect(),
+            opt_critic: (0..g).map(|_| Adam::new(c.lr_critic)).collect(),
+            rng: ChaCha8Rng::seed_from_u64(copy_seed(spec.seed, u64::MAX - 1)),
+            replay: Replay::new(c.buffer),
+            counters: Counters {
+                next_ckpt: c.checkpoint_every as u64,
+                ..Default::default()
+            },
+            ep: Episode::default(),
+            last_time: None,
+            spec,
+        })
+    }
+
+    /// Whether the loop is at an episode boundary (no episode running).
+    pub fn at_boundary(&self) -> bool {
+        !self.ep.running
+    }
+
+    fn check_ids(&self, ids: &[AgentId]) -> Result<()> {
+        let m = self.arch.dims.slots;
+        if let Some(id) = ids.iter().find(|&&i| i as usize >= m) {
+            return Err(AlgoError::Config {
+                key: "env".into(),
+                message: format!("agent id {id} has no slot (max_agents = {m})"),
+            });
+        }
+        Ok(())
+    }
+
+    fn fixed_n_error(&self, what: String) -> AlgoError {
+        AlgoError::Config {
+            key: "cmaddpg".into(),
+            message: format!(
+                "C-MADDPG needs a fixed set of agents, but on {} {what}; use maddpg",
+                self.spec.env
+            ),
+        }
+    }
+
+    /// Resets the env for episode `counters.episode` with its own seed stream.
+    fn start_episode(&mut self, seed: u64) -> Result<()> {
+        let step = self.env.reset(copy_seed(seed, self.counters.episode))?;
+        let alive = step.alive.clone();
+        self.check_ids(&alive)?;
+        let d = &self.arch.dims;
+        if self.arch.cfg.centralised && alive.len() != d.slots {
+            return Err(self.fixed_n_error(format!(
+                "an episode starts with {} of {} agents",
+                alive.len(),
+                d.slots
+            )));
+        }
+        self.ep = Episode {
+            running: true,
+            rng: Some(ChaCha8Rng::seed_from_u64(copy_seed(
+                seed ^ 0x00AD_D96E_5EED_0001,
+                self.counters.episode,
+            ))),
+            ou: vec![0.0; d.slots * d.act],
+            terms: vec![0.0; self.env.spec().reward_terms.len()],
+            ..Default::default()
+        };
+        self.counters.episode += 1;
+        Ok(())
+    }
+
+    /// The tanh mode's OU noise scale at the current step.
+    fn noise_scale(&self) -> f64 {
+        let c = &self.arch.cfg;
+        let frac = (1.0 - self.counters.step as f64 / c.noise_anneal_steps as f64).max(0.0);
+        c.noise_final + (c.noise_scale - c.noise_final) * frac
+    }
+
+    /// The actions of the alive agents, (n_alive·act) row-major in alive order.
+    fn act(&mut self, alive: &[AgentId], obs: &[f64], deterministic: bool) -> Result<Vec<f64>> {
+        let d = self.arch.dims.clone();
+        let mode = self.arch.cfg.actor;
+        let scale = self.noise_scale();
+        let (theta, sigma) = (self.arch.cfg.ou_theta, self.arch.cfg.ou_sigma);
+        let mut out = vec![0.0; alive.len() * d.act];
+        // (group, actor input, slots written) per actor evaluation
+        let mut jobs: Vec<(usize, DMatrix<f32>)> = Vec::new();
+        if self.arch.cfg.centralised {
+            let mut x = DMatrix::zeros(d.actor_in, 1);
+            for (k, &id) in alive.iter().enumerate() {
+                let s = id as usize;
+                for q in 0..d.obs {
+                    x[(s * d.obs + q, 0)] = obs[k * d.obs + q] as f32;
+                }
+                x[(d.slots * d.obs + s, 0)] = 1.0;
+            }
+            jobs.push((0, x));
+        } else {
+            for (k, &id) in alive.iter().enumerate() {
+                let x = DMatrix::from_fn(d.obs, 1, |r, _| obs[k * d.obs + r] as f32);
+                jobs.push((id as usize, x));
+            }
+        }
+        for (g, x) in jobs {
+            let mut cache = MlpCache::default();
+            let p = self
+                .arch
+                .actor
+                .forward(&self.groups[g].actor, &x, &mut cache)?
+                .clone();
+            let rng = self.ep.rng.as_mut().expect("episode rng");
+            let eps = match (mode, deterministic) {
+                (ActorMode::Gaussian, false) => {
+                    DMatrix::from_fn(d.group_act, 1, |_, _| standard_normal(rng) as f32)
+                }
+                _ => DMatrix::zeros(d.group_act, 1),
+            };
+            let a = head_action(mode, &p, &eps, deterministic);
+            for (k, &id) in alive.iter().enumerate() {
+                let s = id as usize;
+                let at = if self.arch.cfg.centralised {
+                    s * d.act
+                } else if s == g {
+                    0
+                } else {
+                    continue;
+                };
+                for q in 0..d.act {
+                    let mut v = a[(at + q, 0)] as f64;
+                    if mode == ActorMode::Tanh && !deterministic {
+                        // OU exploration, clamped to the action box
+                        let x = &mut self.ep.ou[s * d.act + q];
+                        *x += theta * (0.0 - *x) + sigma * standard_normal(rng);
+                        v = (v + scale * *x).clamp(-1.0, 1.0);
+                    }
+                    out[k * d.act + q] = v;
+                }
+            }
+        }
+        Ok(out)
+    }
+
+    /// One env step of the running episode; returns the record and whether the episode ended.
+    fn env_step(&mut self, deterministic: bool) -> Result<(StepRecord, bool)> {
+        let d = self.arch.dims.clone();
+        let last = self.env.last();
+        let acted = last.alive.clone();
+        let obs = last.obs.clone();
+        // --- act ---
+        let actions = self.act(&acted, &obs, deterministic)?;
+        // --- env step ---
+        let step = self.env.step(&actions)?.clone();
+        self.check_ids(&step.alive)?;
+        if self.arch.cfg.centralised && !step.done() {
+            if let Some(k) = step.terminated.iter().position(|&t| t) {
+                return Err(
+                    self.fixed_n_error(format!("agent {} left at step {}", step.acted[k], step.t))
+                );
+            }
+            if step.alive.len() != d.slots {
+                return Err(self.fixed_n_error(format!(
+                    "the alive set changed to {} agents at step {}",
+                    step.alive.len(),
+                    step.t
+                )));
+            }
+        }
+        // --- store: every agent that acted, its next observation if it stays ---
+        let mut rec = StepRecord {
+            ids: acted.clone(),
+            obs: obs.iter().map(|&v| v as f32).collect(),
+            u: actions.iter().map(|&v| v as f32).collect(),
+            r: step.reward.iter().map(|&v| v as f32).collect(),
+            done: step
+                .terminated
+                .iter()
+                .map(|&t| if t { 1.0 } else { 0.0 })
+                .collect(),
+            last: step.done(),
+            ..Default::default()
+        };
+        for (c, id) in acted.iter().enumerate() {
+            match step
+                .alive
+                .iter()
+                .position(|a| a == id)
+                .filter(|_| !step.terminated[c])
+            {
+                Some(k) => rec
+                    .next_obs
+                    .extend(step.obs_row(k, d.obs).iter().map(|&v| v as f32)),
+                None => rec.next_obs.extend(std::iter::repeat_n(0.0, d.obs)),
+            }
+        }
+        // --- log: episode sums ---
+        self.ep.t += 1;
+        self.ep.team_return += step.team_reward;
+        for (s, t) in self.ep.terms.iter_mut().zip(&step.terms) {
+            *s += t;
+        }
+        self.ep.agents_seen.extend(acted.iter().copied());
+        Ok((rec, step.done()))
+    }
+
+    fn finish_episode(&mut self) -> EpisodeRow {
+        self.ep.running = false;
+        let agents = self.ep.agents_seen.len().max(1) as f64;
+        EpisodeRow {
+            episode: self.counters.episode - 1,
+            step: self.counters.step,
+            length: self.ep.t,
+            team_return: self.ep.team_return,
+            agent_return: self.ep.team_return / agents,
+            terms: self.ep.terms.clone(),
+            edges: 0.0,
+        }
+    }
+
+    /// Trains until `spec.steps` env steps, sending rows and checkpoints to `obs`. A final
+    /// checkpoint is always written.
+    pub fn run(&mut self, obs: &mut dyn Observer) -> Result<()> {
+        let total = self.spec.steps;
+        let cfg = self.arch.cfg.clone();
+        self.last_time = Some((Instant::now(), self.counters.step));
+        while self.counters.step < total {
+            if !self.ep.running {
+                self.start_episode(self.spec.seed)?;
+            }
+            // --- act, env step ---
+            let (rec, done) = self.env_step(false)?;
+            // --- store ---
+            self.replay.push(rec);
+            self.counters.step += 1;
+            let step = self.counters.step;
+            // --- update ---
+            if step >= cfg.warmup as u64 && step.is_multiple_of(cfg.update_every as u64) {
+                let row = self.update()?;
+                obs.update(&row)?;
+            }
+            obs.progress(step, total);
+            // --- log ---
+            if done {
+                let row = self.finish_episode();
+                obs.episode(&row)?;
+                // --- checkpoint ---
+                if step >= self.counters.next_ckpt && obs.wants_checkpoints() {
+                    while self.counters.next_ckpt <= step {
+                        self.counters.next_ckpt += cfg.checkpoint_every as u64;
+                    }
+                    let bytes = super::checkpoint::to_bytes(self, true)?;
+                    obs.checkpoint(step, bytes, true)?;
+                }
+            }
+        }
+        if !obs.wants_checkpoints() {
+            return Ok(());
+        }
+        let boundary = self.at_boundary();
+        let bytes = super::checkpoint::to_bytes(self, boundary)?;
+        obs.checkpoint(self.counters.step, bytes, boundary)?;
+        Ok(())
+    }
+
+    /// Assembles the batch of the records `idx` (positions in the buffer).
+    pub fn batch(&self, idx: &[usize]) -> Batch {
+        let d = &self.arch.dims;
+        let (m, b) = (d.slots, idx.len());
+        let rows = d.slots * d.obs + d.slots * d.act + d.slots;
+        let (act0, alive0) = (m * d.obs, m * d.obs + m * d.act);
+        let mut out = Batch {
+            x: DMatrix::zeros(rows, b),
+            x_next: DMatrix::zeros(rows, b),
+            acted: DMatrix::zeros(m, b),
+            next_alive: DMatrix::zeros(m, b),
+            r: DMatrix::zeros(m, b),
+            done: DMatrix::zeros(m, b),
+        };
+        let scale = self.arch.cfg.reward_scale as f32;
+        for (c, &k) in idx.iter().enumerate() {
+            let rec = &self.replay.records[k];
+            for (i, &id) in rec.ids.iter().enumerate() {
+                let s = id as usize;
+                let (mut x, mut xn) = (out.x.column_mut(c), out.x_next.column_mut(c));
+                for q in 0..d.obs {
+                    x[s * d.obs + q] = rec.obs[i * d.obs + q];
+                    xn[s * d.obs + q] = rec.next_obs[i * d.obs + q];
+                }
+                for q in 0..d.act {
+                    x[act0 + s * d.act + q] = rec.u[i * d.act + q];
+                }
+                x[alive0 + s] = 1.0;
+                // not terminated: alive in the next state (truncation bootstraps)
+                xn[alive0 + s] = if rec.done[i] < 0.5 { 1.0 } else { 0.0 };
+                out.next_alive[(s, c)] = xn[alive0 + s];
+                out.acted[(s, c)] = 1.0;
+                out.r[(s, c)] = rec.r[i] * scale;
+                out.done[(s, c)] = rec.done[i];
+            }
+        }
+        out
+    }
+
+    /// Group `g`'s actor input from a joint input (critic layout), (actor_in, B).
+    fn actor_input(&self, g: usize, x: &DMatrix<f32>) -> DMatrix<f32> {
+        let d = &self.arch.dims;
+        if self.arch.cfg.centralised {
+            let mut a = DMatrix::zeros(d.actor_in, x.ncols());
+            a.rows_mut(0, d.slots * d.obs)
+                .copy_from(&x.rows(0, d.slots * d.obs));
+            a.rows_mut(d.slots * d.obs, d.slots)
+                .copy_from(&x.rows(d.slots * d.obs + d.slots * d.act, d.slots));
+            a
+        } else {
+            x.rows(g * d.obs, d.obs).into_owned()
+        }
+    }
+
+    /// One update: a critic and an actor step of every group on one batch, then the targets.
+    fn update(&mut self) -> Result<UpdateRow> {
+        let d = self.arch.dims.clone();
+        let cfg = self.arch.cfg.clone();
+        // --- update: batch --- one index for every agent
+        let len = self.replay.len();
+        let idx: Vec<usize> = (0..cfg.batch)
+            .map(|_| self.rng.random_range(0..len))
+            .collect();
+        let mut b = self.batch(&idx);
+        let bsz = idx.len();
+        // all noise first, in group order, so the parallel part draws nothing
+        let normal = |rows: usize, rng: &mut ChaCha8Rng| {
+            DMatrix::from_fn(rows, bsz, |_, _| standard_normal(rng) as f32)
+        };
+        let gaussian = cfg.actor == ActorMode::Gaussian;
+        let eps_next: Vec<DMatrix<f32>> = (0..d.groups)
+            .map(|_| {
+                if gaussian {
+                    normal(d.group_act, &mut self.rng)
+                } else {
+                    DMatrix::zeros(d.group_act, bsz)
+                }
+            })
+            .collect();
+        let eps_act: Vec<DMatrix<f32>> = (0..d.groups)
+            .map(|_| {
+                if gaussian {
+                    normal(d.group_act, &mut self.rng)
+                } else {
+                    DMatrix::zeros(d.group_act, bsz)
+                }
+            })
+            .collect();
+        // --- update: target actions --- a' = μ'_g(o'), zero for slots absent next
+        let act0 = d.slots * d.obs;
+        for g in 0..d.groups {
+            let xin = self.actor_input(g, &b.x_next);
+            let mut cache = MlpCache::default();
+            let p = self
+                .arch
+                .actor
+                .forward(&self.groups[g].actor_target, &xin, &mut cache)?;
+            let a = head_action(cfg.actor, p, &eps_next[g], !gaussian);
+            for (j, s) in self.arch.group_slots(g).enumerate() {
+                for c in 0..bsz {
+                    let alive = b.next_alive[(s, c)];
+                    for q in 0..d.act {
+                        b.x_next[(act0 + s * d.act + q, c)] = alive * a[(j * d.act + q, c)];
+                    }
+                }
+            }
+        }
+        // per-group inputs, rewards, ends and masks
+        let mut jobs = Vec::with_capacity(d.groups);
+        for g in 0..d.groups {
+            let (x, xn) = if cfg.local_q {
+                let local = |m: &DMatrix<f32>| {
+                    let mut o = DMatrix::zeros(d.critic_in, bsz);
+                    o.rows_mut(0, d.obs).copy_from(&m.rows(g * d.obs, d.obs));
+                    o.rows_mut(d.obs, d.act)
+                        .copy_from(&m.rows(act0 + g * d.act, d.act));
+                    o
+                };
+                (local(&b.x), local(&b.x_next))
+            } else {
+                (b.x.clone(), b.x_next.clone())
+            };
+            let (r, done, mask) = if cfg.centralised {
+                // team reward; the episode's end is every agent's
+                let r: Vec<f32> = (0..bsz)
+                    .map(|c| (0..d.slots).map(|s| b.r[(s, c)]).sum())
+                    .collect();
+                let done: Vec<f32> = (0..bsz)
+                    .map(|c| {
+                        let all = (0..d.slots)
+                            .filter(|&s| b.acted[(s, c)] > 0.5)
+                            .all(|s| b.done[(s, c)] > 0.5);
+                        if all {
+                            1.0
+                        } else {
+                            0.0
+                        }
+                    })
+                    .collect();
+                (
+                    row_mat(&r),
+                    row_mat(&done),
+                    DMatrix::from_element(1, bsz, 1.0),
+                )
+            } else {
+                (
+                    b.r.rows(g, 1).into_owned(),
+                    b.done.rows(g, 1).into_owned(),
+                    b.acted.rows(g, 1).into_owned(),
+                )
+            };
+            let actor_in = self.actor_input(g, &b.x);
+            jobs.push(GroupJob {
+                x,
+                xn,
+                r,
+                done,
+                mask,
+                actor_in,
+            });
+        }
+        let arch = &self.arch;
+        let stats: Vec<(CriticStats, ActorStats)> = self
+            .groups
+            .par_iter_mut()
+            .zip(self.opt_actor.par_iter_mut())
+            .zip(self.opt_critic.par_iter_mut())
+            .zip(jobs.par_iter())
+            .zip(eps_act.par_iter())
+            .enumerate()
+            .map(|(g, ((((grp, oa), oc), job), eps))| update_group(arch, g, grp, oa, oc, job, eps))
+            .collect::<Result<_>>()?;
+        // --- update: targets ---
+        for grp in &mut self.groups {
+            polyak(&mut grp.actor_target, &grp.actor, cfg.tau);
+            polyak(&mut grp.critic_target, &grp.critic, cfg.tau);
+        }
+        Ok(self.update_row(&stats))
+    }
+
+    fn update_row(&mut self, stats: &[(CriticStats, ActorStats)]) -> UpdateRow {
+        let n = stats.len().max(1) as f64;
+        let mean =
+            |f: &dyn Fn(&(CriticStats, ActorStats)) -> f64| stats.iter().map(f).sum::<f64>() / n;
+        let critic = mean(&|s| s.0.loss);
+        let actor = mean(&|s| s.1.loss);
+        let loss = LossStats {
+            total: critic + actor,
+            critic,
+            actor,
+            graph: 0.0,
+            j2: 0.0,
+            entropy: mean(&|s| s.1.entropy),
+            value: mean(&|s| s.0.q),
+        };
+        let now = Instant::now();
+        let sps = match self.last_time {
+            Some((t, s)) => {
+                (self.counters.step - s) as f64 / now.duration_since(t).as_secs_f64().max(1e-9)
+            }
+            None => 0.0,
+        };
+        self.last_time = Some((now, self.counters.step));
+        let row = UpdateRow {
+            update: self.counters.updates,
+            step: self.counters.step,
+            loss,
+            edges: 0.0,
+            graph_step: false,
+            sps,
+        };
+        self.counters.updates += 1;
+        row
+    }
+}
+
+/// One group's share of a batch.
+struct GroupJob {
+    x: DMatrix<f32>,
+    xn: DMatrix<f32>,
+    r: DMatrix<f32>,
+    done: DMatrix<f32>,
+    mask: DMatrix<f32>,
+    actor_in: DMatrix<f32>,
+}
+
+fn clip(store: &mut ParamStore<f32>, cfg: &MaddpgConfig) -> Result<()> {
+    match cfg.clip {
+        Clip::Global => {
+            clip_grad_norm(store, cfg.max_grad_norm)?;
+        }
+        Clip::PerTensor => {
+            clip_grad_norm_per_tensor(store, cfg.max_grad_norm)?;
+        }
+        Clip::None => {}
+    }
+    Ok(())
+}
+
+/// The critic step, then the actor step on the updated critic (the official order).
+fn update_group(
+    arch: &Arch,
+    g: usize,
+    grp: &mut Group<f32>,
+    opt_actor: &mut Adam<f32>,
+    opt_critic: &mut Adam<f32>,
+    job: &GroupJob,
+    eps: &DMatrix<f32>,
+) -> Result<(CriticStats, ActorStats)> {
+    let cfg = &arch.cfg;
+    // --- update: critic --- y = r + γ(1 − done)·Q'(o', a')
+    let y = critic_target(
+        &arch.critic,
+        &grp.critic_target,
+        &job.xn,
+        &job.r,
+        &job.done,
+        cfg.gamma,
+    )?;
+    grp.critic.zero_grad();
+    let cs = critic_loss(&arch.critic, &mut grp.critic, &job.x, &y, &job.mask)?;
+    clip(&mut grp.critic, cfg)?;
+    opt_critic.step(&mut grp.critic)?;
+    // --- update: actor --- −Q(o, a_1..μ_g(o)..a_N) + reg
+    grp.actor.zero_grad();
+    let st = actor_loss(
+        arch,
+        &mut grp.actor,
+        &mut grp.critic,
+        &job.actor_in,
+        &job.x,
+        arch.action_rows(g),
+        eps,
+        &job.mask,
+    )?;
+    // the critic's gradients of the actor loss are not applied
+    grp.critic.zero_grad();
+    clip(&mut grp.actor, cfg)?;
+    opt_actor.step(&mut grp.actor)?;
+    Ok((cs, st))
+}
+
+impl Algorithm for Trainer {
+    fn reward_terms(&self) -> Vec<String> {
+        self.env.spec().reward_terms.clone()
+    }
+    fn log_every(&self) -> u64 {
+        self.spec.maddpg.log_every as u64
+    }
+    fn step(&self) -> u64 {
+        self.counters.step
+    }
+    fn train(&mut self, obs: &mut dyn Observer) -> Result<()> {
+        self.run(obs)
+    }
+}
+
+fn mean_std(x: &[f64]) -> (f64, f64) {
+    let n = x.len().max(1) as f64;
+    let m = x.iter().sum::<f64>() / n;
+    (
+        m,
+        (x.iter().map(|v| (v - m).powi(2)).sum::<f64>() / n).sqrt(),
+    )
+}
+
+/// Runs `episodes` episodes with the deterministic policy (Gaussian mean, or tanh without
+/// noise), episode k seeded from `copy_seed(seed, k)`. The trainer's counters are left as they
+/// were. `edges` are 0 (no graph).
+pub fn evaluate(tr: &mut Trainer, episodes: usize, seed: u64) -> Result<EvalSummary> {
+    let saved = tr.counters.clone();
+    let (mut returns, mut lengths) = (Vec::new(), Vec::new());
+    for k in 0..episodes {
+        tr.counters.episode = k as u64;
+        tr.start_episode(seed)?;
+        loop {
+            let (_, done) = tr.env_step(true)?;
+            if done {
+                break;
+            }
+        }
+        let row = tr.finish_episode();
+        returns.push(row.team_return);
+        lengths.push(row.length);
+    }
+    tr.counters = saved;
+    let (return_mean, return_std) = mean_std(&returns);
+    Ok(EvalSummary {
+        edges: vec![0.0; returns.len()],
+        returns,
+        lengths,
+        return_mean,
+        return_std,
+        edges_mean: 0.0,
+        edges_std: 0.0,
+    })
+}
+
+/// Trains MADDPG (default config, with the given `batch` and `update_every`) on `env_name` for
+/// about `seconds` of wall time after a warm-up of 1000 env steps, and returns env steps per
+/// second including updates. For `smal bench train` (BenchMARL's schedule: batch 128, one
+/// update every 10 env steps).
+pub fn bench_train(env_name: &str, seconds: f64, batch: usize, update_every: usize) -> Result<f64> {
+    let maddpg = MaddpgConfig {
+        warmup: 1000,
+        batch,
+        update_every,
+        checkpoint_every: usize::MAX / 2,
+        ..Default::default()
+    };
+    let spec = RunSpec {
+        env: env_name.to_string(),
+        env_toml: String::new(),
+        seed: 0,
+        steps: 1000,
+        maddpg,
+    };
+    let mut tr = Trainer::new(spec)?;
+    tr.run(&mut NullObserver)?;
+    // timed part: chunks of 500 steps until the time is spent
+    let start = Instant::now();
+    let first = tr.counters.step;
+    while start.elapsed().as_secs_f64() < seconds {
+        tr.spec.steps = tr.counters.step + 500;
+        tr.run(&mut NullObserver)?;
+    }
+    Ok((tr.counters.step - first) as f64 / start.elapsed().as_secs_f64())
+}

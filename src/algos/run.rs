@@ -1,0 +1,257 @@
+//! The run-directory machinery shared by every algorithm: `config.toml`, `episodes.csv`,
+//! `updates.csv` and `ckpt_<step>.safetensors` (atomic; only the newest resumable one is
+//! kept, it carries the replay buffer), plain log lines and resume.
+//!
+//! An algorithm's trainer implements [`Algorithm`]; [`drive`] runs it into a directory. A
+//! checkpoint's metadata (the single `"config"` key of `nn::checkpoint`) holds a top-level
+//! `"resumable"` flag and, for every algorithm but SMAL, an `"algo"` name; [`algo_of`] reads it.
+
+use std::path::{Path, PathBuf};
+
+use super::smal::train::{EpisodeRow, Observer, UpdateRow};
+use super::smal::{AlgoError, Result};
+use crate::record::metrics::{fmt_f64, CsvWriter};
+use crate::record::{self, RecordError};
+
+impl From<RecordError> for AlgoError {
+    fn from(e: RecordError) -> Self {
+        match e {
+            RecordError::Io { path, source } => AlgoError::Io { path, source },
+            RecordError::Format { path, message } => AlgoError::Checkpoint { path, message },
+        }
+    }
+}
+
+/// A trainer that [`drive`] can run in a run directory.
+pub trait Algorithm {
+    /// The env's reward-term names (columns `reward/<term>` of `episodes.csv`).
+    fn reward_terms(&self) -> Vec<String>;
+    /// A plain log line every this many env steps.
+    fn log_every(&self) -> u64;
+    /// Env steps taken so far.
+    fn step(&self) -> u64;
+    /// Trains to the run's budget, sending rows and checkpoints to `obs` (a final checkpoint
+    /// is always written).
+    fn train(&mut self, obs: &mut dyn Observer) -> Result<()>;
+}
+
+/// Columns of `episodes.csv` for an env with these reward terms.
+pub fn episode_header(terms: &[String]) -> Vec<String> {
+    let mut h: Vec<String> = ["episode", "step", "length", "team_return", "agent_return"]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+    h.extend(terms.iter().map(|t| format!("reward/{t}")));
+    h.push("edges".into());
+    h
+}
+
+/// Columns of `updates.csv`; `sps` (wall-clock speed) is the only non-deterministic one.
+pub fn update_header() -> Vec<String> {
+    [
+        "update",
+        "step",
+        "critic_loss",
+        "actor_loss",
+        "graph_loss",
+        "j2",
+        "entropy",
+        "value",
+        "edges",
+        "graph_step",
+        "sps",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect()
+}
+
+/// Progress shown to the user: called after every env step and for every log line.
+pub trait Progress {
+    /// After env step `step` of `total`; `last` is the latest finished episode.
+    fn step(&mut self, step: u64, total: u64, last: Option<&EpisodeRow>, sps: f64);
+    /// A plain log line (every `log_every` steps).
+    fn line(&mut self, text: &str);
+}
+
+/// A [`Progress`] that shows nothing.
+pub struct Quiet;
+
+impl Progress for Quiet {
+    fn step(&mut self, _: u64, _: u64, _: Option<&EpisodeRow>, _: f64) {}
+    fn line(&mut self, _: &str) {}
+}
+
+/// The JSON of a checkpoint's single metadata key.
+fn meta_json(path: &Path) -> Result<serde_json::Value> {
+    Ok(crate::nn::checkpoint::read_meta(path)?.config)
+}
+
+/// Whether a checkpoint is a resume point (taken at an episode boundary with the buffer).
+pub fn is_resumable(path: &Path) -> Result<bool> {
+    Ok(meta_json(path)?
+        .get("resumable")
+        .and_then(|v| v.as_bool())
+        .unwrap_or(false))
+}
+
+/// The algorithm that wrote a checkpoint: its `"algo"` metadata entry, or `smal` without one.
+pub fn algo_of(path: &Path) -> Result<String> {
+    Ok(meta_json(path)?
+        .get("algo")
+        .and_then(|v| v.as_str())
+        .unwrap_or("smal")
+        .to_string())
+}
+
+/// The newest checkpoint of a run directory from which a run can resume.
+pub fn last_resumable(dir: &Path) -> Result<PathBuf> {
+    for (_, path) in record::checkpoints(dir)?.into_iter().rev() {
+        if is_resumable(&path)? {
+            return Ok(path);
+        }
+    }
+    Err(AlgoError::Checkpoint {
+        path: dir.to_path_buf(),
+        message: "no resumable checkpoint (taken at an episode boundary with the replay buffer)"
+            .into(),
+    })
+}
+
+/// Creates the run directory of a fresh run and writes `config.toml` into it.
+pub fn prepare_fresh(dir: &Path, config_toml: &str) -> Result<()> {
+    std::fs::create_dir_all(dir).map_err(|source| AlgoError::Io {
+        path: dir.to_path_buf(),
+        source,
+    })?;
+    record::atomic_write(&dir.join("config.toml"), config_toml.as_bytes())?;
+    Ok(())
+}
+
+struct RunFiles<'p> {
+    dir: PathBuf,
+    episodes: CsvWriter,
+    updates: CsvWriter,
+    progress: &'p mut dyn Progress,
+    last_ep: Option<EpisodeRow>,
+    last_sps: f64,
+    log_every: u64,
+}
+
+impl Observer for RunFiles<'_> {
+    fn episode(&mut self, r: &EpisodeRow) -> Result<()> {
+        let mut row = vec![
+            r.episode.to_string(),
+            r.step.to_string(),
+            r.length.to_string(),
+            fmt_f64(r.team_return),
+            fmt_f64(r.agent_return),
+        ];
+        row.extend(r.terms.iter().map(|&t| fmt_f64(t)));
+        row.push(fmt_f64(r.edges));
+        self.episodes.row(&row)?;
+        self.last_ep = Some(r.clone());
+        Ok(())
+    }
+
+    fn update(&mut self, r: &UpdateRow) -> Result<()> {
+        let l = &r.loss;
+        self.updates.row(&[
+            r.update.to_string(),
+            r.step.to_string(),
+            fmt_f64(l.critic),
+            fmt_f64(l.actor),
+            fmt_f64(l.graph),
+            fmt_f64(l.j2),
+            fmt_f64(l.entropy),
+            fmt_f64(l.value),
+            fmt_f64(r.edges),
+            (r.graph_step as u8).to_string(),
+            format!("{:.1}", r.sps),
+        ])?;
+        self.last_sps = r.sps;
+        Ok(())
+    }
+
+    fn checkpoint(&mut self, step: u64, bytes: Vec<u8>, resumable: bool) -> Result<()> {
+        let path = self.dir.join(record::checkpoint_name(step));
+        record::atomic_write(&path, &bytes)?;
+        // a resumable checkpoint carries the replay buffer (large): keep only the newest one
+        if resumable {
+            for (s, old) in record::checkpoints(&self.dir)? {
+                if s < step && is_resumable(&old)? {
+                    std::fs::remove_file(&old).map_err(|source| RecordError::Io {
+                        path: old.clone(),
+                        source,
+                    })?;
+                }
+            }
+        }
+        self.progress.line(&format!(
+            "checkpoint {} ({}, {:.1} MB)",
+            path.display(),
+            if resumable {
+                "resumable"
+            } else {
+                "final, mid-episode"
+            },
+            bytes.len() as f64 / 1e6
+        ));
+        Ok(())
+    }
+
+    fn progress(&mut self, step: u64, total: u64) {
+        self.progress
+            .step(step, total, self.last_ep.as_ref(), self.last_sps);
+        if step.is_multiple_of(self.log_every) || step == total {
+            let ep = self
+                .last_ep
+                .as_ref()
+                .map_or("no episode yet".to_string(), |e| {
+                    format!(
+                        "episode {} team return {:.3} edges {:.2}",
+                        e.episode, e.team_return, e.edges
+                    )
+                });
+            self.progress.line(&format!(
+                "step {step}/{total}  {:.0} steps/s  {ep}",
+                self.last_sps
+            ));
+        }
+    }
+}
+
+/// Runs `tr` in `dir`: new metrics files for a fresh run, or (`resumed`) the files cut back to
+/// the trainer's step and appended to.
+pub fn drive(
+    dir: &Path,
+    tr: &mut dyn Algorithm,
+    resumed: bool,
+    progress: &mut dyn Progress,
+) -> Result<()> {
+    let terms = tr.reward_terms();
+    let (eh, uh) = (episode_header(&terms), update_header());
+    let (ep_path, up_path) = (dir.join("episodes.csv"), dir.join("updates.csv"));
+    let (episodes, updates) = if resumed {
+        let s = tr.step();
+        (
+            CsvWriter::resume(&ep_path, &eh, "step", s)?,
+            CsvWriter::resume(&up_path, &uh, "step", s)?,
+        )
+    } else {
+        (
+            CsvWriter::create(&ep_path, &eh)?,
+            CsvWriter::create(&up_path, &uh)?,
+        )
+    };
+    let mut files = RunFiles {
+        dir: dir.to_path_buf(),
+        episodes,
+        updates,
+        progress,
+        last_ep: None,
+        last_sps: 0.0,
+        log_every: tr.log_every(),
+    };
+    tr.train(&mut files)
+}
