@@ -1,8 +1,10 @@
 //! `smal eval`: the deterministic policy (mean action, deterministic gate) of a checkpoint or
-//! of a run directory's newest checkpoint; mean ± std of the team return and the edge count, and
-//! a per-episode CSV.
+//! of a run directory's newest checkpoint, of whichever algorithm wrote it (SMAL, MADDPG or
+//! C-MADDPG); mean ± std of the team return and the edge count (0 without a graph), and a
+//! per-episode CSV.
 
 use super::outln;
+use crate::algos::maddpg;
 use crate::algos::smal::{checkpoint, evaluate};
 use anyhow::Context;
 use std::path::PathBuf;
@@ -33,8 +35,22 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
     } else {
         args.run.clone()
     };
-    let mut tr = checkpoint::restore(&ckpt).with_context(|| format!("load {}", ckpt.display()))?;
-    let ev = evaluate(&mut tr, args.episodes, args.seed)?;
+    let algo = crate::algos::run::algo_of(&ckpt)?;
+    let (ev, step) = if algo == "smal" {
+        let mut tr =
+            checkpoint::restore(&ckpt).with_context(|| format!("load {}", ckpt.display()))?;
+        (
+            evaluate(&mut tr, args.episodes, args.seed)?,
+            tr.counters.step,
+        )
+    } else {
+        let mut tr = maddpg::checkpoint::restore(&ckpt)
+            .with_context(|| format!("load {}", ckpt.display()))?;
+        (
+            maddpg::evaluate(&mut tr, args.episodes, args.seed)?,
+            tr.counters.step,
+        )
+    };
     let out = args.out.clone().unwrap_or_else(|| {
         ckpt.parent()
             .unwrap_or(std::path::Path::new("."))
@@ -51,7 +67,7 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
         csv.push_str(&format!("{k},{l},{r:?},{e:?}\n"));
     }
     crate::record::atomic_write(&out, csv.as_bytes())?;
-    outln!("checkpoint {} (step {})", ckpt.display(), tr.counters.step);
+    outln!("{algo} checkpoint {} (step {step})", ckpt.display());
     outln!(
         "return {:.4} ± {:.4}   edges {:.3} ± {:.3}   over {} episodes",
         ev.return_mean,

@@ -31,9 +31,9 @@ pub enum Command {
     Models(models::ModelsArgs),
     /// Drive an env with a fixed policy and record every step to CSV.
     Rollout(rollout::RolloutArgs),
-    /// Train SMAL on an env (or resume a run).
+    /// Train SMAL, MADDPG or C-MADDPG on an env (or resume a run).
     Train(train::TrainArgs),
-    /// Evaluate a trained SMAL policy deterministically.
+    /// Evaluate a trained policy (SMAL, MADDPG, C-MADDPG) deterministically.
     Eval(eval::EvalArgs),
 }
 

@@ -1,7 +1,9 @@
-//! `smal train`: train SMAL on an env in a run directory, or resume one.
+//! `smal train`: train SMAL, MADDPG or C-MADDPG on an env in a run directory, or resume one.
 
 use super::outln;
-use crate::algos::smal::run::{train_in_dir, Progress};
+use crate::algos::maddpg::{self, MaddpgConfig};
+use crate::algos::run::Progress;
+use crate::algos::smal::run::train_in_dir;
 use crate::algos::smal::train::EpisodeRow;
 use crate::algos::smal::{RunSpec, SmalConfig};
 use anyhow::{bail, Context};
@@ -9,13 +11,38 @@ use serde::{Deserialize, Serialize};
 use std::io::IsTerminal;
 use std::path::PathBuf;
 
+/// The algorithms `smal train` runs.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum Algo {
+    /// Structural Multi-Agent Learning
+    Smal,
+    /// MADDPG: per-agent actors, centralised critics
+    Maddpg,
+    /// centralised MADDPG: one actor and critic on all agents, team reward
+    Cmaddpg,
+}
+
+impl Algo {
+    /// The name in run directories and configs.
+    pub fn name(self) -> &'static str {
+        match self {
+            Algo::Smal => "smal",
+            Algo::Maddpg => "maddpg",
+            Algo::Cmaddpg => "cmaddpg",
+        }
+    }
+}
+
 /// Arguments of `smal train`.
 #[derive(Debug, clap::Args)]
 pub struct TrainArgs {
+    /// the algorithm (ignored with --resume: the run's own)
+    #[arg(long, value_enum, default_value = "smal")]
+    pub algo: Algo,
     /// env name (waterworld, multiant, …; signal and share are the tiny test envs)
     #[arg(long, default_value = "waterworld")]
     pub env: String,
-    /// TOML file with `[env]` and `[smal]` (or `[algo]`) tables
+    /// TOML file with `[env]` and `[smal]` / `[maddpg]` (or `[algo]`) tables
     #[arg(long)]
     pub config: Option<PathBuf>,
     /// the run's seed
@@ -42,14 +69,23 @@ pub struct TrainFile {
     pub env: Option<toml::Table>,
     /// SMAL hyper-parameters
     pub smal: Option<SmalConfig>,
-    /// the same as `smal`
-    pub algo: Option<SmalConfig>,
+    /// MADDPG / C-MADDPG hyper-parameters (`preset = "official"` picks the official defaults)
+    pub maddpg: Option<toml::Table>,
+    /// the hyper-parameters of the algorithm given by `--algo`
+    pub algo: Option<toml::Table>,
+}
+
+fn default_algo() -> String {
+    "smal".into()
 }
 
 /// The `[run]` table of a saved config.
 #[derive(Debug, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RunTable {
+    /// the algorithm (`smal`, `maddpg` or `cmaddpg`)
+    #[serde(default = "default_algo")]
+    pub algo: String,
     /// env name
     pub env: String,
     /// seed
@@ -107,11 +143,23 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
         }),
     };
     if let Some(dir) = &args.resume {
-        let tr = train_in_dir(dir, None, Some(args.steps), &mut bar).context("resume")?;
+        let ckpt = crate::algos::run::last_resumable(dir).context("resume")?;
+        let algo = crate::algos::run::algo_of(&ckpt)?;
+        let step = if algo == "smal" {
+            train_in_dir(dir, None, Some(args.steps), &mut bar)
+                .context("resume")?
+                .counters
+                .step
+        } else {
+            maddpg::train_in_dir(dir, None, Some(args.steps), &mut bar)
+                .context("resume")?
+                .counters
+                .step
+        };
         if let Some(b) = &bar.bar {
             b.finish_and_clear();
         }
-        outln!("resumed run {} to step {}", dir.display(), tr.counters.step);
+        outln!("resumed {algo} run {} to step {step}", dir.display());
         return Ok(());
     }
     let file = match &args.config {
@@ -122,49 +170,104 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
         }
         None => TrainFile::default(),
     };
-    if file.smal.is_some() && file.algo.is_some() {
-        bail!("config: give either [smal] or [algo], not both");
+    let given = [
+        ("smal", file.smal.is_some()),
+        ("maddpg", file.maddpg.is_some()),
+        ("algo", file.algo.is_some()),
+    ];
+    let tables: Vec<&str> = given.iter().filter(|g| g.1).map(|g| g.0).collect();
+    if tables.len() > 1 {
+        bail!("config: give one of [smal], [maddpg] or [algo], not {tables:?}");
     }
-    let smal = file.smal.or(file.algo).unwrap_or_default();
+    let algo = args.algo;
+    let expected = if algo == Algo::Smal { "smal" } else { "maddpg" };
+    if let Some(t) = tables.first().filter(|t| **t != "algo" && **t != expected) {
+        bail!(
+            "config has a [{t}] table but --algo is {}: use [{expected}] or [algo]",
+            algo.name()
+        );
+    }
     let env_table = file.env.unwrap_or_default();
     let env_toml = toml::to_string(&env_table)?;
-    let spec = RunSpec {
+    let run_table = RunTable {
+        algo: algo.name().into(),
         env: args.env.clone(),
-        env_toml,
         seed: args.seed,
         steps,
-        smal: smal.clone(),
     };
-    let saved = TrainFile {
-        run: Some(RunTable {
-            env: args.env.clone(),
-            seed: args.seed,
-            steps,
-        }),
-        env: Some(env_table),
-        smal: Some(smal),
-        algo: None,
-    };
-    let config_toml = toml::to_string(&saved)?;
     let now = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
         .map(|d| d.as_secs())
         .unwrap_or(0);
-    let dir = crate::record::claim_run_dir(
-        &args.out,
-        &crate::record::run_name(&args.env, "smal", args.seed, now),
-    )?;
-    outln!("run directory {}", dir.display());
-    outln!("config:\n{config_toml}");
-    let tr = train_in_dir(&dir, Some((&spec, &config_toml)), None, &mut bar).context("train")?;
+    let name = crate::record::run_name(&args.env, algo.name(), args.seed, now);
+    let (dir, counters) = if algo == Algo::Smal {
+        let smal: SmalConfig = match file.algo {
+            Some(t) => toml::Value::Table(t)
+                .try_into()
+                .map_err(|e: toml::de::Error| anyhow::anyhow!("{}", e.message().trim()))
+                .context("config [algo]")?,
+            None => file.smal.unwrap_or_default(),
+        };
+        let spec = RunSpec {
+            env: args.env.clone(),
+            env_toml,
+            seed: args.seed,
+            steps,
+            smal: smal.clone(),
+        };
+        let saved = TrainFile {
+            run: Some(run_table),
+            env: Some(env_table),
+            smal: Some(smal),
+            ..Default::default()
+        };
+        let config_toml = toml::to_string(&saved)?;
+        let dir = crate::record::claim_run_dir(&args.out, &name)?;
+        outln!("run directory {}", dir.display());
+        outln!("config:\n{config_toml}");
+        let tr =
+            train_in_dir(&dir, Some((&spec, &config_toml)), None, &mut bar).context("train")?;
+        let c = &tr.counters;
+        (dir, (c.step, c.updates, c.episode))
+    } else {
+        let table = file.maddpg.or(file.algo).unwrap_or_default();
+        let mut cfg = MaddpgConfig::from_table(&table).context("config [maddpg]")?;
+        cfg.centralised = algo == Algo::Cmaddpg;
+        cfg.validate()?;
+        let spec = maddpg::RunSpec {
+            env: args.env.clone(),
+            env_toml,
+            seed: args.seed,
+            steps,
+            maddpg: cfg.clone(),
+        };
+        // a config C-MADDPG cannot run fails before the run directory is made
+        if cfg.centralised {
+            maddpg::train::check_fixed_agents(&spec.env, &spec.env_toml).context("train")?;
+        }
+        let saved = TrainFile {
+            run: Some(run_table),
+            env: Some(env_table),
+            maddpg: Some(toml::Value::try_from(&cfg)?.try_into()?),
+            ..Default::default()
+        };
+        let config_toml = toml::to_string(&saved)?;
+        let dir = crate::record::claim_run_dir(&args.out, &name)?;
+        outln!("run directory {}", dir.display());
+        outln!("config:\n{config_toml}");
+        let tr = maddpg::train_in_dir(&dir, Some((&spec, &config_toml)), None, &mut bar)
+            .context("train")?;
+        let c = &tr.counters;
+        (dir, (c.step, c.updates, c.episode))
+    };
     if let Some(b) = &bar.bar {
         b.finish_and_clear();
     }
     outln!(
         "done: {} env steps, {} updates, {} episodes",
-        tr.counters.step,
-        tr.counters.updates,
-        tr.counters.episode
+        counters.0,
+        counters.1,
+        counters.2
     );
     let returns = crate::record::curve::read_column(&dir.join("episodes.csv"), "team_return")?;
     outln!(
