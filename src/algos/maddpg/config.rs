@@ -222,10 +222,11 @@ impl MaddpgConfig {
         if !(0.0..=1.0).contains(&self.tau) {
             return bad("tau", "must be in [0, 1]");
         }
-        if self.clip != Clip::None && !(self.max_grad_norm > 0.0) {
+        let positive = |v: f64| v > 0.0 && v.is_finite();
+        if self.clip != Clip::None && !positive(self.max_grad_norm) {
             return bad("max_grad_norm", "must be > 0 when clipping");
         }
-        if !(self.lr_actor > 0.0 && self.lr_critic > 0.0) {
+        if !(positive(self.lr_actor) && positive(self.lr_critic)) {
             return bad("lr_actor/lr_critic", "must be > 0");
         }
         if self.actor_reg < 0.0 || self.noise_scale < 0.0 || self.noise_final < 0.0 {

@@ -546,14 +546,14 @@ impl Trainer {
             .collect();
         // --- update: target actions --- a' = μ'_g(o'), zero for slots absent next
         let act0 = d.slots * d.obs;
-        for g in 0..d.groups {
+        for (g, eps) in eps_next.iter().enumerate() {
             let xin = self.actor_input(g, &b.x_next);
             let mut cache = MlpCache::default();
             let p = self
                 .arch
                 .actor
                 .forward(&self.groups[g].actor_target, &xin, &mut cache)?;
-            let a = head_action(cfg.actor, p, &eps_next[g], !gaussian);
+            let a = head_action(cfg.actor, p, eps, !gaussian);
             for (j, s) in self.arch.group_slots(g).enumerate() {
                 for c in 0..bsz {
                     let alive = b.next_alive[(s, c)];
