@@ -23,6 +23,8 @@ fn small(steps: u64) -> SmalConfig {
         gamma: 0.5,
         checkpoint_every: (steps as usize) * 10,
         checkpoint_replay: false,
+        // the thresholds below were set for the replay learner
+        learner: smal::algos::smal::config::Learner::Ac,
         ..Default::default()
     }
 }

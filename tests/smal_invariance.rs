@@ -33,8 +33,10 @@ fn close(a: &DMatrix<f64>, b: &DMatrix<f64>) {
 #[test]
 fn relabelling_agents_permutes_every_output() {
     let mut rng = ChaCha8Rng::seed_from_u64(3);
+    // the replay learner's loss (the batch below carries its fields)
     let cfg = SmalConfig {
         hidden: 16,
+        learner: smal::algos::smal::config::Learner::Ac,
         ..Default::default()
     };
     let (arch, stores) = build::<f64, _>(&cfg, 3, 2, 4, &mut rng).unwrap();

@@ -117,13 +117,19 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
                 names.clone()
             };
             let mut rows = Vec::new();
-            super::outln!("train: SMAL (default config), env steps/s including updates");
+            use crate::algos::smal::config::Learner;
+            super::outln!(
+                "train: SMAL env steps/s including updates (ac: batch 250 every 25 steps; \
+                 pg, the default: rollouts of 1000 steps, 4 epochs)"
+            );
             for name in &names {
-                let rate = crate::algos::smal::bench_train(name, *seconds)?;
-                super::outln!("  {name:<14} {rate:>10.0}");
-                rows.push(
-                    serde_json::json!({ "env": name, "algo": "smal", "env_steps_per_s": rate }),
-                );
+                for (label, learner) in [("ac", Learner::Ac), ("pg", Learner::Pg)] {
+                    let rate = crate::algos::smal::bench_train(name, learner, *seconds)?;
+                    super::outln!("  {name:<14} smal/{label}  {rate:>10.0}");
+                    rows.push(serde_json::json!({
+                        "env": name, "algo": format!("smal/{label}"), "env_steps_per_s": rate
+                    }));
+                }
             }
             if *json {
                 super::outln!("{}", serde_json::json!({ "bench": "train", "runs": rows }));

@@ -119,7 +119,8 @@ impl Default for PgConfig {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SmalConfig {
-    /// `ac` (replay actor-critic, default) or `pg` (on-policy score function)
+    /// `pg` (on-policy score function, default: it learned best per CPU second on the three
+    /// paper envs, see `docs/algorithms/smal.md`) or `ac` (replay actor-critic)
     pub learner: Learner,
     /// message normalisation: `mean` (default) · `sum` · `weighted`
     pub message_norm: MessageNorm,
@@ -196,7 +197,7 @@ pub struct SmalConfig {
 impl Default for SmalConfig {
     fn default() -> Self {
         Self {
-            learner: Learner::Ac,
+            learner: Learner::Pg,
             message_norm: MessageNorm::Mean,
             graph_encoder: GraphEncoder::Chebyshev,
             gate: Gate::HardConcrete,

@@ -906,11 +906,13 @@ pub fn evaluate(tr: &mut Trainer, episodes: usize, seed: u64) -> Result<EvalSumm
     })
 }
 
-/// Trains SMAL with the default config on `env_name` for about `seconds` of wall time after a
-/// warm-up of the replay buffer, and returns env steps per second including updates (the
-/// default schedule: one update of batch 250 every 25 env steps). For `smal bench train`.
-pub fn bench_train(env_name: &str, seconds: f64) -> Result<f64> {
+/// Trains SMAL with the default config and the given learner on `env_name` for about `seconds`
+/// of wall time after a warm-up, and returns env steps per second including updates (`ac`: one
+/// update of batch 250 every 25 env steps; `pg`: rollouts of 1000 steps, 4 epochs). For
+/// `smal bench train`.
+pub fn bench_train(env_name: &str, learner: super::config::Learner, seconds: f64) -> Result<f64> {
     let smal = SmalConfig {
+        learner,
         warmup: 1000,
         checkpoint_every: usize::MAX / 2,
         ..Default::default()
