@@ -48,7 +48,7 @@ pub enum Gate {
     Sigmoid,
 }
 
-/// Cooperative (v ∈ [0,1]) or competitive (v ∈ [−1,1]) edges.
+/// Cooperative (v ∈ `[0, 1]`) or competitive (v ∈ `[−1, 1]`) edges.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Mode {
