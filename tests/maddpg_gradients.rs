@@ -96,11 +96,10 @@ fn check(cfg: MaddpgConfig, label: &str) {
     let rows = arch.action_rows(g);
     let mut actor = grp.actor.clone();
     actor.zero_grad();
-    let mut cst = grp.critic.clone();
     actor_loss(
         &arch,
         &mut actor,
-        &mut cst,
+        &grp.critic,
         &actor_in,
         &x,
         rows.clone(),
@@ -110,11 +109,10 @@ fn check(cfg: MaddpgConfig, label: &str) {
     .unwrap();
     check_store(&format!("{label} actor"), &grp.actor, &actor, |s| {
         let mut s = s.clone();
-        let mut c = grp.critic.clone();
         actor_loss(
             &arch,
             &mut s,
-            &mut c,
+            &grp.critic,
             &actor_in,
             &x,
             rows.clone(),

@@ -17,7 +17,58 @@ use super::networks::Arch;
 use super::Result;
 use crate::nn::mlp::{Mlp, MlpCache};
 use crate::nn::params::ParamStore;
+use crate::nn::scalar::gemm_tn;
 use crate::nn::Scalar;
+
+/// Backward of `mlp` after its forward into `cache`: accumulates every parameter gradient for
+/// the output gradient `dout` (out, B), and skips the first layer's input gradient.
+fn backward_params<T: Scalar>(
+    mlp: &Mlp,
+    store: &mut ParamStore<T>,
+    cache: &MlpCache<T>,
+    dout: &DMatrix<T>,
+) -> Result<()> {
+    let mut g = dout.clone();
+    for (i, layer) in mlp.layers.iter().enumerate().rev() {
+        mlp.activation(i)
+            .backward_inplace(&cache.acts[i + 1], &mut g);
+        if i == 0 {
+            layer.backward_into(store, &cache.acts[0], &g, None)?;
+        } else {
+            let mut dx = DMatrix::zeros(layer.in_dim, g.ncols());
+            layer.backward_into(store, &cache.acts[i], &g, Some(&mut dx))?;
+            g = dx;
+        }
+    }
+    Ok(())
+}
+
+/// The gradient of `mlp`'s output w.r.t. the input rows `rows`, (rows.len(), B), for the output
+/// gradient `dout` (out, B), after its forward into `cache`; no parameter gradient.
+fn input_grad_rows<T: Scalar>(
+    mlp: &Mlp,
+    store: &ParamStore<T>,
+    cache: &MlpCache<T>,
+    dout: &DMatrix<T>,
+    rows: Range<usize>,
+) -> DMatrix<T> {
+    let mut g = dout.clone();
+    for (i, layer) in mlp.layers.iter().enumerate().rev() {
+        mlp.activation(i)
+            .backward_inplace(&cache.acts[i + 1], &mut g);
+        let w = store.value(layer.weight);
+        if i == 0 {
+            let wr = w.columns(rows.start, rows.len()).into_owned();
+            let mut dx = DMatrix::zeros(rows.len(), g.ncols());
+            gemm_tn(&mut dx, T::one(), &wr, &g, T::zero());
+            return dx;
+        }
+        let mut dx = DMatrix::zeros(layer.in_dim, g.ncols());
+        gemm_tn(&mut dx, T::one(), w, &g, T::zero());
+        g = dx;
+    }
+    g
+}
 
 /// The action of an actor head. `p` (head, B) is the actor's output, `eps` (group_act, B) the
 /// standard normal noise of the gaussian mode (ignored by tanh); returns (group_act, B).
@@ -126,7 +177,7 @@ pub fn critic_loss<T: Scalar>(
     let loss = diff.iter().fold(T::zero(), |a, &d| a + d * d) / n;
     let qm = q.zip_fold(mask, T::zero(), |a, q, m| a + q * m) / n;
     let dq = diff.map(|d| T::of_f64(2.0) * d / n);
-    critic.backward(store, &mut cache, &dq)?;
+    backward_params(critic, store, &cache, &dq)?;
     Ok(CriticStats {
         loss: loss.as_f64(),
         q: qm.as_f64(),
@@ -146,13 +197,12 @@ pub struct ActorStats {
 
 /// The actor loss L_μ of one group. `actor_in` (actor_in, B); `x` (critic_in, B) holds the
 /// replayed joint input, whose rows `rows` are replaced by the actor's action; `eps`
-/// (group_act, B). Accumulates dL_μ/dθ_μ into `actor_store`; the critic's parameter gradients
-/// are accumulated into `critic_store` too and must be discarded by the caller.
+/// (group_act, B). Accumulates dL_μ/dθ_μ into `actor_store`; the critic is only read.
 #[allow(clippy::too_many_arguments)]
 pub fn actor_loss<T: Scalar>(
     arch: &Arch,
     actor_store: &mut ParamStore<T>,
-    critic_store: &mut ParamStore<T>,
+    critic_store: &ParamStore<T>,
     actor_in: &DMatrix<T>,
     x: &DMatrix<T>,
     rows: Range<usize>,
@@ -179,8 +229,7 @@ pub fn actor_loss<T: Scalar>(
         qm += mask[(0, c)] * q[(0, c)];
     }
     let dq = mask.map(|m| -m / n);
-    let dx = arch.critic.backward(critic_store, &mut cc, &dq)?;
-    let da = dx.rows(rows.start, rows.len()).into_owned();
+    let da = input_grad_rows(&arch.critic, critic_store, &cc, &dq, rows);
     let mut dp = head_backward(mode, &p, eps, &da);
     let two = T::of_f64(2.0);
     for c in 0..b {

@@ -724,15 +724,13 @@ fn update_group(
     let st = actor_loss(
         arch,
         &mut grp.actor,
-        &mut grp.critic,
+        &grp.critic,
         &job.actor_in,
         &job.x,
         arch.action_rows(g),
         eps,
         &job.mask,
     )?;
-    // the critic's gradients of the actor loss are not applied
-    grp.critic.zero_grad();
     clip(&mut grp.actor, cfg)?;
     opt_actor.step(&mut grp.actor)?;
     Ok((cs, st))
