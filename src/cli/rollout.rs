@@ -39,6 +39,17 @@ pub fn run(args: &RolloutArgs) -> anyhow::Result<()> {
         ),
         None => None,
     };
+    // the same file as `smal train --config` works too: use its [env] table
+    let config = match config {
+        Some(text) => match toml::from_str::<toml::Table>(&text) {
+            Ok(t) => match t.get("env") {
+                Some(toml::Value::Table(env)) => Some(toml::to_string(env)?),
+                _ => Some(text),
+            },
+            Err(_) => Some(text),
+        },
+        None => None,
+    };
     let mut env = registry::make(&args.env, config.as_deref())
         .with_context(|| format!("cannot build env {:?}", args.env))?;
     let policy = Policy::parse(&args.policy)?;
