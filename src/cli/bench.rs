@@ -131,6 +131,19 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
                     }));
                 }
             }
+            // MADDPG at the schedule a PyTorch framework uses by default (BenchMARL: batch 128,
+            // one update every 10 env steps; about 150 env-steps/s on this machine)
+            if names.iter().any(|n| n == "waterworld") {
+                let rate = crate::algos::maddpg::bench_train("waterworld", *seconds, 128, 10)?;
+                super::outln!(
+                    "  {:<14} maddpg    {rate:>10.0}  (batch 128 every 10 steps)",
+                    "waterworld"
+                );
+                rows.push(serde_json::json!({
+                    "env": "waterworld", "algo": "maddpg", "batch": 128, "update_every": 10,
+                    "env_steps_per_s": rate
+                }));
+            }
             if *json {
                 super::outln!("{}", serde_json::json!({ "bench": "train", "runs": rows }));
             }
