@@ -1,27 +1,29 @@
 #!/usr/bin/env bash
-# A learning benchmark (not a test): SMAL with the default config on one env for a fixed budget
-# and 3 seeds, against the random policy; keeps each run's episodes.csv and prints the final
-# returns. Usage: scripts/bench_learning.sh [ENV] [STEPS] [OUT_DIR]
+# A learning benchmark (not a test): one algorithm with its default config on one env for a
+# fixed budget and 3 seeds, against the random policy; keeps each run's episodes.csv and text
+# curve and prints the final returns.
+# Usage: scripts/bench_learning.sh [ENV] [STEPS] [ALGO] [OUT_DIR]   (ALGO: smal, maddpg, cmaddpg)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 env="${1:-waterworld}"
 steps="${2:-100000}"
-out="${3:-docs/results/${env}_smal}"
+algo="${3:-smal}"
+out="${4:-docs/results/${env}_${algo}}"
 cargo build --release --quiet
 smal=target/release/smal
 mkdir -p "$out"
 tmp=$(mktemp -d)
 for seed in 0 1 2; do
-  $smal train --env "$env" --steps "$steps" --seed "$seed" --out "$tmp" > "$tmp/log_$seed.txt" 2>&1
-  run=$(ls -d "$tmp"/"${env}"__smal__"${seed}"__* | head -1)
+  $smal train --env "$env" --algo "$algo" --steps "$steps" --seed "$seed" --out "$tmp" > "$tmp/log_$seed.txt" 2>&1
+  run=$(ls -d "$tmp"/"${env}"__"${algo}"__"${seed}"__* | head -1)
   cp "$run/episodes.csv" "$out/episodes_seed$seed.csv"
   sed -n '/^team return per episode/,/^ *+-/p' "$tmp/log_$seed.txt" > "$out/curve_seed$seed.txt"
 done
 $smal rollout --env "$env" --policy random --episodes 20 --seed 0 > "$out/random.txt"
-python3 - "$out" "$steps" <<'PY'
+python3 - "$out" "$steps" "$algo" "$env" <<'PY'
 import csv, sys, statistics as st
-out, steps = sys.argv[1], sys.argv[2]
-lines = [f"SMAL (default config) on {out.split('/')[-1]}, {steps} env steps per seed; team return",
+out, steps, algo, env = sys.argv[1:5]
+lines = [f"{algo} (default config) on {env}, {steps} env steps per seed; team return",
          "seed | episodes | first 10 | last 10"]
 finals = []
 for seed in range(3):
