@@ -255,3 +255,19 @@ pub fn drive(
     };
     tr.train(&mut files)
 }
+
+/// The timed part of a training benchmark: calls `advance(target)` (train up to env step
+/// `target`, return the step reached) in chunks of 500 env steps from `start` until `seconds`
+/// have passed, and returns env steps per second, updates included.
+pub fn timed_steps_per_second(
+    seconds: f64,
+    start: u64,
+    mut advance: impl FnMut(u64) -> Result<u64>,
+) -> Result<f64> {
+    let clock = std::time::Instant::now();
+    let mut step = start;
+    while clock.elapsed().as_secs_f64() < seconds {
+        step = advance(step + 500)?;
+    }
+    Ok((step - start) as f64 / clock.elapsed().as_secs_f64())
+}

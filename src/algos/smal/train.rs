@@ -926,14 +926,12 @@ pub fn bench_train(env_name: &str, learner: super::config::Learner, seconds: f64
     };
     let mut tr = Trainer::new(spec)?;
     tr.run(&mut NullObserver)?;
-    // timed part: chunks of 500 steps until the time is spent
-    let start = Instant::now();
     let first = tr.counters.step;
-    while start.elapsed().as_secs_f64() < seconds {
-        tr.spec.steps = tr.counters.step + 500;
+    crate::algos::run::timed_steps_per_second(seconds, first, |target| {
+        tr.spec.steps = target;
         tr.run(&mut NullObserver)?;
-    }
-    Ok((tr.counters.step - first) as f64 / start.elapsed().as_secs_f64())
+        Ok(tr.counters.step)
+    })
 }
 
 /// The parameter stores of a trainer in f32 (for tests and tools).
