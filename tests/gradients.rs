@@ -65,7 +65,7 @@ fn linear_gradients_wrt_input_weight_and_bias() {
 
 #[test]
 fn linear_small_shapes_take_the_fallback_products_correctly() {
-    // widths ≤ 5 use nalgebra's small-matrix path rather than matrixmultiply
+    // widths ≤ 5 take the product backend's thin-shape kernels
     let mut g = rng(2);
     let mut store = ParamStore::new();
     let lin = Linear::new(&mut store, "small", 3, 2, &mut g).unwrap();

@@ -1,10 +1,6 @@
-//! A counting global allocator proves that MLP forward + backward allocates nothing of its own in
-//! steady state.
-//!
-//! nalgebra's `gemm` hands large products to matrixmultiply, which allocates its packing buffer
-//! on every call (matrixmultiply 0.3 `make_packing_buffer`); no safe API avoids that. So the
-//! tests count the allocations of the bare products of the same shapes, done the same way, and
-//! require the MLP to allocate exactly that many: every buffer of ours is reused.
+//! A counting global allocator proves that MLP forward + backward and an Adam step allocate
+//! nothing in steady state: every buffer is reused, and the product backend (`nn::matmul`, faer)
+//! keeps its packing buffers per thread.
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
@@ -50,7 +46,7 @@ fn allocs() -> u64 {
 }
 
 #[test]
-fn mlp_steady_state_allocates_only_inside_matrixmultiply_and_adam_nothing() {
+fn mlp_steady_state_and_adam_allocate_nothing() {
     let mut rng = ChaCha8Rng::seed_from_u64(1);
     let mut store = ParamStore::<f32>::new();
     let mlp = Mlp::new(
@@ -66,19 +62,10 @@ fn mlp_steady_state_allocates_only_inside_matrixmultiply_and_adam_nothing() {
     let dout: DMatrix<f32> = init::uniform(4, 250, -1.0, 1.0, &mut rng);
     let mut cache = MlpCache::default();
     let mut adam = Adam::new(1e-3);
-    // the first call sizes every buffer
+    // the first call sizes every buffer (and the thread's packing buffers)
     mlp.forward(&store, &x, &mut cache).unwrap();
     mlp.backward(&mut store, &mut cache, &dout).unwrap();
     adam.step(&mut store).unwrap();
-    // the bare products of one call: per layer W·X, dY·Xᵀ, Wᵀ·dY, each allocating inside
-    // matrixmultiply only when every dimension exceeds nalgebra's small-matrix threshold of 5
-    let gemm_path = |a: usize, b: usize, c: usize| usize::from(a > 5 && b > 5 && c > 5);
-    let per_call: u64 = [(242, 128), (128, 128), (128, 4)]
-        .iter()
-        .map(|&(i, o)| (gemm_path(o, i, 250) + gemm_path(o, 250, i) + gemm_path(i, o, 250)) as u64)
-        .sum();
-    assert_eq!(per_call, 6);
-    // steady state: nothing beyond matrixmultiply's packing buffers
     let before = allocs();
     for _ in 0..20 {
         store.zero_grad();
@@ -86,32 +73,27 @@ fn mlp_steady_state_allocates_only_inside_matrixmultiply_and_adam_nothing() {
         mlp.backward(&mut store, &mut cache, &dout).unwrap();
     }
     let n = allocs() - before;
-    assert_eq!(
-        n,
-        20 * per_call,
-        "{n} allocations in 20 steady-state calls, expected {}",
-        20 * per_call
-    );
-    // the optimiser step allocates nothing at all
+    assert_eq!(n, 0, "{n} allocations in 20 steady-state calls");
     let before = allocs();
     for _ in 0..5 {
         adam.step(&mut store).unwrap();
     }
     assert_eq!(allocs() - before, 0);
-    // and a smaller batch, after its own first call, is steady too
-    let x2 = x.columns(0, 7).into_owned();
-    let d2 = dout.columns(0, 7).into_owned();
-    mlp.forward(&store, &x2, &mut cache).unwrap();
-    mlp.backward(&mut store, &mut cache, &d2).unwrap();
-    // batch 7 (> 5): the same six products take the matrixmultiply path
-    let before = allocs();
-    mlp.forward(&store, &x2, &mut cache).unwrap();
-    mlp.backward(&mut store, &mut cache, &d2).unwrap();
-    assert_eq!(allocs() - before, 6);
+    // a thin batch (the rollout's one column per agent), after its own first call, is steady too
+    for cols in [4, 1] {
+        let x2 = x.columns(0, cols).into_owned();
+        let d2 = dout.columns(0, cols).into_owned();
+        mlp.forward(&store, &x2, &mut cache).unwrap();
+        mlp.backward(&mut store, &mut cache, &d2).unwrap();
+        let before = allocs();
+        mlp.forward(&store, &x2, &mut cache).unwrap();
+        mlp.backward(&mut store, &mut cache, &d2).unwrap();
+        assert_eq!(allocs() - before, 0, "batch {cols}");
+    }
 }
 
 #[test]
-fn bench_mlp_allocates_no_more_than_the_bare_products() {
+fn bench_reports_no_allocation_per_call() {
     let opts = bench::BenchOptions {
         seconds: 0.5,
         alloc_counter: Some(allocs),
@@ -120,10 +102,7 @@ fn bench_mlp_allocates_no_more_than_the_bare_products() {
     let report = bench::run(&opts).unwrap();
     println!("{report}");
     println!("{}", serde_json::to_string(&report).unwrap());
-    assert_eq!(
-        report.allocations_per_call,
-        report.gemm_allocations_per_call
-    );
-    assert_eq!(report.allocations_per_call, Some(6.0));
+    assert_eq!(report.allocations_per_call, Some(0.0));
+    assert_eq!(report.gemm_allocations_per_call, Some(0.0));
     assert!(report.mlp_gflops > 0.0 && report.peak_gflops > 0.0);
 }

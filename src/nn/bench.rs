@@ -1,11 +1,11 @@
-//! The `smal bench nn` measurement: forward + backward of the paper's MLP against nalgebra's
+//! The `smal bench nn` measurement: forward + backward of the paper's MLP against the
 //! bare matrix products of the same shapes, in the same run, on one thread.
 //!
 //! The network is Waterworld's: input 242, two hidden layers of 128 with ReLU, 4 linear outputs
 //! (a 2-D action's mean and log-std), batch 250, f32. One call is a forward and a backward pass
 //! (parameter and input gradients); its flop count is 6 · batch · Σ in·out (three products per
 //! layer, elementwise work not counted). The peak is the same 3 products per layer done by
-//! nalgebra's `gemm` on preallocated buffers (the MLP's own product helpers, nothing else). Rounds of both alternate and the best round of each is kept.
+//! [`crate::nn::matmul`] on preallocated buffers (the MLP's own product helpers, nothing else). Rounds of both alternate and the best round of each is kept.
 //! It does not spawn threads or print anything.
 
 use std::fmt;
@@ -19,9 +19,9 @@ use serde::Serialize;
 use super::activation::Activation;
 use super::error::{NnError, Result};
 use super::init;
+use super::matmul::{gemm, gemm_nt, gemm_tn};
 use super::mlp::{Mlp, MlpCache};
 use super::params::ParamStore;
-use super::scalar::{gemm_nt, gemm_tn};
 
 // one layer's buffers for the bare products: W, X, Y, dW, dX
 type LayerBufs = (
@@ -86,8 +86,8 @@ pub struct BenchReport {
     pub ratio: f64,
     /// heap allocations per MLP call in steady state, when a counter was given
     pub allocations_per_call: Option<f64>,
-    /// heap allocations per set of bare products (matrixmultiply allocates its packing buffer
-    /// on every call), when a counter was given; the MLP's own code adds nothing beyond these
+    /// heap allocations per set of bare products, when a counter was given (0: the backend keeps
+    /// its packing buffers per thread)
     pub gemm_allocations_per_call: Option<f64>,
 }
 
@@ -115,10 +115,13 @@ impl fmt::Display for BenchReport {
         match self.allocations_per_call {
             Some(a) => write!(
                 f,
-                "  allocations/call  {a:8.3}  (bare products alone: {:.3}, all inside matrixmultiply)",
+                "  allocations/call  {a:8.3}  (bare products alone: {:.3})",
                 self.gemm_allocations_per_call.unwrap_or(f64::NAN)
             ),
-            None => write!(f, "  allocations/call  not measured (no counting allocator; see tests/nn_alloc.rs)"),
+            None => write!(
+                f,
+                "  allocations/call  not measured (no counting allocator; see tests/nn_alloc.rs)"
+            ),
         }
     }
 }
@@ -173,7 +176,7 @@ pub fn run(opts: &BenchOptions) -> Result<BenchReport> {
     };
     let peak_call = |bufs: &mut Vec<LayerBufs>| {
         for (w, xin, y, dw, dx) in bufs.iter_mut() {
-            y.gemm(1.0, w, xin, 0.0);
+            gemm(y, 1.0, w, xin, 0.0);
             gemm_nt(dw, 1.0, y, xin, 1.0);
             gemm_tn(dx, 1.0, w, y, 0.0);
         }

@@ -10,6 +10,7 @@
 use nalgebra::{DMatrix, DVector};
 
 use super::error::{check_shape, NnError, Result};
+use super::matmul::gemm;
 use super::mlp::{Mlp, MlpCache};
 use super::params::{ParamId, ParamStore};
 use super::scalar::Scalar;
@@ -131,8 +132,20 @@ pub fn mlp_jvp<T: Scalar>(
         // ṗre = Ẇ a + W ȧ + ḃ, then through the activation's derivative
         let db = &dirs[layer.bias.0];
         let mut pre = DMatrix::from_fn(layer.out_dim, b, |r, _| db[(r, 0)]);
-        pre.gemm(T::one(), &dirs[layer.weight.0], &cache.acts[i], T::one());
-        pre.gemm(T::one(), store.value(layer.weight), &dot_a, T::one());
+        gemm(
+            &mut pre,
+            T::one(),
+            &dirs[layer.weight.0],
+            &cache.acts[i],
+            T::one(),
+        );
+        gemm(
+            &mut pre,
+            T::one(),
+            store.value(layer.weight),
+            &dot_a,
+            T::one(),
+        );
         let act = mlp.activation(i);
         for (p, y) in pre.iter_mut().zip(cache.acts[i + 1].iter()) {
             *p *= act.derivative_from_output(*y);

@@ -15,6 +15,7 @@ use rand::Rng;
 
 use super::error::{check_shape, check_shape_with, Result};
 use super::init;
+use super::matmul::gemm;
 use super::params::{ParamId, ParamStore};
 use super::scalar::Scalar;
 
@@ -123,7 +124,7 @@ fn mix_forward<T: Scalar>(
     let bias = store.value(b);
     let mut y = DMatrix::from_fn(bias.nrows(), ps[0].ncols(), |i, _| bias[(i, 0)]);
     for (w, p) in ws.iter().zip(ps) {
-        y.gemm(T::one(), store.value(*w), p, T::one());
+        gemm(&mut y, T::one(), store.value(*w), p, T::one());
     }
     y
 }

@@ -3,8 +3,8 @@
 //! Layout (used throughout `nn`): a batch is a matrix with one sample per *column*, so inputs
 //! have shape (in, batch) and outputs (out, batch); `W` has shape (out, in) and `b` (out, 1).
 //! Column-major storage makes each sample contiguous. Forward, input gradient and weight gradient
-//! are the three products `W·X`, `Wᵀ·dY` and `dY·Xᵀ`, all done in place by nalgebra's `gemm`
-//! (matrixmultiply, transposes as strided views) with no allocation once buffers have their shape. The layer keeps only
+//! are the three products `W·X`, `Wᵀ·dY` and `dY·Xᵀ`, all done in place by [`crate::nn::matmul`]
+//! (transposes as views) with no allocation once buffers have their shape. The layer keeps only
 //! [`ParamId`]s; its tensors live in a [`ParamStore`]. No activation is applied here.
 
 use nalgebra::DMatrix;
@@ -12,8 +12,9 @@ use rand::Rng;
 
 use super::error::{check_shape, check_shape_with, Result};
 use super::init;
+use super::matmul::{gemm, gemm_nt, gemm_tn};
 use super::params::{ParamId, ParamStore};
-use super::scalar::{ensure_shape, gemm_nt, gemm_tn, Scalar};
+use super::scalar::{ensure_shape, Scalar};
 
 /// An affine layer: weight (out, in), bias (out, 1).
 #[derive(Debug, Clone)]
@@ -115,7 +116,7 @@ impl Linear {
         for col in y.as_mut_slice().chunks_exact_mut(self.out_dim) {
             col.copy_from_slice(b);
         }
-        y.gemm(T::one(), store.value(self.weight), x, T::one());
+        gemm(y, T::one(), store.value(self.weight), x, T::one());
         Ok(())
     }
 

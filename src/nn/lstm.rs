@@ -12,8 +12,9 @@ use rand::Rng;
 use super::activation::sigmoid;
 use super::error::{check_shape, check_shape_with, NnError, Result};
 use super::init;
+use super::matmul::{gemm, gemm_nt, gemm_tn};
 use super::params::{ParamId, ParamStore};
-use super::scalar::{ensure_shape, gemm_nt, gemm_tn, Scalar};
+use super::scalar::{ensure_shape, Scalar};
 
 /// An LSTM cell: `w_ih` (4H, in), `w_hh` (4H, H), `bias` (4H, 1), gate order i, f, g, o.
 #[derive(Debug, Clone)]
@@ -119,8 +120,8 @@ impl Lstm {
             for j in 0..b {
                 z.column_mut(j).copy_from(&bias.column(0));
             }
-            z.gemm(T::one(), store.value(self.w_ih), &cache.xs[t], T::one());
-            z.gemm(T::one(), store.value(self.w_hh), &cache.hs[t], T::one());
+            gemm(z, T::one(), store.value(self.w_ih), &cache.xs[t], T::one());
+            gemm(z, T::one(), store.value(self.w_hh), &cache.hs[t], T::one());
             for j in 0..b {
                 for k in 0..4 * h {
                     let v = z[(k, j)];

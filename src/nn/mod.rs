@@ -9,6 +9,7 @@
 //! | module | what it holds |
 //! |---|---|
 //! | [`scalar`], [`error`], [`params`], [`init`] | the scalar trait, [`NnError`], the named store, initialisers |
+//! | [`matmul`] | every matrix product (in place, transposes as views, no allocation) |
 //! | [`linear`], [`activation`], [`mlp`], [`lstm`] | dense layers and the LSTM, forward and backward |
 //! | [`graph`] | Chebyshev, exact spectral and mean-aggregation graph layers for ψ |
 //! | [`dist`] | Gaussian, tanh squashing, Bernoulli, hard-concrete gate |
@@ -27,6 +28,7 @@ pub mod graph;
 pub mod init;
 pub mod linear;
 pub mod lstm;
+pub mod matmul;
 pub mod mlp;
 pub mod optim;
 pub mod params;

@@ -3,7 +3,8 @@
 //! [`Scalar`] adds to nalgebra's `RealField` the conversions the core needs (to and from `f64`,
 //! little-endian bytes for checkpoints, the safetensors dtype). It does not add any arithmetic.
 
-use nalgebra::{DMatrix, DMatrixView, RealField};
+use faer::{Accum, MatMut, MatRef, Par};
+use nalgebra::{DMatrix, RealField};
 
 /// A real scalar usable in every layer: `f32` or `f64`.
 pub trait Scalar: RealField + Copy + Default + Send + Sync + 'static {
@@ -19,6 +20,15 @@ pub trait Scalar: RealField + Copy + Default + Send + Sync + 'static {
     fn write_le(self, out: &mut Vec<u8>);
     /// reads one value from exactly [`Scalar::BYTES`] little-endian bytes
     fn read_le(bytes: &[u8]) -> Self;
+    /// `dst ← α a b` (`Accum::Replace`) or `dst += α a b` (`Accum::Add`), single-threaded; the
+    /// kernel behind [`crate::nn::matmul`]
+    fn matmul(
+        dst: MatMut<'_, Self>,
+        accum: Accum,
+        a: MatRef<'_, Self>,
+        b: MatRef<'_, Self>,
+        alpha: Self,
+    );
 }
 
 impl Scalar for f32 {
@@ -35,6 +45,15 @@ impl Scalar for f32 {
     }
     fn read_le(bytes: &[u8]) -> Self {
         f32::from_le_bytes([bytes[0], bytes[1], bytes[2], bytes[3]])
+    }
+    fn matmul(
+        dst: MatMut<'_, Self>,
+        accum: Accum,
+        a: MatRef<'_, Self>,
+        b: MatRef<'_, Self>,
+        alpha: Self,
+    ) {
+        faer::linalg::matmul::matmul(dst, accum, a, b, alpha, Par::Seq);
     }
 }
 
@@ -55,54 +74,21 @@ impl Scalar for f64 {
         b.copy_from_slice(&bytes[..8]);
         f64::from_le_bytes(b)
     }
+    fn matmul(
+        dst: MatMut<'_, Self>,
+        accum: Accum,
+        a: MatRef<'_, Self>,
+        b: MatRef<'_, Self>,
+        alpha: Self,
+    ) {
+        faer::linalg::matmul::matmul(dst, accum, a, b, alpha, Par::Seq);
+    }
 }
 
 /// Shorthand for `T::of_f64(v)`.
 #[inline]
 pub fn s<T: Scalar>(v: f64) -> T {
     T::of_f64(v)
-}
-
-// a zero-copy transposed view of `m`, shape (m.ncols, m.nrows). nalgebra passes view strides
-// straight to matrixmultiply, so its fast path computes with it at full speed; its small-matrix
-// fallback (any dimension ≤ 5) mis-reads strided vectors, so the view is only used on the fast path.
-fn tview<T: Scalar>(m: &DMatrix<T>) -> DMatrixView<'_, T, nalgebra::Dyn, nalgebra::Dyn> {
-    DMatrixView::from_slice_with_strides(m.as_slice(), m.ncols(), m.nrows(), m.nrows(), 1)
-}
-
-// nalgebra's threshold above which gemm hands the product to matrixmultiply
-const SMALL_DIM: usize = 5;
-
-/// `c ← α a bᵀ + β c` without materialising bᵀ; a (m, k), b (n, k), c (m, n).
-pub fn gemm_nt<T: Scalar>(c: &mut DMatrix<T>, alpha: T, a: &DMatrix<T>, b: &DMatrix<T>, beta: T) {
-    if c.nrows() > SMALL_DIM
-        && c.ncols() > SMALL_DIM
-        && a.nrows() > SMALL_DIM
-        && a.ncols() > SMALL_DIM
-    {
-        c.gemm(alpha, a, &tview(b), beta);
-    } else {
-        // small: one rank-1 update per shared column
-        if beta != T::one() {
-            *c *= beta;
-        }
-        for k in 0..a.ncols() {
-            c.ger(alpha, &a.column(k), &b.column(k), T::one());
-        }
-    }
-}
-
-/// `c ← α aᵀ b + β c` without materialising aᵀ; a (k, m), b (k, n), c (m, n).
-pub fn gemm_tn<T: Scalar>(c: &mut DMatrix<T>, alpha: T, a: &DMatrix<T>, b: &DMatrix<T>, beta: T) {
-    if c.nrows() > SMALL_DIM
-        && c.ncols() > SMALL_DIM
-        && a.nrows() > SMALL_DIM
-        && a.ncols() > SMALL_DIM
-    {
-        c.gemm(alpha, &tview(a), b, beta);
-    } else {
-        c.gemm_tr(alpha, a, b, beta);
-    }
 }
 
 /// Makes `m` a zero matrix of shape (rows, cols), reallocating only if the shape changes.

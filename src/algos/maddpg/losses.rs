@@ -15,9 +15,9 @@ use nalgebra::DMatrix;
 use super::config::ActorMode;
 use super::networks::Arch;
 use super::Result;
+use crate::nn::matmul::gemm_tn;
 use crate::nn::mlp::{Mlp, MlpCache};
 use crate::nn::params::ParamStore;
-use crate::nn::scalar::gemm_tn;
 use crate::nn::Scalar;
 
 /// Backward of `mlp` after its forward into `cache`: accumulates every parameter gradient for
