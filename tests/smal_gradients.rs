@@ -65,6 +65,7 @@ fn tiny_batch(arch: &Arch, ns: &[usize], rng: &mut ChaCha8Rng) -> Batch<f64> {
         ret_r: rand_mat(1, b, 1.0, rng),
         adv_team: rand_mat(1, b, 1.0, rng),
         train_graph: true,
+        denom: None,
         layout,
     }
 }
@@ -181,4 +182,66 @@ fn pg_loss_matches_finite_differences() {
     };
     check(pg(0.0), "pg");
     check(pg(0.5), "pg clipped");
+}
+
+/// An update cut into shards of consecutive steps (run in parallel by the trainer) has the
+/// whole batch's loss and gradients: the shards divide by the whole batch's sizes.
+#[test]
+fn shards_add_up_to_the_whole_batch() {
+    for learner in [Learner::Ac, Learner::Pg] {
+        let (arch, base) = tiny(
+            SmalConfig {
+                learner,
+                ..Default::default()
+            },
+            3,
+        );
+        let mut rng = ChaCha8Rng::seed_from_u64(9);
+        let b = tiny_batch(&arch, &[3, 2, 3, 3, 2], &mut rng);
+        let run = |batches: &[Batch<f64>]| {
+            let mut live = base.clone();
+            for g in 0..3 {
+                group(&mut live, g).zero_grad();
+            }
+            let mut total = 0.0;
+            for sb in batches {
+                let mut frozen = base.clone();
+                total += loss(&arch, &mut live, &mut frozen, sb).unwrap().total;
+            }
+            (total, live)
+        };
+        let (whole, gw) = run(std::slice::from_ref(&b));
+        for n in [2, 3, 5, 9] {
+            let shards = b.shards(n);
+            assert_eq!(shards.len(), n.min(5));
+            assert_eq!(
+                shards.iter().map(|s| s.layout.cols()).sum::<usize>(),
+                b.layout.cols()
+            );
+            let (sum, gs) = run(&shards);
+            assert!(
+                (whole - sum).abs() < 1e-12,
+                "{learner:?} {n} shards: loss {sum} vs {whole}"
+            );
+            for g in 0..3 {
+                let (a, c) = (
+                    group(&mut gw.clone(), g).clone(),
+                    group(&mut gs.clone(), g).clone(),
+                );
+                for id in a.ids() {
+                    let diff = (a.grad(id) - c.grad(id)).abs().max();
+                    assert!(
+                        diff < 1e-12,
+                        "{learner:?} {n} shards: {} off by {diff}",
+                        a.name(id)
+                    );
+                    assert!(
+                        a.grad(id).iter().any(|&x| x != 0.0),
+                        "{} has no gradient",
+                        a.name(id)
+                    );
+                }
+            }
+        }
+    }
 }

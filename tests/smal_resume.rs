@@ -1,5 +1,6 @@
 //! A run interrupted and resumed from its last resumable checkpoint gives the same metrics and
-//! the same final parameters as a run straight through, bit for bit (single thread).
+//! the same final parameters as a run straight through, bit for bit; and a run's bits do not
+//! depend on the thread count (the update shards are fixed by the config).
 
 use smal::algos::smal::config::{GraphSchedule, Learner};
 use smal::algos::smal::run::{train_in_dir, Quiet};
@@ -84,4 +85,40 @@ fn resumed_ac_run_equals_straight_run() {
 #[test]
 fn resumed_pg_run_equals_straight_run() {
     check(Learner::Pg);
+}
+
+#[test]
+fn a_run_is_the_same_on_1_and_3_threads() {
+    for learner in [Learner::Ac, Learner::Pg] {
+        let run = |threads: usize| {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            let tmp = tempfile::tempdir().unwrap();
+            let mut s = spec(learner, 300);
+            s.smal.shards = 3;
+            let tr = pool
+                .install(|| train_in_dir(tmp.path(), Some((&s, "")), None, &mut Quiet))
+                .unwrap();
+            let up = std::fs::read_to_string(tmp.path().join("updates.csv")).unwrap();
+            let bits: Vec<u32> = stores(&tr)
+                .iter()
+                .flat_map(|st| {
+                    st.ids()
+                        .flat_map(|id| st.value(id).iter().map(|x| x.to_bits()).collect::<Vec<_>>())
+                        .collect::<Vec<_>>()
+                })
+                .collect();
+            (strip_sps(&up), bits)
+        };
+        let (u1, b1) = run(1);
+        let (u3, b3) = run(3);
+        assert!(u1.lines().count() > 5);
+        assert_eq!(u1, u3, "{learner:?}");
+        assert!(
+            b1 == b3,
+            "{learner:?}: parameters differ between 1 and 3 threads"
+        );
+    }
 }

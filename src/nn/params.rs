@@ -118,6 +118,49 @@ impl<T: Scalar> ParamStore<T> {
         }
     }
 
+    /// Copies every value of `other`, a store of the same layout (a clone or a shard copy),
+    /// without allocating; gradients are left alone.
+    pub fn copy_values_from(&mut self, other: &ParamStore<T>) -> Result<()> {
+        self.check_layout(other)?;
+        for (v, o) in self.values.iter_mut().zip(&other.values) {
+            v.copy_from(o);
+        }
+        Ok(())
+    }
+
+    /// Adds every gradient of `other`, a store of the same layout, to this store's gradients
+    /// (how shard gradients are summed, in a fixed order).
+    pub fn add_grads_from(&mut self, other: &ParamStore<T>) -> Result<()> {
+        self.check_layout(other)?;
+        for (g, o) in self.grads.iter_mut().zip(&other.grads) {
+            *g += o;
+        }
+        Ok(())
+    }
+
+    fn check_layout(&self, other: &ParamStore<T>) -> Result<()> {
+        if self.names != other.names {
+            return Err(NnError::InvalidArgument {
+                what: "parameter store".into(),
+                message: format!(
+                    "stores differ: {} tensors vs {} (or other names)",
+                    self.names.len(),
+                    other.names.len()
+                ),
+            });
+        }
+        for (k, (a, b)) in self.values.iter().zip(&other.values).enumerate() {
+            if a.shape() != b.shape() {
+                return Err(NnError::TensorMismatch {
+                    name: self.names[k].clone(),
+                    expected: format!("{:?}", a.shape()),
+                    got: format!("{:?}", b.shape()),
+                });
+            }
+        }
+        Ok(())
+    }
+
     /// The Euclidean norm of all gradients together.
     pub fn grad_norm(&self) -> T {
         let sq: T = self

@@ -179,6 +179,10 @@ pub struct SmalConfig {
     pub bptt: usize,
     /// gradient-norm clip per network group (0 disables)
     pub max_grad_norm: f64,
+    /// update shards: each update's batch is cut into this many runs of consecutive steps whose
+    /// gradients are computed in parallel and summed in shard order, so a run depends on this
+    /// number but never on the thread count (2 fills this project's 2-core target)
+    pub shards: usize,
     /// standard deviation of h_0 and m_0 at reset (A.2: "initialized randomly")
     pub init_std: f64,
     /// graph schedule
@@ -225,6 +229,7 @@ impl Default for SmalConfig {
             update_every: 25,
             bptt: 1,
             max_grad_norm: 10.0,
+            shards: 2,
             init_std: 0.1,
             graph_schedule: GraphSchedule::default(),
             pg: PgConfig::default(),
@@ -252,6 +257,7 @@ impl SmalConfig {
             ("buffer", self.buffer),
             ("batch", self.batch),
             ("update_every", self.update_every),
+            ("shards", self.shards),
             (
                 "graph_schedule.infer_every",
                 self.graph_schedule.infer_every,

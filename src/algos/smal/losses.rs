@@ -73,6 +73,118 @@ pub struct Batch<T: Scalar> {
     pub adv_team: DMatrix<T>,
     /// whether the graph term is part of this loss
     pub train_graph: bool,
+    /// the (columns, steps) the loss's means divide by; `None`: this batch's own. A shard of a
+    /// larger batch (see [`Batch::shards`]) divides by the whole batch's, so the shards'
+    /// gradients and loss values add up to the whole batch's.
+    pub denom: Option<(usize, usize)>,
+}
+
+impl<T: Scalar> Batch<T> {
+    /// The (columns, steps) the means divide by.
+    pub fn denoms(&self) -> (usize, usize) {
+        self.denom
+            .unwrap_or((self.layout.cols(), self.layout.steps()))
+    }
+
+    /// Splits the batch into `n` shards of consecutive steps (as equal as the step count
+    /// allows; fewer when there are fewer steps), each dividing by this batch's sizes: the
+    /// sum of the shards' losses and gradients is this batch's.
+    pub fn shards(&self, n: usize) -> Vec<Batch<T>> {
+        let steps = self.layout.steps();
+        let n = n.clamp(1, steps.max(1));
+        if n == 1 {
+            return vec![self.clone()];
+        }
+        let denom = Some(self.denoms());
+        (0..n)
+            .map(|i| {
+                let mut s = self.steps(i * steps / n, (i + 1) * steps / n);
+                s.denom = denom;
+                s
+            })
+            .collect()
+    }
+
+    /// Steps `k0..k1` of the batch as a batch of their own (own layout, columns rebased).
+    pub fn steps(&self, k0: usize, k1: usize) -> Batch<T> {
+        let l = &self.layout;
+        let cols = l.cols();
+        let c0 = l.off.get(k0).copied().unwrap_or(cols);
+        let c1 = l.off.get(k1).copied().unwrap_or(cols);
+        let cut = |m: &DMatrix<T>| {
+            if m.ncols() == cols && cols > 0 {
+                m.columns(c0, c1 - c0).into_owned()
+            } else {
+                m.clone()
+            }
+        };
+        let per_step = |v: &Vec<DMatrix<T>>| {
+            if v.len() == l.steps() {
+                v[k0..k1].to_vec()
+            } else {
+                v.clone()
+            }
+        };
+        let pairs = |k: usize| {
+            l.n[..k]
+                .iter()
+                .map(|&n| n * n.saturating_sub(1))
+                .sum::<usize>()
+        };
+        let gate_noise = if self.gate_noise.len() == pairs(l.steps()) {
+            self.gate_noise[pairs(k0)..pairs(k1)].to_vec()
+        } else {
+            self.gate_noise.clone()
+        };
+        Batch {
+            layout: Layout::from_counts(&l.n[k0..k1]),
+            obs: cut(&self.obs),
+            h: cut(&self.h),
+            m: cut(&self.m),
+            mbar: cut(&self.mbar),
+            u: cut(&self.u),
+            r: cut(&self.r),
+            done: cut(&self.done),
+            next_obs: cut(&self.next_obs),
+            next_h: cut(&self.next_h),
+            next_mbar: cut(&self.next_mbar),
+            v: per_step(&self.v),
+            v_share: per_step(&self.v_share),
+            h_src: cut(&self.h_src),
+            g_src: per_step(&self.g_src),
+            has_prev: if self.has_prev.len() == cols {
+                self.has_prev[c0..c1].to_vec()
+            } else {
+                self.has_prev.clone()
+            },
+            prev_in: cut(&self.prev_in),
+            eps_next: cut(&self.eps_next),
+            eps_act: cut(&self.eps_act),
+            eps_graph: cut(&self.eps_graph),
+            gate_noise,
+            logp_old: cut(&self.logp_old),
+            adv: cut(&self.adv),
+            ret_s: cut(&self.ret_s),
+            ret_r: cut(&self.ret_r),
+            adv_team: cut(&self.adv_team),
+            train_graph: self.train_graph,
+            denom: self.denom,
+        }
+    }
+}
+
+/// The layer caches of one loss evaluation, one per network pass; a trainer keeps them between
+/// updates so a steady run reuses their buffers instead of allocating and zeroing new ones.
+#[derive(Clone, Debug, Default)]
+pub struct LossCaches<T: Scalar> {
+    f: MlpCache<T>,
+    pi: MlpCache<T>,
+    critic: MlpCache<T>,
+    critic_actor: MlpCache<T>,
+    next_pi: MlpCache<T>,
+    target: MlpCache<T>,
+    graph_pi: MlpCache<T>,
+    graph_critic: MlpCache<T>,
 }
 
 /// Scalars of one loss evaluation.
@@ -92,6 +204,20 @@ pub struct LossStats {
     pub entropy: f64,
     /// mean Q (or V) on R̂
     pub value: f64,
+}
+
+impl LossStats {
+    /// Adds a shard's scalars (each shard divides by the whole batch's sizes, so sums are the
+    /// whole batch's values).
+    pub fn add(&mut self, o: &LossStats) {
+        self.total += o.total;
+        self.critic += o.critic;
+        self.actor += o.actor;
+        self.graph += o.graph;
+        self.j2 += o.j2;
+        self.entropy += o.entropy;
+        self.value += o.value;
+    }
 }
 
 fn row<T: Scalar>(m: &DMatrix<T>, r: usize) -> Vec<T> {
@@ -178,32 +304,31 @@ pub fn ac_loss<T: Scalar>(
     live: &mut Stores<T>,
     frozen: &mut Stores<T>,
     b: &Batch<T>,
+    caches: &mut LossCaches<T>,
 ) -> Result<LossStats> {
     let d = &arch.dims;
     let cfg = &arch.cfg;
     let cols = b.obs.ncols();
-    let inv_b = T::one() / T::of_f64(cols as f64);
+    let (n_cols, n_steps) = b.denoms();
+    let inv_b = T::one() / T::of_f64(n_cols as f64);
     let (gamma, alpha) = (T::of_f64(cfg.gamma), T::of_f64(cfg.alpha));
     let mut st = LossStats::default();
 
     // --- critic target (stop-gradient) ---
-    let mut c_next = MlpCache::default();
+    let c_next = &mut caches.next_pi;
     let xn = arch.pi_input(&b.layout, &b.next_obs, &b.next_h, &b.next_mbar);
-    let outn = arch.pi.forward(&frozen.agent, &xn, &mut c_next)?.clone();
+    let outn = arch.pi.forward(&frozen.agent, &xn, c_next)?.clone();
     let headn = PolicyHead::sample(&outn, &b.eps_next, false);
-    let mut c_tq = MlpCache::default();
+    let c_tq = &mut caches.target;
     let qn_in = critic_input(&b.next_obs, &b.next_h, &b.next_mbar, Some(&headn.a));
-    let qn = arch
-        .critic
-        .forward(&frozen.target, &qn_in, &mut c_tq)?
-        .clone();
+    let qn = arch.critic.forward(&frozen.target, &qn_in, c_tq)?.clone();
     let rhat = shared_rewards(&b.layout, &b.r, &b.v_share, cfg.share_rewards);
 
     // --- critic ---
     let a_stored = b.u.map(|x| x.tanh());
     let q_in = critic_input(&b.obs, &b.h, &b.mbar, Some(&a_stored));
-    let mut c_q = MlpCache::default();
-    let q = arch.critic.forward(&live.critic, &q_in, &mut c_q)?.clone();
+    let c_q = &mut caches.critic;
+    let q = arch.critic.forward(&live.critic, &q_in, c_q)?.clone();
     let mut dq = DMatrix::zeros(2, cols);
     let half = T::of_f64(0.5);
     let mut lc = T::zero();
@@ -216,35 +341,32 @@ pub fn ac_loss<T: Scalar>(
         dq[(0, c)] = es * inv_b;
         dq[(1, c)] = er * inv_b;
     }
-    arch.critic.backward(&mut live.critic, &mut c_q, &dq)?;
+    arch.critic.backward(&mut live.critic, c_q, &dq)?;
     st.critic = lc.as_f64();
-    st.value = row(&q, 0).iter().map(|x| x.as_f64()).sum::<f64>() / cols as f64;
+    st.value = row(&q, 0).iter().map(|x| x.as_f64()).sum::<f64>() / n_cols as f64;
 
     // --- actor (π and f) ---
-    let mut c_f = MlpCache::default();
-    let (h_use, m_use, ran_f) = bptt_inputs(arch, &live.agent, b, &mut c_f)?;
+    let c_f = &mut caches.f;
+    let (h_use, m_use, ran_f) = bptt_inputs(arch, &live.agent, b, c_f)?;
     let mbar_a = received(arch, b, &m_use, &b.v);
     let xa = arch.pi_input(&b.layout, &b.obs, &h_use, &mbar_a);
-    let mut c_pi = MlpCache::default();
-    let outa = arch.pi.forward(&live.agent, &xa, &mut c_pi)?.clone();
+    let c_pi = &mut caches.pi;
+    let outa = arch.pi.forward(&live.agent, &xa, c_pi)?.clone();
     let heada = PolicyHead::sample(&outa, &b.eps_act, false);
     let qa_in = critic_input(&b.obs, &b.h, &b.mbar, Some(&heada.a));
-    let mut c_qa = MlpCache::default();
-    let qa = arch
-        .critic
-        .forward(&frozen.critic, &qa_in, &mut c_qa)?
-        .clone();
+    let c_qa = &mut caches.critic_actor;
+    let qa = arch.critic.forward(&frozen.critic, &qa_in, c_qa)?.clone();
     let mut la = T::zero();
     for c in 0..cols {
         la += (alpha * heada.logp[(0, c)] - qa[(0, c)]) * inv_b;
     }
     let mut dqa = DMatrix::zeros(2, cols);
     dqa.row_mut(0).fill(-inv_b);
-    let dxq = arch.critic.backward(&mut frozen.critic, &mut c_qa, &dqa)?;
+    let dxq = arch.critic.backward(&mut frozen.critic, c_qa, &dqa)?;
     let da = rows_of(dxq, d.obs + d.h + d.m, d.act);
     let dlogp = DMatrix::from_element(1, cols, alpha * inv_b);
     let dout = heada.backward_rsample(Some(&da), Some(&dlogp));
-    let dxa = arch.pi.backward(&mut live.agent, &mut c_pi, &dout)?.clone();
+    let dxa = arch.pi.backward(&mut live.agent, c_pi, &dout)?.clone();
     if ran_f {
         let dh = rows_of(&dxa, d.obs, d.h);
         let dmbar = rows_of(&dxa, d.obs + d.h, d.m);
@@ -260,18 +382,18 @@ pub fn ac_loss<T: Scalar>(
                 Some(&mut dm),
             );
         }
-        bptt_backward(arch, &mut live.agent, b, &mut c_f, &dh, &dm)?;
+        bptt_backward(arch, &mut live.agent, b, c_f, &dh, &dm)?;
     }
     st.actor = la.as_f64();
     st.entropy = row(&heada.entropy(), 0)
         .iter()
         .map(|x| x.as_f64())
         .sum::<f64>()
-        / cols as f64;
+        / n_cols as f64;
 
     // --- graph (φ and ψ) ---
     if b.train_graph && cfg.graph == GraphKind::Learned {
-        let k = b.layout.steps();
+        let k = n_steps;
         let inv_k = T::one() / T::of_f64(k as f64);
         let lam = T::of_f64(cfg.lambda);
         let mut ef = arch.infer_edges(
@@ -284,22 +406,19 @@ pub fn ac_loss<T: Scalar>(
         let j2 = arch.j2(&b.layout, &ef);
         let mbar_g = received(arch, b, &b.m, &ef.v);
         let xg = arch.pi_input(&b.layout, &b.obs, &b.h, &mbar_g);
-        let mut c_pg = MlpCache::default();
-        let outg = arch.pi.forward(&frozen.agent, &xg, &mut c_pg)?.clone();
+        let c_pg = &mut caches.graph_pi;
+        let outg = arch.pi.forward(&frozen.agent, &xg, c_pg)?.clone();
         let headg = PolicyHead::sample(&outg, &b.eps_graph, false);
         let qg_in = critic_input(&b.obs, &b.h, &b.mbar, Some(&headg.a));
-        let mut c_qg = MlpCache::default();
-        let qg = arch
-            .critic
-            .forward(&frozen.critic, &qg_in, &mut c_qg)?
-            .clone();
+        let c_qg = &mut caches.graph_critic;
+        let qg = arch.critic.forward(&frozen.critic, &qg_in, c_qg)?.clone();
         let lg = -(row(&qg, 1).iter().fold(T::zero(), |s, &x| s + x)) * inv_k + lam * j2 * inv_k;
         let mut dqg = DMatrix::zeros(2, cols);
         dqg.row_mut(1).fill(-inv_k);
-        let dxq = arch.critic.backward(&mut frozen.critic, &mut c_qg, &dqg)?;
+        let dxq = arch.critic.backward(&mut frozen.critic, c_qg, &dqg)?;
         let da = rows_of(dxq, d.obs + d.h + d.m, d.act);
         let dout = headg.backward_rsample(Some(&da), None);
-        let dxg = arch.pi.backward(&mut frozen.agent, &mut c_pg, &dout)?;
+        let dxg = arch.pi.backward(&mut frozen.agent, c_pg, &dout)?;
         let dmbar = rows_of(dxg, d.obs + d.h, d.m);
         let dv = if cfg.share_messages {
             messages_backward(
@@ -335,17 +454,19 @@ pub fn pg_loss<T: Scalar>(
     live: &mut Stores<T>,
     frozen: &mut Stores<T>,
     b: &Batch<T>,
+    caches: &mut LossCaches<T>,
 ) -> Result<LossStats> {
     let d = &arch.dims;
     let cfg = &arch.cfg;
     let cols = b.obs.ncols();
-    let inv_b = T::one() / T::of_f64(cols as f64);
+    let (n_cols, n_steps) = b.denoms();
+    let inv_b = T::one() / T::of_f64(n_cols as f64);
     let mut st = LossStats::default();
 
     // --- critic ---
     let v_in = critic_input(&b.obs, &b.h, &b.mbar, None);
-    let mut c_v = MlpCache::default();
-    let v = arch.critic.forward(&live.critic, &v_in, &mut c_v)?.clone();
+    let c_v = &mut caches.critic;
+    let v = arch.critic.forward(&live.critic, &v_in, c_v)?.clone();
     let mut dv = DMatrix::zeros(2, cols);
     let half = T::of_f64(0.5);
     let mut lc = T::zero();
@@ -355,17 +476,17 @@ pub fn pg_loss<T: Scalar>(
         dv[(0, c)] = es * inv_b;
         dv[(1, c)] = er * inv_b;
     }
-    arch.critic.backward(&mut live.critic, &mut c_v, &dv)?;
+    arch.critic.backward(&mut live.critic, c_v, &dv)?;
     st.critic = lc.as_f64();
-    st.value = row(&v, 0).iter().map(|x| x.as_f64()).sum::<f64>() / cols as f64;
+    st.value = row(&v, 0).iter().map(|x| x.as_f64()).sum::<f64>() / n_cols as f64;
 
     // --- actor (π and f) ---
-    let mut c_f = MlpCache::default();
-    let (h_use, m_use, ran_f) = bptt_inputs(arch, &live.agent, b, &mut c_f)?;
+    let c_f = &mut caches.f;
+    let (h_use, m_use, ran_f) = bptt_inputs(arch, &live.agent, b, c_f)?;
     let mbar_a = received(arch, b, &m_use, &b.v);
     let xa = arch.pi_input(&b.layout, &b.obs, &h_use, &mbar_a);
-    let mut c_pi = MlpCache::default();
-    let outa = arch.pi.forward(&live.agent, &xa, &mut c_pi)?.clone();
+    let c_pi = &mut caches.pi;
+    let outa = arch.pi.forward(&live.agent, &xa, c_pi)?.clone();
     let head = PolicyHead::score(&outa, &b.u);
     let ent = head.entropy();
     let clip = T::of_f64(cfg.pg.clip);
@@ -393,7 +514,7 @@ pub fn pg_loss<T: Scalar>(
     }
     let dent = DMatrix::from_element(1, cols, -beta * inv_b);
     let dout = head.backward_score(&dlogp, Some(&dent));
-    let dxa = arch.pi.backward(&mut live.agent, &mut c_pi, &dout)?.clone();
+    let dxa = arch.pi.backward(&mut live.agent, c_pi, &dout)?.clone();
     if ran_f {
         let dh = rows_of(&dxa, d.obs, d.h);
         let dmbar = rows_of(&dxa, d.obs + d.h, d.m);
@@ -409,14 +530,14 @@ pub fn pg_loss<T: Scalar>(
                 Some(&mut dm),
             );
         }
-        bptt_backward(arch, &mut live.agent, b, &mut c_f, &dh, &dm)?;
+        bptt_backward(arch, &mut live.agent, b, c_f, &dh, &dm)?;
     }
     st.actor = la.as_f64();
-    st.entropy = row(&ent, 0).iter().map(|x| x.as_f64()).sum::<f64>() / cols as f64;
+    st.entropy = row(&ent, 0).iter().map(|x| x.as_f64()).sum::<f64>() / n_cols as f64;
 
     // --- graph (φ and ψ) ---
     if b.train_graph && cfg.graph == GraphKind::Learned {
-        let k = b.layout.steps();
+        let k = n_steps;
         let inv_k = T::one() / T::of_f64(k as f64);
         let lam = T::of_f64(cfg.lambda);
         let mut ef = arch.infer_edges(
@@ -429,8 +550,8 @@ pub fn pg_loss<T: Scalar>(
         let j2 = arch.j2(&b.layout, &ef);
         let mbar_g = received(arch, b, &b.m, &ef.v);
         let xg = arch.pi_input(&b.layout, &b.obs, &b.h, &mbar_g);
-        let mut c_pg = MlpCache::default();
-        let outg = arch.pi.forward(&frozen.agent, &xg, &mut c_pg)?.clone();
+        let c_pg = &mut caches.graph_pi;
+        let outg = arch.pi.forward(&frozen.agent, &xg, c_pg)?.clone();
         let headg = PolicyHead::score(&outg, &b.u);
         let mut lg = lam * j2 * inv_k;
         let mut dl = DMatrix::zeros(1, cols);
@@ -439,7 +560,7 @@ pub fn pg_loss<T: Scalar>(
             dl[(0, c)] = -b.adv_team[(0, c)] * inv_k;
         }
         let dout = headg.backward_score(&dl, None);
-        let dxg = arch.pi.backward(&mut frozen.agent, &mut c_pg, &dout)?;
+        let dxg = arch.pi.backward(&mut frozen.agent, c_pg, &dout)?;
         let dmbar = rows_of(dxg, d.obs + d.h, d.m);
         let dvv = if cfg.share_messages {
             messages_backward(
@@ -462,15 +583,26 @@ pub fn pg_loss<T: Scalar>(
     Ok(st)
 }
 
-/// The learner's loss: [`ac_loss`] or [`pg_loss`] by `arch.cfg.learner`.
+/// The learner's loss: [`ac_loss`] or [`pg_loss`] by `arch.cfg.learner`, with fresh caches.
 pub fn loss<T: Scalar>(
     arch: &Arch,
     live: &mut Stores<T>,
     frozen: &mut Stores<T>,
     b: &Batch<T>,
 ) -> Result<LossStats> {
+    loss_with(arch, live, frozen, b, &mut LossCaches::default())
+}
+
+/// [`loss`] reusing `caches` (the trainer's, kept between updates).
+pub fn loss_with<T: Scalar>(
+    arch: &Arch,
+    live: &mut Stores<T>,
+    frozen: &mut Stores<T>,
+    b: &Batch<T>,
+    caches: &mut LossCaches<T>,
+) -> Result<LossStats> {
     match arch.cfg.learner {
-        Learner::Ac => ac_loss(arch, live, frozen, b),
-        Learner::Pg => pg_loss(arch, live, frozen, b),
+        Learner::Ac => ac_loss(arch, live, frozen, b, caches),
+        Learner::Pg => pg_loss(arch, live, frozen, b, caches),
     }
 }

@@ -13,10 +13,11 @@ use std::time::Instant;
 use nalgebra::DMatrix;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::config::{GraphKind, Learner, SmalConfig};
-use super::losses::{critic_input, loss, Batch, LossStats};
+use super::losses::{critic_input, loss_with, Batch, LossCaches, LossStats};
 use super::networks::{build, messages, shared_rewards, Arch, Layout, PolicyHead, Stores};
 use super::{AlgoError, Result};
 use crate::algos::replay::{Replay, StepRecord};
@@ -184,6 +185,16 @@ pub struct Trainer {
     v_cache: std::collections::HashMap<u64, (u64, Vec<f32>)>,
     ep: Episode,
     last_time: Option<(Instant, u64)>,
+    /// per-shard parameter copies and layer caches of the updates (derived, not checkpointed)
+    work: Vec<ShardWork>,
+}
+
+/// One update shard's working set, kept between updates.
+#[derive(Clone, Debug)]
+struct ShardWork {
+    live: Stores<f32>,
+    frozen: Stores<f32>,
+    caches: LossCaches<f32>,
 }
 
 fn to_mat(data: &[f32], rows: usize, cols: usize) -> DMatrix<f32> {
@@ -227,6 +238,7 @@ impl Trainer {
             v_cache: Default::default(),
             ep: Episode::default(),
             last_time: None,
+            work: Vec::new(),
             spec,
         })
     }
@@ -661,9 +673,38 @@ impl Trainer {
         Ok(b)
     }
 
-    /// One gradient step of every group from a batch (frozen copy for the stop-gradients).
-    fn step_on(&mut self, b: &Batch<f32>) -> Result<LossStats> {
-        let mut frozen = self.stores.clone();
+    /// One gradient step of every group from a batch cut into `shards` (see
+    /// [`Batch::shards`]): each shard's loss runs in parallel on its own copy of the parameters
+    /// (a live one that takes the gradients and a frozen one for the stop-gradients), then the
+    /// gradients are summed into `stores` in shard order.
+    fn step_on(&mut self, shards: &[Batch<f32>]) -> Result<LossStats> {
+        while self.work.len() < shards.len() {
+            self.work.push(ShardWork {
+                live: self.stores.clone(),
+                frozen: self.stores.clone(),
+                caches: LossCaches::default(),
+            });
+        }
+        let (arch, stores) = (&self.arch, &self.stores);
+        let results: Vec<Result<LossStats>> = self.work[..shards.len()]
+            .par_iter_mut()
+            .zip(shards.par_iter())
+            .map(|(w, b)| {
+                for copy in [&mut w.live, &mut w.frozen] {
+                    for (dst, src) in [
+                        (&mut copy.agent, &stores.agent),
+                        (&mut copy.graph, &stores.graph),
+                        (&mut copy.critic, &stores.critic),
+                        (&mut copy.target, &stores.target),
+                    ] {
+                        dst.copy_values_from(src)?;
+                        dst.zero_grad();
+                    }
+                }
+                loss_with(arch, &mut w.live, &mut w.frozen, b, &mut w.caches)
+            })
+            .collect();
+        let mut stats = LossStats::default();
         for s in [
             &mut self.stores.agent,
             &mut self.stores.graph,
@@ -671,7 +712,12 @@ impl Trainer {
         ] {
             s.zero_grad();
         }
-        let stats = loss(&self.arch, &mut self.stores, &mut frozen, b)?;
+        for (w, r) in self.work.iter().zip(results) {
+            stats.add(&r?);
+            self.stores.agent.add_grads_from(&w.live.agent)?;
+            self.stores.graph.add_grads_from(&w.live.graph)?;
+            self.stores.critic.add_grads_from(&w.live.critic)?;
+        }
         let clip = self.arch.cfg.max_grad_norm;
         if clip > 0.0 {
             clip_grad_norm(&mut self.stores.agent, clip)?;
@@ -680,7 +726,7 @@ impl Trainer {
         }
         self.opt_agent.step(&mut self.stores.agent)?;
         self.opt_critic.step(&mut self.stores.critic)?;
-        if b.train_graph && self.arch.cfg.graph == GraphKind::Learned {
+        if shards[0].train_graph && self.arch.cfg.graph == GraphKind::Learned {
             self.opt_graph.step(&mut self.stores.graph)?;
         }
         Ok(stats)
@@ -727,10 +773,11 @@ impl Trainer {
         let seqs = self.replay.sample(self.arch.cfg.batch, &mut self.rng);
         let train_graph = self.counters.graph_due;
         let b = self.batch(&seqs, train_graph)?;
+        let shards = b.shards(self.arch.cfg.shards);
         if train_graph {
             self.take_graph_due();
         }
-        let stats = self.step_on(&b)?;
+        let stats = self.step_on(&shards)?;
         // polyak target
         let tau = self.arch.cfg.tau as f32;
         let ids: Vec<_> = self.stores.critic.ids().collect();
@@ -828,9 +875,12 @@ impl Trainer {
         b.adv_team = row_of(team);
         let epochs = if cfg.pg.clip > 0.0 { cfg.pg.epochs } else { 1 };
         let mut stats = LossStats::default();
+        let mut shards = b.shards(cfg.shards);
         for e in 0..epochs {
-            b.train_graph = train_graph && e == 0;
-            let s = self.step_on(&b)?;
+            for s in &mut shards {
+                s.train_graph = train_graph && e == 0;
+            }
+            let s = self.step_on(&shards)?;
             if e == 0 {
                 stats = s;
             }
