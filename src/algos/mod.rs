@@ -7,3 +7,4 @@ pub mod replay;
 pub mod returns;
 pub mod run;
 pub mod smal;
+pub mod trpo;

@@ -144,6 +144,18 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
                     "env_steps_per_s": rate
                 }));
             }
+            // PS-TRPO at its default iteration (12 000 agent-steps, then one TRPO update)
+            if names.iter().any(|n| n == "waterworld") {
+                let rate = crate::algos::trpo::bench_train("waterworld", *seconds)?;
+                super::outln!(
+                    "  {:<14} trpo      {rate:>10.0}  (12 000 agent-steps per iteration)",
+                    "waterworld"
+                );
+                rows.push(serde_json::json!({
+                    "env": "waterworld", "algo": "trpo", "batch": 12_000,
+                    "env_steps_per_s": rate
+                }));
+            }
             if *json {
                 super::outln!("{}", serde_json::json!({ "bench": "train", "runs": rows }));
             }

@@ -1,11 +1,12 @@
 //! `smal eval`: the deterministic policy (mean action, deterministic gate) of a checkpoint or
-//! of a run directory's newest checkpoint, of whichever algorithm wrote it (SMAL, MADDPG or
-//! C-MADDPG); mean ± std of the team return and the edge count (0 without a graph), and a
+//! of a run directory's newest checkpoint, of whichever algorithm wrote it (SMAL, MADDPG,
+//! C-MADDPG or PS-TRPO); mean ± std of the team return and the edge count (0 without a graph), and a
 //! per-episode CSV.
 
 use super::outln;
 use crate::algos::maddpg;
 use crate::algos::smal::{checkpoint, evaluate};
+use crate::algos::trpo;
 use anyhow::Context;
 use std::path::PathBuf;
 
@@ -41,6 +42,13 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
             checkpoint::restore(&ckpt).with_context(|| format!("load {}", ckpt.display()))?;
         (
             evaluate(&mut tr, args.episodes, args.seed)?,
+            tr.counters.step,
+        )
+    } else if algo == "trpo" {
+        let mut tr =
+            trpo::checkpoint::restore(&ckpt).with_context(|| format!("load {}", ckpt.display()))?;
+        (
+            trpo::evaluate(&mut tr, args.episodes, args.seed)?,
             tr.counters.step,
         )
     } else {

@@ -1,4 +1,4 @@
-//! `smal train`: train SMAL, MADDPG or C-MADDPG on an env in a run directory, or resume one.
+//! `smal train`: train SMAL, MADDPG, C-MADDPG or PS-TRPO on an env in a run directory, or resume one.
 
 use super::outln;
 use crate::algos::maddpg::{self, MaddpgConfig};
@@ -6,6 +6,7 @@ use crate::algos::run::Progress;
 use crate::algos::smal::run::train_in_dir;
 use crate::algos::smal::train::EpisodeRow;
 use crate::algos::smal::{RunSpec, SmalConfig};
+use crate::algos::trpo::{self, TrpoConfig};
 use anyhow::{bail, Context};
 use serde::{Deserialize, Serialize};
 use std::io::IsTerminal;
@@ -20,6 +21,8 @@ pub enum Algo {
     Maddpg,
     /// centralised MADDPG: one actor and critic on all agents, team reward
     Cmaddpg,
+    /// PS-TRPO: one shared Gaussian policy, each agent's trajectory its own path
+    Trpo,
 }
 
 impl Algo {
@@ -29,6 +32,7 @@ impl Algo {
             Algo::Smal => "smal",
             Algo::Maddpg => "maddpg",
             Algo::Cmaddpg => "cmaddpg",
+            Algo::Trpo => "trpo",
         }
     }
 }
@@ -42,7 +46,7 @@ pub struct TrainArgs {
     /// env name (waterworld, multiant, …; signal and share are the tiny test envs)
     #[arg(long, default_value = "waterworld")]
     pub env: String,
-    /// TOML file with `[env]` and `[smal]` / `[maddpg]` (or `[algo]`) tables
+    /// TOML file with `[env]` and `[smal]` / `[maddpg]` / `[trpo]` (or `[algo]`) tables
     #[arg(long)]
     pub config: Option<PathBuf>,
     /// the run's seed
@@ -71,6 +75,8 @@ pub struct TrainFile {
     pub smal: Option<SmalConfig>,
     /// MADDPG / C-MADDPG hyper-parameters (`preset = "official"` picks the official defaults)
     pub maddpg: Option<toml::Table>,
+    /// PS-TRPO hyper-parameters (`preset = "trpo_baselines"` picks the baselines defaults)
+    pub trpo: Option<toml::Table>,
     /// the hyper-parameters of the algorithm given by `--algo`
     pub algo: Option<toml::Table>,
 }
@@ -83,7 +89,7 @@ fn default_algo() -> String {
 #[derive(Debug, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RunTable {
-    /// the algorithm (`smal`, `maddpg` or `cmaddpg`)
+    /// the algorithm (`smal`, `maddpg`, `cmaddpg` or `trpo`)
     #[serde(default = "default_algo")]
     pub algo: String,
     /// env name
@@ -150,6 +156,11 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
                 .context("resume")?
                 .counters
                 .step
+        } else if algo == "trpo" {
+            trpo::train_in_dir(dir, None, Some(args.steps), &mut bar)
+                .context("resume")?
+                .counters
+                .step
         } else {
             maddpg::train_in_dir(dir, None, Some(args.steps), &mut bar)
                 .context("resume")?
@@ -173,14 +184,19 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
     let given = [
         ("smal", file.smal.is_some()),
         ("maddpg", file.maddpg.is_some()),
+        ("trpo", file.trpo.is_some()),
         ("algo", file.algo.is_some()),
     ];
     let tables: Vec<&str> = given.iter().filter(|g| g.1).map(|g| g.0).collect();
     if tables.len() > 1 {
-        bail!("config: give one of [smal], [maddpg] or [algo], not {tables:?}");
+        bail!("config: give one of [smal], [maddpg], [trpo] or [algo], not {tables:?}");
     }
     let algo = args.algo;
-    let expected = if algo == Algo::Smal { "smal" } else { "maddpg" };
+    let expected = match algo {
+        Algo::Smal => "smal",
+        Algo::Trpo => "trpo",
+        Algo::Maddpg | Algo::Cmaddpg => "maddpg",
+    };
     if let Some(t) = tables.first().filter(|t| **t != "algo" && **t != expected) {
         bail!(
             "config has a [{t}] table but --algo is {}: use [{expected}] or [algo]",
@@ -227,6 +243,30 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
         outln!("config:\n{config_toml}");
         let tr =
             train_in_dir(&dir, Some((&spec, &config_toml)), None, &mut bar).context("train")?;
+        let c = &tr.counters;
+        (dir, (c.step, c.updates, c.episode))
+    } else if algo == Algo::Trpo {
+        let table = file.trpo.or(file.algo).unwrap_or_default();
+        let cfg = TrpoConfig::from_table(&table).context("config [trpo]")?;
+        let spec = trpo::RunSpec {
+            env: args.env.clone(),
+            env_toml,
+            seed: args.seed,
+            steps,
+            trpo: cfg.clone(),
+        };
+        let saved = TrainFile {
+            run: Some(run_table),
+            env: Some(env_table),
+            trpo: Some(toml::Value::try_from(&cfg)?.try_into()?),
+            ..Default::default()
+        };
+        let config_toml = toml::to_string(&saved)?;
+        let dir = crate::record::claim_run_dir(&args.out, &name)?;
+        outln!("run directory {}", dir.display());
+        outln!("config:\n{config_toml}");
+        let tr = trpo::train_in_dir(&dir, Some((&spec, &config_toml)), None, &mut bar)
+            .context("train")?;
         let c = &tr.counters;
         (dir, (c.step, c.updates, c.episode))
     } else {

@@ -1,0 +1,308 @@
+//! [`TrpoConfig`]: every option of PS-TRPO (`../shared/spec/baselines.md` section 4).
+//! `Default` is Gupta et al. 2017's set (rllab `ConjugateGradientOptimizer`, linear-feature
+//! baseline) on the A.2 networks; `preset = "trpo_baselines"` starts from openai/baselines
+//! `trpo_mpi` instead, and keys given beside it override the preset. Deserialised from the
+//! `[trpo]` (or `[algo]`) table; unknown keys are errors that name the key.
+
+use serde::{Deserialize, Serialize};
+
+use super::super::smal::AlgoError;
+
+/// Which set of defaults the other keys start from.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Preset {
+    /// Gupta et al. 2017 (sisl/MADRL + rllab): 2×128 ReLU (A.2), batch 12 000, γ 0.95, λ 0.99,
+    /// CG damping 1e-5, backtracking 0.8 × 15, linear-feature baseline
+    #[default]
+    Gupta,
+    /// openai/baselines `trpo_mpi` mujoco defaults: 2×32 tanh, observation normalisation,
+    /// batch 1024, γ 0.99, λ 0.98, damping 0.1, FVP on every 5th sample, halving × 10 with
+    /// KL ≤ 1.5δ, MLP value function
+    TrpoBaselines,
+}
+
+/// Who shares which policy.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Sharing {
+    /// one policy for every agent, each agent's trajectory its own path (PS-TRPO)
+    #[default]
+    Shared,
+    /// one policy (and baseline) per agent id, each trained on that agent's paths only
+    Concurrent,
+    /// one policy on the joint observation `[o_1‖…‖o_M ‖ alive_1..M]` emitting every agent's
+    /// action, team reward Σ_i r_i; needs a fixed set of agents
+    Centralised,
+}
+
+/// The hidden activation of the policy and value MLPs.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Act {
+    /// max(0, x) (A.2)
+    Relu,
+    /// tanh (rllab's and baselines' policies)
+    Tanh,
+}
+
+/// The state-value baseline of the advantages.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Baseline {
+    /// rllab `LinearFeatureBaseline`: ridge regression of the discounted return on
+    /// `[clip(x, ±10), x², t/100, (t/100)², (t/100)³, 1]`
+    Linear,
+    /// an MLP V(x) (same widths and activation as the policy) fitted by Adam to A + V
+    Mlp,
+}
+
+/// Every PS-TRPO hyper-parameter.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TrpoConfig {
+    /// defaults the other keys start from: `gupta` (default) or `trpo_baselines`
+    pub preset: Preset,
+    /// `shared` (default, PS-TRPO), `concurrent` (one policy per agent) or `centralised`
+    pub sharing: Sharing,
+    /// units in each of the two hidden layers of the policy (and value MLP) (128; preset 32)
+    pub hidden: usize,
+    /// hidden activation: `relu` (default) or `tanh` (preset)
+    pub activation: Act,
+    /// initial log σ of the state-independent policy std (0: σ = 1)
+    pub log_std_init: f64,
+    /// the smallest σ: log σ is clamped at ln(min_std) (1e-6)
+    pub min_std: f64,
+    /// append a one-hot agent id (`max_agents` entries) to each observation (off, as SMAL; on
+    /// for Gupta parity); shared sharing only
+    pub agent_id: bool,
+    /// normalise policy and value inputs by running mean and std, clipped to ±5 (preset)
+    pub obs_norm: bool,
+    /// agent-steps per iteration: whole episodes are sampled until the batch holds at least
+    /// this many (12 000; preset 1024)
+    pub batch: usize,
+    /// the longest path in env steps: an episode is cut there (truncation, bootstrapped) (500)
+    pub max_path: usize,
+    /// discount γ (0.95; preset 0.99)
+    pub gamma: f64,
+    /// GAE λ (0.99; preset 0.98)
+    pub lambda: f64,
+    /// trust region δ: the largest mean KL(π_old ‖ π) of a step (0.01)
+    pub max_kl: f64,
+    /// conjugate-gradient iterations (10)
+    pub cg_iters: usize,
+    /// damping added to the Fisher matrix, `(F + damping·I) s = g` (1e-5; preset 0.1)
+    pub cg_damping: f64,
+    /// conjugate gradient stops when the residual norm falls below this (1e-10)
+    pub cg_tol: f64,
+    /// Fisher-vector products on every this-many-th sample of the batch (1: all; preset 5)
+    pub fvp_subsample: usize,
+    /// step shrink factor of the backtracking line search (0.8; preset 0.5)
+    pub backtrack_ratio: f64,
+    /// line-search tries: θ + ratio^k·Δ for k = 0 … max_backtracks − 1 (15; preset 10)
+    pub max_backtracks: usize,
+    /// a step is accepted when its mean KL ≤ this × max_kl (1; preset 1.5)
+    pub accept_kl_factor: f64,
+    /// weight of the policy entropy in the surrogate (0)
+    pub entropy_coef: f64,
+    /// `linear` (default) or `mlp` (preset)
+    pub baseline: Baseline,
+    /// ridge coefficient of the linear baseline; ×10 after a non-finite fit, at most 5 tries
+    /// (1e-5)
+    pub ridge: f64,
+    /// Adam learning rate of the value MLP (1e-3)
+    pub vf_lr: f64,
+    /// epochs of the value MLP over each batch (5)
+    pub vf_epochs: usize,
+    /// minibatch of the value MLP (64)
+    pub vf_minibatch: usize,
+    /// every reward is multiplied by this before the returns (recorded metrics stay raw)
+    pub reward_scale: f64,
+    /// a checkpoint at the first iteration boundary after every this many env steps (and one
+    /// at the end)
+    pub checkpoint_every: usize,
+    /// a plain log line every this many env steps when stderr is not a terminal
+    pub log_every: usize,
+}
+
+impl Default for TrpoConfig {
+    fn default() -> Self {
+        Self {
+            preset: Preset::Gupta,
+            sharing: Sharing::Shared,
+            hidden: 128,
+            activation: Act::Relu,
+            log_std_init: 0.0,
+            min_std: 1e-6,
+            agent_id: false,
+            obs_norm: false,
+            batch: 12_000,
+            max_path: 500,
+            gamma: 0.95,
+            lambda: 0.99,
+            max_kl: 0.01,
+            cg_iters: 10,
+            cg_damping: 1e-5,
+            cg_tol: 1e-10,
+            fvp_subsample: 1,
+            backtrack_ratio: 0.8,
+            max_backtracks: 15,
+            accept_kl_factor: 1.0,
+            entropy_coef: 0.0,
+            baseline: Baseline::Linear,
+            ridge: 1e-5,
+            vf_lr: 1e-3,
+            vf_epochs: 5,
+            vf_minibatch: 64,
+            reward_scale: 1.0,
+            checkpoint_every: 50_000,
+            log_every: 5_000,
+        }
+    }
+}
+
+impl TrpoConfig {
+    /// openai/baselines @ea25b9e `baselines/trpo_mpi/` mujoco defaults (one worker).
+    pub fn trpo_baselines() -> Self {
+        Self {
+            preset: Preset::TrpoBaselines,
+            hidden: 32,
+            activation: Act::Tanh,
+            obs_norm: true,
+            batch: 1024,
+            gamma: 0.99,
+            lambda: 0.98,
+            cg_damping: 0.1,
+            fvp_subsample: 5,
+            backtrack_ratio: 0.5,
+            max_backtracks: 10,
+            accept_kl_factor: 1.5,
+            baseline: Baseline::Mlp,
+            ..Self::default()
+        }
+    }
+
+    /// The defaults of a preset.
+    pub fn of_preset(p: Preset) -> Self {
+        match p {
+            Preset::Gupta => Self::default(),
+            Preset::TrpoBaselines => Self::trpo_baselines(),
+        }
+    }
+
+    /// Parses a `[trpo]` table: the `preset` key picks the defaults, the other keys override
+    /// them. Unknown keys and wrong types are errors that name the key.
+    pub fn from_table(table: &toml::Table) -> Result<Self, AlgoError> {
+        let bad = |key: &str, message: String| AlgoError::Config {
+            key: key.to_string(),
+            message,
+        };
+        let preset = match table.get("preset") {
+            Some(v) => v
+                .clone()
+                .try_into::<Preset>()
+                .map_err(|e| bad("preset", e.message().trim().to_string()))?,
+            None => Preset::Gupta,
+        };
+        let base = toml::Value::try_from(Self::of_preset(preset))
+            .map_err(|e| bad("trpo", e.to_string()))?;
+        let mut merged = match base {
+            toml::Value::Table(t) => t,
+            _ => unreachable!("a struct serialises to a table"),
+        };
+        for (k, v) in table {
+            merged.insert(k.clone(), v.clone());
+        }
+        let cfg: Self = toml::Value::Table(merged)
+            .try_into()
+            .map_err(|e: toml::de::Error| bad("trpo", e.message().trim().to_string()))?;
+        cfg.validate()?;
+        Ok(cfg)
+    }
+
+    /// Checks values that serde cannot: sizes ≥ 1, rates in range.
+    pub fn validate(&self) -> Result<(), AlgoError> {
+        let bad = |key: &str, message: &str| {
+            Err(AlgoError::Config {
+                key: key.to_string(),
+                message: message.to_string(),
+            })
+        };
+        for (key, v) in [
+            ("hidden", self.hidden),
+            ("batch", self.batch),
+            ("max_path", self.max_path),
+            ("cg_iters", self.cg_iters),
+            ("fvp_subsample", self.fvp_subsample),
+            ("max_backtracks", self.max_backtracks),
+            ("vf_epochs", self.vf_epochs),
+            ("vf_minibatch", self.vf_minibatch),
+            ("checkpoint_every", self.checkpoint_every),
+            ("log_every", self.log_every),
+        ] {
+            if v == 0 {
+                return bad(key, "must be ≥ 1");
+            }
+        }
+        for (key, v) in [("gamma", self.gamma), ("lambda", self.lambda)] {
+            if !(0.0..=1.0).contains(&v) {
+                return bad(key, "must be in [0, 1]");
+            }
+        }
+        if !(self.backtrack_ratio > 0.0 && self.backtrack_ratio < 1.0) {
+            return bad("backtrack_ratio", "must be in (0, 1)");
+        }
+        let positive = |v: f64| v > 0.0 && v.is_finite();
+        for (key, v) in [
+            ("max_kl", self.max_kl),
+            ("min_std", self.min_std),
+            ("accept_kl_factor", self.accept_kl_factor),
+            ("vf_lr", self.vf_lr),
+            ("cg_tol", self.cg_tol),
+        ] {
+            if !positive(v) {
+                return bad(key, "must be > 0 and finite");
+            }
+        }
+        for (key, v) in [
+            ("cg_damping", self.cg_damping),
+            ("ridge", self.ridge),
+            ("entropy_coef", self.entropy_coef),
+        ] {
+            if !(v >= 0.0 && v.is_finite()) {
+                return bad(key, "must be ≥ 0 and finite");
+            }
+        }
+        if !self.log_std_init.is_finite() || !self.reward_scale.is_finite() {
+            return bad("log_std_init/reward_scale", "must be finite");
+        }
+        if self.agent_id && self.sharing != Sharing::Shared {
+            return bad(
+                "agent_id",
+                "only shared sharing appends agent ids (concurrent policies and the centralised \
+                 one already know their agents)",
+            );
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn preset_then_overrides() {
+        let t: toml::Table = "preset = \"trpo_baselines\"\nbatch = 7\n".parse().unwrap();
+        let c = TrpoConfig::from_table(&t).unwrap();
+        assert_eq!(c.batch, 7);
+        assert_eq!(c.hidden, 32);
+        assert_eq!(c.baseline, Baseline::Mlp);
+        let t: toml::Table = "max_kll = 0.1\n".parse().unwrap();
+        let e = TrpoConfig::from_table(&t).unwrap_err().to_string();
+        assert!(e.contains("max_kll"), "{e}");
+        let t: toml::Table = "backtrack_ratio = 1.5\n".parse().unwrap();
+        let e = TrpoConfig::from_table(&t).unwrap_err().to_string();
+        assert!(e.contains("backtrack_ratio"), "{e}");
+    }
+}

@@ -1,0 +1,68 @@
+//! PS-TRPO, parameter-sharing TRPO (Gupta et al. 2017), the paper's on-policy baseline. The doc
+//! page is `docs/algorithms/trpo.md`; the reference behaviour is `../shared/spec/baselines.md`
+//! section 4.
+//!
+//! | file | what it holds |
+//! |---|---|
+//! | [`config`] | [`TrpoConfig`]: Gupta et al.'s defaults, the `trpo_baselines` preset, the `sharing` modes |
+//! | [`networks`] | the Gaussian MLP policy, the linear-feature and MLP baselines, the input normaliser |
+//! | [`losses`] | the surrogate, the KL and the value loss as pure functions of a batch, with backward passes |
+//! | [`train`] | the iteration (rollout → advantages → surrogate gradient → CG → line search → baseline → log → checkpoint), evaluation, the benchmark |
+//! | [`checkpoint`] | one safetensors file with every parameter, baseline, normaliser, optimiser state and the RNG |
+//!
+//! `sharing = "centralised"` needs a fixed set of agents and stops with
+//! [`AlgoError::Config`] (key `sharing`) on an env whose agents leave or join.
+
+pub mod checkpoint;
+pub mod config;
+pub mod losses;
+pub mod networks;
+pub mod train;
+
+use std::path::Path;
+
+pub use crate::algos::smal::AlgoError;
+pub use config::TrpoConfig;
+pub use train::{bench_train, evaluate, RunSpec, Trainer};
+
+use crate::algos::run::{self, Progress};
+
+/// Result type of PS-TRPO (the learners' shared error).
+pub type Result<T> = std::result::Result<T, AlgoError>;
+
+/// Trains in `dir`, as `maddpg::train_in_dir`. Fresh (`resume = None`): writes `config_toml`
+/// as `config.toml` and new metrics files. Resume (`Some(steps)`): restores the newest
+/// resumable checkpoint in `dir`, cuts the metrics files back to its step and trains to
+/// `steps` total (or the stored budget).
+pub fn train_in_dir(
+    dir: &Path,
+    spec: Option<(&RunSpec, &str)>,
+    resume: Option<Option<u64>>,
+    progress: &mut dyn Progress,
+) -> Result<Trainer> {
+    let mut tr = match (resume, spec) {
+        (Some(steps), _) => {
+            let path = run::last_resumable(dir)?;
+            progress.line(&format!("resuming from {}", path.display()));
+            let mut tr = checkpoint::restore(&path)?;
+            if let Some(s) = steps {
+                tr.spec.steps = s;
+            }
+            tr
+        }
+        (None, Some((spec, config_toml))) => {
+            // a bad config fails before any file is written
+            let tr = Trainer::new(spec.clone())?;
+            run::prepare_fresh(dir, config_toml)?;
+            tr
+        }
+        (None, None) => {
+            return Err(AlgoError::Config {
+                key: "run".into(),
+                message: "a fresh run needs its spec".into(),
+            })
+        }
+    };
+    run::drive(dir, &mut tr, resume.is_some(), progress)?;
+    Ok(tr)
+}
