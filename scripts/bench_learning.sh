@@ -2,15 +2,20 @@
 # A learning benchmark (not a test): one algorithm with its default config on one env for a
 # fixed budget and 3 seeds, against the random policy; keeps each run's episodes.csv and text
 # curve and prints the final returns.
-# Usage: scripts/bench_learning.sh [ENV] [STEPS] [ALGO] [OUT_DIR]   (ALGO: smal, maddpg, cmaddpg)
+# Usage: scripts/bench_learning.sh [ENV] [STEPS] [ALGO] [OUT_DIR]   (ALGO: smal, maddpg, cmaddpg, trpo)
+# The binary is $SMAL_BIN when set (no build), else built into ${CARGO_TARGET_DIR:-target}.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 env="${1:-waterworld}"
 steps="${2:-100000}"
 algo="${3:-smal}"
 out="${4:-docs/results/${env}_${algo}}"
-cargo build --release --quiet
-smal=target/release/smal
+if [ -n "${SMAL_BIN:-}" ]; then
+  smal="$SMAL_BIN"
+else
+  cargo build --release --quiet
+  smal="${CARGO_TARGET_DIR:-target}/release/smal"
+fi
 mkdir -p "$out"
 tmp=$(mktemp -d)
 for seed in 0 1 2; do
