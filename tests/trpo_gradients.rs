@@ -102,16 +102,42 @@ fn surrogate_gradient_matches_finite_differences() {
         let adv = rand_mat(1, B, 1.0, &mut rng);
         let f = |s: &ParamStore<f64>| {
             let mut s = s.clone();
-            surrogate(&mlp, ls, &mut s, &x, &u, &logp_old, &adv, 0.1, cfg.min_std, B as f64, false)
-                .unwrap()
+            surrogate(
+                &mlp,
+                ls,
+                &mut s,
+                &x,
+                &u,
+                &logp_old,
+                &adv,
+                0.1,
+                cfg.min_std,
+                B as f64,
+                false,
+            )
+            .unwrap()
         };
         let mut g = store.clone();
         g.zero_grad();
         let v = surrogate(
-            &mlp, ls, &mut g, &x, &u, &logp_old, &adv, 0.1, cfg.min_std, B as f64, true,
+            &mlp,
+            ls,
+            &mut g,
+            &x,
+            &u,
+            &logp_old,
+            &adv,
+            0.1,
+            cfg.min_std,
+            B as f64,
+            true,
         )
         .unwrap();
-        assert_eq!(v.to_bits(), f(&store).to_bits(), "value independent of grad");
+        assert_eq!(
+            v.to_bits(),
+            f(&store).to_bits(),
+            "value independent of grad"
+        );
         check_all(&format!("surrogate {act:?}"), &store, &g, f);
     }
 }
@@ -136,13 +162,34 @@ fn kl_gradient_matches_finite_differences() {
         let po = policy_forward(&mlp, ls, &old, &x, cfg.min_std).unwrap();
         let f = |s: &ParamStore<f64>| {
             let mut s = s.clone();
-            kl(&mlp, ls, &mut s, &x, &po.mean, &po.log_std_col, cfg.min_std, B as f64, false)
-                .unwrap()
+            kl(
+                &mlp,
+                ls,
+                &mut s,
+                &x,
+                &po.mean,
+                &po.log_std_col,
+                cfg.min_std,
+                B as f64,
+                false,
+            )
+            .unwrap()
         };
         assert!(f(&store) > 1e-3, "π_old differs from π_θ");
         let mut g = store.clone();
         g.zero_grad();
-        kl(&mlp, ls, &mut g, &x, &po.mean, &po.log_std_col, cfg.min_std, B as f64, true).unwrap();
+        kl(
+            &mlp,
+            ls,
+            &mut g,
+            &x,
+            &po.mean,
+            &po.log_std_col,
+            cfg.min_std,
+            B as f64,
+            true,
+        )
+        .unwrap();
         check_all(&format!("kl {act:?}"), &store, &g, f);
     }
 }
@@ -212,7 +259,11 @@ fn shard_sums_equal_the_pooled_batch() {
     assert!((a + b - pooled).abs() < 1e-12, "{} vs {pooled}", a + b);
     assert!((ga + gb - &gp).amax() < 1e-12);
     // at θ_old every ratio is 1: L = mean(A) + 0.1·H
-    let h: f64 = p.log_std_col.iter().map(|l| l + 0.5 * (1.0 + (2.0 * std::f64::consts::PI).ln())).sum();
+    let h: f64 = p
+        .log_std_col
+        .iter()
+        .map(|l| l + 0.5 * (1.0 + (2.0 * std::f64::consts::PI).ln()))
+        .sum();
     let mean_a = adv.iter().sum::<f64>() / B as f64;
     assert!((pooled - (mean_a + 0.1 * h)).abs() < 1e-12);
 }
@@ -228,7 +279,18 @@ fn kl_grad(
 ) -> DVector<f64> {
     let mut s = store.clone();
     s.zero_grad();
-    kl(mlp, ls, &mut s, x, mean_old, ls_old, 1e-6, x.ncols() as f64, true).unwrap();
+    kl(
+        mlp,
+        ls,
+        &mut s,
+        x,
+        mean_old,
+        ls_old,
+        1e-6,
+        x.ncols() as f64,
+        true,
+    )
+    .unwrap();
     flat_grads(&s)
 }
 
@@ -302,7 +364,11 @@ fn conjugate_gradient_solves_spd_systems() {
     let fvp = |v: &DVector<f64>| gaussian_fisher_vector_product(&mlp, ls, &store, &x, v, 0.1);
     let r = conjugate_gradient(fvp, &g, 4 * n, 1e-10).unwrap();
     let resid = (fvp(&r.x).unwrap() - &g).norm();
-    assert!(resid < 1e-6 * g.norm(), "residual {resid} after {}", r.iterations);
+    assert!(
+        resid < 1e-6 * g.norm(),
+        "residual {resid} after {}",
+        r.iterations
+    );
     // and 10 iterations already reduce the residual
     let r10 = conjugate_gradient(fvp, &g, 10, 1e-10).unwrap();
     assert!(r10.residual_norm < 0.9 * g.norm());

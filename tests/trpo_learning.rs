@@ -100,5 +100,8 @@ fn centralised_team_reward_beats_random_and_shared_on_share() {
     // the helper acts only under the team reward
     assert!(c > s + 4.0, "centralised {c} vs shared {s}");
     // local rewards: nobody pays for the others, so everyone learns to stay still (≈ 0)
-    assert!(s > r + 0.2 && k > r + 0.2, "shared {s} / concurrent {k} vs random {r}");
+    assert!(
+        s > r + 0.2 && k > r + 0.2,
+        "shared {s} / concurrent {k} vs random {r}"
+    );
 }

@@ -49,13 +49,29 @@ fn each_update_stays_in_the_trust_region_and_improves_the_surrogate() {
         let pooled = |s: &smal::nn::ParamStore<f32>| {
             let mut s = s.clone();
             let l = surrogate(
-                &arch.policy, arch.log_std, &mut s, &x, &u, &logp_old, &adv, 0.0, cfg.min_std,
-                n as f64, false,
+                &arch.policy,
+                arch.log_std,
+                &mut s,
+                &x,
+                &u,
+                &logp_old,
+                &adv,
+                0.0,
+                cfg.min_std,
+                n as f64,
+                false,
             )
             .unwrap();
             let d = kl(
-                &arch.policy, arch.log_std, &mut s, &x, &p.mean, &p.log_std_col, cfg.min_std,
-                n as f64, false,
+                &arch.policy,
+                arch.log_std,
+                &mut s,
+                &x,
+                &p.mean,
+                &p.log_std_col,
+                cfg.min_std,
+                n as f64,
+                false,
             )
             .unwrap();
             (l, d)
@@ -126,9 +142,16 @@ fn trainer_iterations_respect_the_trust_region() {
         let mut tr = Trainer::new(spec(cfg.clone(), 2400)).unwrap();
         let mut rows = Rows(Vec::new());
         tr.run(&mut rows).unwrap();
-        assert_eq!(rows.0.len(), 12, "600 agent-steps = 50 episodes = 200 env steps");
+        assert_eq!(
+            rows.0.len(),
+            12,
+            "600 agent-steps = 50 episodes = 200 env steps"
+        );
         for r in &rows.0 {
-            assert!(r.loss.graph <= cfg.accept_kl_factor * cfg.max_kl, "KL {r:?}");
+            assert!(
+                r.loss.graph <= cfg.accept_kl_factor * cfg.max_kl,
+                "KL {r:?}"
+            );
             assert!(r.loss.actor >= 0.0, "surrogate fell: {r:?}");
         }
         assert!(rows.0.iter().filter(|r| r.graph_step).count() >= 10);

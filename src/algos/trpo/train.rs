@@ -935,9 +935,9 @@ impl Trainer {
         let v = self.baseline_values(g, &b.x, &xn, &b.t)?;
         let v_last = self.baseline_values(g, &b.x_last, &xln, &b.t_last)?;
         let mut next_value = vec![0.0; n];
-        for i in 0..n {
-            if let Some(k) = b.next[i] {
-                next_value[i] = v[k];
+        for (nv, nx) in next_value.iter_mut().zip(&b.next) {
+            if let Some(k) = *nx {
+                *nv = v[k];
             }
         }
         for (k, &i) in b.last_of.iter().enumerate() {
