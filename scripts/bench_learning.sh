@@ -2,7 +2,7 @@
 # A learning benchmark (not a test): one algorithm with its default config on one env for a
 # fixed budget and 3 seeds, against the random policy; keeps each run's episodes.csv and text
 # curve and prints the final returns.
-# Usage: scripts/bench_learning.sh [ENV] [STEPS] [ALGO] [OUT_DIR]   (ALGO: smal, maddpg, cmaddpg)
+# Usage: scripts/bench_learning.sh [ENV] [STEPS] [ALGO] [OUT_DIR]   (ALGO: smal, maddpg, cmaddpg, ic3net)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 env="${1:-waterworld}"
@@ -10,7 +10,7 @@ steps="${2:-100000}"
 algo="${3:-smal}"
 out="${4:-docs/results/${env}_${algo}}"
 cargo build --release --quiet
-smal=target/release/smal
+smal="${CARGO_TARGET_DIR:-target}/release/smal"
 mkdir -p "$out"
 tmp=$(mktemp -d)
 for seed in 0 1 2; do

@@ -143,6 +143,16 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
                     "env": "waterworld", "algo": "maddpg", "batch": 128, "update_every": 10,
                     "env_steps_per_s": rate
                 }));
+                // IC3Net at its default schedule: one update per 8000 env steps of whole episodes
+                let rate = crate::algos::ic3net::bench_train("waterworld", *seconds)?;
+                super::outln!(
+                    "  {:<14} ic3net    {rate:>10.0}  (one update per 8000 steps)",
+                    "waterworld"
+                );
+                rows.push(serde_json::json!({
+                    "env": "waterworld", "algo": "ic3net", "batch_steps": 8000,
+                    "env_steps_per_s": rate
+                }));
             }
             if *json {
                 super::outln!("{}", serde_json::json!({ "bench": "train", "runs": rows }));

@@ -1,9 +1,10 @@
 //! `smal eval`: the deterministic policy (mean action, deterministic gate) of a checkpoint or
-//! of a run directory's newest checkpoint, of whichever algorithm wrote it (SMAL, MADDPG or
-//! C-MADDPG); mean ± std of the team return and the edge count (0 without a graph), and a
+//! of a run directory's newest checkpoint, of whichever algorithm wrote it (SMAL, MADDPG,
+//! C-MADDPG or IC3Net); mean ± std of the team return and the edge count (0 without a graph), and a
 //! per-episode CSV.
 
 use super::outln;
+use crate::algos::ic3net;
 use crate::algos::maddpg;
 use crate::algos::smal::{checkpoint, evaluate};
 use anyhow::Context;
@@ -41,6 +42,13 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
             checkpoint::restore(&ckpt).with_context(|| format!("load {}", ckpt.display()))?;
         (
             evaluate(&mut tr, args.episodes, args.seed)?,
+            tr.counters.step,
+        )
+    } else if algo == "ic3net" {
+        let mut tr = ic3net::checkpoint::restore(&ckpt)
+            .with_context(|| format!("load {}", ckpt.display()))?;
+        (
+            ic3net::evaluate(&mut tr, args.episodes, args.seed)?,
             tr.counters.step,
         )
     } else {

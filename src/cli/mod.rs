@@ -31,9 +31,9 @@ pub enum Command {
     Models(models::ModelsArgs),
     /// Drive an env with a fixed policy and record every step to CSV.
     Rollout(rollout::RolloutArgs),
-    /// Train SMAL, MADDPG or C-MADDPG on an env (or resume a run).
+    /// Train SMAL, MADDPG, C-MADDPG or IC3Net on an env (or resume a run).
     Train(train::TrainArgs),
-    /// Evaluate a trained policy (SMAL, MADDPG, C-MADDPG) deterministically.
+    /// Evaluate a trained policy (SMAL, MADDPG, C-MADDPG, IC3Net) deterministically.
     Eval(eval::EvalArgs),
 }
 

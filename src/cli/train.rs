@@ -1,6 +1,8 @@
-//! `smal train`: train SMAL, MADDPG or C-MADDPG on an env in a run directory, or resume one.
+//! `smal train`: train SMAL, MADDPG, C-MADDPG or IC3Net on an env in a run directory, or
+//! resume one.
 
 use super::outln;
+use crate::algos::ic3net::{self, Ic3netConfig};
 use crate::algos::maddpg::{self, MaddpgConfig};
 use crate::algos::run::Progress;
 use crate::algos::smal::run::train_in_dir;
@@ -20,6 +22,8 @@ pub enum Algo {
     Maddpg,
     /// centralised MADDPG: one actor and critic on all agents, team reward
     Cmaddpg,
+    /// IC3Net: shared LSTM policy with gated communication, REINFORCE (continuous port)
+    Ic3net,
 }
 
 impl Algo {
@@ -29,6 +33,7 @@ impl Algo {
             Algo::Smal => "smal",
             Algo::Maddpg => "maddpg",
             Algo::Cmaddpg => "cmaddpg",
+            Algo::Ic3net => "ic3net",
         }
     }
 }
@@ -42,7 +47,7 @@ pub struct TrainArgs {
     /// env name (waterworld, multiant, …; signal and share are the tiny test envs)
     #[arg(long, default_value = "waterworld")]
     pub env: String,
-    /// TOML file with `[env]` and `[smal]` / `[maddpg]` (or `[algo]`) tables
+    /// TOML file with `[env]` and `[smal]` / `[maddpg]` / `[ic3net]` (or `[algo]`) tables
     #[arg(long)]
     pub config: Option<PathBuf>,
     /// the run's seed
@@ -71,6 +76,8 @@ pub struct TrainFile {
     pub smal: Option<SmalConfig>,
     /// MADDPG / C-MADDPG hyper-parameters (`preset = "official"` picks the official defaults)
     pub maddpg: Option<toml::Table>,
+    /// IC3Net hyper-parameters (`preset = "ic3net_reference"` restores γ = 1)
+    pub ic3net: Option<toml::Table>,
     /// the hyper-parameters of the algorithm given by `--algo`
     pub algo: Option<toml::Table>,
 }
@@ -83,7 +90,7 @@ fn default_algo() -> String {
 #[derive(Debug, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RunTable {
-    /// the algorithm (`smal`, `maddpg` or `cmaddpg`)
+    /// the algorithm (`smal`, `maddpg`, `cmaddpg` or `ic3net`)
     #[serde(default = "default_algo")]
     pub algo: String,
     /// env name
@@ -150,6 +157,11 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
                 .context("resume")?
                 .counters
                 .step
+        } else if algo == "ic3net" {
+            ic3net::train_in_dir(dir, None, Some(args.steps), &mut bar)
+                .context("resume")?
+                .counters
+                .step
         } else {
             maddpg::train_in_dir(dir, None, Some(args.steps), &mut bar)
                 .context("resume")?
@@ -173,14 +185,19 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
     let given = [
         ("smal", file.smal.is_some()),
         ("maddpg", file.maddpg.is_some()),
+        ("ic3net", file.ic3net.is_some()),
         ("algo", file.algo.is_some()),
     ];
     let tables: Vec<&str> = given.iter().filter(|g| g.1).map(|g| g.0).collect();
     if tables.len() > 1 {
-        bail!("config: give one of [smal], [maddpg] or [algo], not {tables:?}");
+        bail!("config: give one of [smal], [maddpg], [ic3net] or [algo], not {tables:?}");
     }
     let algo = args.algo;
-    let expected = if algo == Algo::Smal { "smal" } else { "maddpg" };
+    let expected = match algo {
+        Algo::Smal => "smal",
+        Algo::Ic3net => "ic3net",
+        _ => "maddpg",
+    };
     if let Some(t) = tables.first().filter(|t| **t != "algo" && **t != expected) {
         bail!(
             "config has a [{t}] table but --algo is {}: use [{expected}] or [algo]",
@@ -227,6 +244,30 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
         outln!("config:\n{config_toml}");
         let tr =
             train_in_dir(&dir, Some((&spec, &config_toml)), None, &mut bar).context("train")?;
+        let c = &tr.counters;
+        (dir, (c.step, c.updates, c.episode))
+    } else if algo == Algo::Ic3net {
+        let table = file.ic3net.or(file.algo).unwrap_or_default();
+        let cfg = Ic3netConfig::from_table(&table).context("config [ic3net]")?;
+        let spec = ic3net::RunSpec {
+            env: args.env.clone(),
+            env_toml,
+            seed: args.seed,
+            steps,
+            ic3net: cfg.clone(),
+        };
+        let saved = TrainFile {
+            run: Some(run_table),
+            env: Some(env_table),
+            ic3net: Some(toml::Value::try_from(&cfg)?.try_into()?),
+            ..Default::default()
+        };
+        let config_toml = toml::to_string(&saved)?;
+        let dir = crate::record::claim_run_dir(&args.out, &name)?;
+        outln!("run directory {}", dir.display());
+        outln!("config:\n{config_toml}");
+        let tr = ic3net::train_in_dir(&dir, Some((&spec, &config_toml)), None, &mut bar)
+            .context("train")?;
         let c = &tr.counters;
         (dir, (c.step, c.updates, c.episode))
     } else {

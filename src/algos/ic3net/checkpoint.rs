@@ -1,0 +1,82 @@
+//! IC3Net checkpoints: one safetensors file (through `nn::checkpoint`) holding
+//!
+//! - the shared network's parameters `param.{encoder,comm,lstm,mean,log_std,gate,value}.*`;
+//! - the RMSprop state `rmsprop.v.*` (its step count in the file's metadata);
+//! - one metadata key `"config"` with `"algo" = "ic3net"`, the [`RunSpec`], the [`Counters`]
+//!   and whether the file is resumable (taken at an update boundary after a full, uncut batch).
+//!
+//! Updates are on-policy, so there is no replay buffer; episodes draw from streams seeded by
+//! (seed, episode index) and every update boundary is an episode boundary, so a resume point
+//! needs no env or RNG state.
+
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+
+use super::train::{Counters, RunSpec, Trainer};
+use super::Result;
+use crate::algos::smal::AlgoError;
+use crate::nn::checkpoint::{self as ck, CheckpointMeta};
+
+/// What the metadata key holds.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Ic3netMeta {
+    /// always `ic3net`
+    pub algo: String,
+    /// the run
+    pub run: RunSpec,
+    /// the loop's counters
+    pub counters: Counters,
+    /// taken at a resume point
+    pub resumable: bool,
+}
+
+/// Serialises the trainer's full state (see the module docs).
+pub fn to_bytes(tr: &Trainer, resumable: bool) -> Result<Vec<u8>> {
+    let meta = Ic3netMeta {
+        algo: "ic3net".into(),
+        run: tr.spec.clone(),
+        counters: tr.counters.clone(),
+        resumable,
+    };
+    let meta = CheckpointMeta {
+        config: serde_json::to_value(&meta).map_err(|e| AlgoError::Config {
+            key: "checkpoint".into(),
+            message: e.to_string(),
+        })?,
+        step: tr.counters.step,
+        rng: None,
+        optimizer: None,
+    };
+    Ok(ck::to_bytes(&tr.params, Some(&tr.opt), &meta)?)
+}
+
+/// Reads only the IC3Net metadata of a checkpoint.
+pub fn read_meta(path: &Path) -> Result<Ic3netMeta> {
+    let meta = ck::read_meta(path)?;
+    let m: Ic3netMeta = serde_json::from_value(meta.config).map_err(|e| AlgoError::Checkpoint {
+        path: path.to_path_buf(),
+        message: format!("not an IC3Net checkpoint: {e}"),
+    })?;
+    if m.algo != "ic3net" {
+        return Err(AlgoError::Checkpoint {
+            path: path.to_path_buf(),
+            message: format!("written by {}, not ic3net", m.algo),
+        });
+    }
+    Ok(m)
+}
+
+/// Rebuilds a trainer from a checkpoint: env, network, optimiser state and counters.
+pub fn restore(path: &Path) -> Result<Trainer> {
+    let sm = read_meta(path)?;
+    let mut tr = Trainer::new(sm.run.clone())?;
+    let bytes = std::fs::read(path).map_err(|source| AlgoError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    ck::from_bytes(&bytes, path, &mut tr.params, Some(&mut tr.opt))?;
+    tr.counters = sm.counters;
+    tr.at_resume_point = sm.resumable;
+    Ok(tr)
+}

@@ -1,0 +1,190 @@
+//! [`Ic3netConfig`]: every option of the IC3Net port (`../shared/spec/baselines.md` section
+//! 3). `Default` is "Ours" of the spec (γ = 0.95, the discount of every other default here);
+//! `preset = "ic3net_reference"` restores the reference's γ = 1.0, and keys given beside it
+//! override the preset. Deserialised from the `[ic3net]` (or `[algo]`) table; unknown keys are
+//! errors that name the key.
+
+use serde::{Deserialize, Serialize};
+
+use super::super::smal::AlgoError;
+
+/// Which set of defaults the other keys start from.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Preset {
+    /// the spec's "Ours": the reference settings with γ = 0.95
+    #[default]
+    Default,
+    /// IC3Net/IC3Net @69b7e0c `main.py` defaults: γ = 1.0 (undiscounted Monte-Carlo returns)
+    Ic3netReference,
+}
+
+/// Every IC3Net hyper-parameter.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Ic3netConfig {
+    /// defaults the other keys start from: `default` or `ic3net_reference` (γ = 1.0)
+    pub preset: Preset,
+    /// width of the encoder, the LSTM state and the messages (`--hid_size`, 128)
+    pub hidden: usize,
+    /// discount γ of the Monte-Carlo returns (0.95; reference 1.0)
+    pub gamma: f64,
+    /// RMSprop learning rate (1e-3)
+    pub lr: f64,
+    /// RMSprop smoothing constant α (0.97)
+    pub rms_alpha: f64,
+    /// RMSprop denominator offset ε (1e-6)
+    pub rms_eps: f64,
+    /// env steps per update: whole episodes are collected until at least this many steps
+    /// (8000 = 500 steps × 16 processes in the reference)
+    pub batch_steps: usize,
+    /// truncated BPTT: the LSTM state (and the messages built from it) is detached every this
+    /// many env steps (`--detach_gap`, 10)
+    pub detach_gap: usize,
+    /// weight of the value loss Σ (V − G)² (0.01)
+    pub value_coef: f64,
+    /// weight of the Gaussian entropy bonus (0, as the reference's `--entr`)
+    pub entropy_coef: f64,
+    /// every reward is multiplied by this before the returns (recorded metrics stay raw)
+    pub reward_scale: f64,
+    /// a checkpoint at the first update boundary after every this many env steps (and one at
+    /// the end)
+    pub checkpoint_every: usize,
+    /// a plain log line every this many env steps when stderr is not a terminal
+    pub log_every: usize,
+}
+
+impl Default for Ic3netConfig {
+    fn default() -> Self {
+        Self {
+            preset: Preset::Default,
+            hidden: 128,
+            gamma: 0.95,
+            lr: 1e-3,
+            rms_alpha: 0.97,
+            rms_eps: 1e-6,
+            batch_steps: 8000,
+            detach_gap: 10,
+            value_coef: 0.01,
+            entropy_coef: 0.0,
+            reward_scale: 1.0,
+            checkpoint_every: 50_000,
+            log_every: 5_000,
+        }
+    }
+}
+
+impl Ic3netConfig {
+    /// The reference settings (IC3Net/IC3Net @69b7e0c): γ = 1.0, the rest as the default.
+    pub fn reference() -> Self {
+        Self {
+            preset: Preset::Ic3netReference,
+            gamma: 1.0,
+            ..Self::default()
+        }
+    }
+
+    /// The defaults of a preset.
+    pub fn of_preset(p: Preset) -> Self {
+        match p {
+            Preset::Default => Self::default(),
+            Preset::Ic3netReference => Self::reference(),
+        }
+    }
+
+    /// Parses an `[ic3net]` table: the `preset` key picks the defaults, the other keys
+    /// override them. Unknown keys and wrong types are errors that name the key.
+    pub fn from_table(table: &toml::Table) -> Result<Self, AlgoError> {
+        let bad = |key: &str, message: String| AlgoError::Config {
+            key: key.to_string(),
+            message,
+        };
+        let preset = match table.get("preset") {
+            Some(v) => v
+                .clone()
+                .try_into::<Preset>()
+                .map_err(|e| bad("preset", e.message().trim().to_string()))?,
+            None => Preset::Default,
+        };
+        let base = toml::Value::try_from(Self::of_preset(preset))
+            .map_err(|e| bad("ic3net", e.to_string()))?;
+        let mut merged = match base {
+            toml::Value::Table(t) => t,
+            _ => unreachable!("a struct serialises to a table"),
+        };
+        for (k, v) in table {
+            merged.insert(k.clone(), v.clone());
+        }
+        let cfg: Self = toml::Value::Table(merged)
+            .try_into()
+            .map_err(|e: toml::de::Error| bad("ic3net", e.message().trim().to_string()))?;
+        cfg.validate()?;
+        Ok(cfg)
+    }
+
+    /// Checks values that serde cannot: sizes ≥ 1, rates in range.
+    pub fn validate(&self) -> Result<(), AlgoError> {
+        let bad = |key: &str, message: &str| {
+            Err(AlgoError::Config {
+                key: key.to_string(),
+                message: message.to_string(),
+            })
+        };
+        for (key, v) in [
+            ("hidden", self.hidden),
+            ("batch_steps", self.batch_steps),
+            ("detach_gap", self.detach_gap),
+            ("checkpoint_every", self.checkpoint_every),
+            ("log_every", self.log_every),
+        ] {
+            if v == 0 {
+                return bad(key, "must be ≥ 1");
+            }
+        }
+        if !(0.0..=1.0).contains(&self.gamma) {
+            return bad("gamma", "must be in [0, 1]");
+        }
+        if !(0.0..1.0).contains(&self.rms_alpha) {
+            return bad("rms_alpha", "must be in [0, 1)");
+        }
+        let positive = |v: f64| v > 0.0 && v.is_finite();
+        if !positive(self.lr) {
+            return bad("lr", "must be > 0");
+        }
+        if !positive(self.rms_eps) {
+            return bad("rms_eps", "must be > 0");
+        }
+        if !(self.value_coef >= 0.0 && self.value_coef.is_finite()) {
+            return bad("value_coef", "must be ≥ 0");
+        }
+        if !(self.entropy_coef >= 0.0 && self.entropy_coef.is_finite()) {
+            return bad("entropy_coef", "must be ≥ 0");
+        }
+        if !self.reward_scale.is_finite() {
+            return bad("reward_scale", "must be finite");
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn preset_then_overrides() {
+        let t: toml::Table = "preset = \"ic3net_reference\"\nbatch_steps = 7\n"
+            .parse()
+            .unwrap();
+        let c = Ic3netConfig::from_table(&t).unwrap();
+        assert_eq!(c.batch_steps, 7);
+        assert_eq!(c.gamma, 1.0);
+        assert_eq!(Ic3netConfig::default().gamma, 0.95);
+        let t: toml::Table = "hiden = 7\n".parse().unwrap();
+        let e = Ic3netConfig::from_table(&t).unwrap_err().to_string();
+        assert!(e.contains("hiden"), "{e}");
+        let t: toml::Table = "detach_gap = 0\n".parse().unwrap();
+        let e = Ic3netConfig::from_table(&t).unwrap_err().to_string();
+        assert!(e.contains("detach_gap"), "{e}");
+    }
+}

@@ -1,0 +1,70 @@
+//! IC3Net (Singh et al. 2018), continuous-action port: the paper's communication baseline.
+//! The doc page is `docs/algorithms/ic3net.md`; the reference behaviour is
+//! `../shared/spec/baselines.md` section 3 (IC3Net/IC3Net @`69b7e0c`).
+//!
+//! | file | what it holds |
+//! |---|---|
+//! | [`config`] | [`Ic3netConfig`]: the spec's defaults, the `ic3net_reference` preset (γ = 1) |
+//! | [`networks`] | the shared encoder, comm matrix C, LSTM cell and heads, one env step at a time |
+//! | [`losses`] | the REINFORCE + value loss of one episode with BPTT through the LSTM and the messages |
+//! | [`train`] | the training loop (rollout → returns → update → log → checkpoint), evaluation, the benchmark |
+//! | [`checkpoint`] | one safetensors file with the parameters, the RMSprop state and the counters |
+//!
+//! One set of parameters is shared by every agent; agents are slots (id k is slot k <
+//! `max_agents`) and the alive set may change: a joining agent starts with h = 0 and gate 0, a
+//! departing one is masked out. Training is on-policy REINFORCE with a value baseline and
+//! Monte-Carlo returns, so checkpoints carry no buffer.
+
+pub mod checkpoint;
+pub mod config;
+pub mod losses;
+pub mod networks;
+pub mod train;
+
+use std::path::Path;
+
+pub use crate::algos::smal::AlgoError;
+pub use config::Ic3netConfig;
+pub use train::{bench_train, evaluate, RunSpec, Trainer};
+
+use crate::algos::run::{self, Progress};
+
+/// Result type of IC3Net (the learners' shared error).
+pub type Result<T> = std::result::Result<T, AlgoError>;
+
+/// Trains in `dir`, as `maddpg::train_in_dir`. Fresh (`resume = None`): writes `config_toml`
+/// as `config.toml` and new metrics files. Resume (`Some(steps)`): restores the newest
+/// resumable checkpoint in `dir`, cuts the metrics files back to its step and trains to
+/// `steps` total (or the stored budget).
+pub fn train_in_dir(
+    dir: &Path,
+    spec: Option<(&RunSpec, &str)>,
+    resume: Option<Option<u64>>,
+    progress: &mut dyn Progress,
+) -> Result<Trainer> {
+    let mut tr = match (resume, spec) {
+        (Some(steps), _) => {
+            let path = run::last_resumable(dir)?;
+            progress.line(&format!("resuming from {}", path.display()));
+            let mut tr = checkpoint::restore(&path)?;
+            if let Some(s) = steps {
+                tr.spec.steps = s;
+            }
+            tr
+        }
+        (None, Some((spec, config_toml))) => {
+            // a bad config or env fails before any file is written
+            let tr = Trainer::new(spec.clone())?;
+            run::prepare_fresh(dir, config_toml)?;
+            tr
+        }
+        (None, None) => {
+            return Err(AlgoError::Config {
+                key: "run".into(),
+                message: "a fresh run needs its spec".into(),
+            })
+        }
+    };
+    run::drive(dir, &mut tr, resume.is_some(), progress)?;
+    Ok(tr)
+}

@@ -1,0 +1,526 @@
+//! The IC3Net training loop and evaluation, read top to bottom. One env; the run is a pure
+//! function of (env, config, seed) whatever the thread count (episodes' gradients are computed
+//! in parallel and summed in episode order), and a run resumed from a checkpoint continues bit
+//! for bit.
+//!
+//! Per update (stage banners match `docs/algorithms/ic3net.md`): `rollout` (whole episodes,
+//! each with `act` and `env step`, until `batch_steps` env steps; the budget may cut the last
+//! one), `returns` (Monte-Carlo, bootstrapped at truncation), `update` (per-episode loss and
+//! BPTT in parallel, `update: sum` in episode order, RMSprop), `log` and `checkpoint` (at an
+//! update boundary, which is always an episode boundary).
+
+use std::time::Instant;
+
+use nalgebra::DMatrix;
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use super::config::Ic3netConfig;
+use super::losses::{sequence_loss, LossCoefs, SeqStats, SeqStep};
+use super::networks::{build, Net, StepCache, StepInput};
+use super::Result;
+use crate::algos::run::Algorithm;
+use crate::algos::smal::losses::LossStats;
+use crate::algos::smal::train::{EpisodeRow, EvalSummary, NullObserver, Observer, UpdateRow};
+use crate::algos::smal::AlgoError;
+use crate::envs::vec::copy_seed;
+use crate::envs::{registry, AgentId, MultiAgentEnv};
+use crate::nn::activation::sigmoid;
+use crate::nn::init::standard_normal;
+use crate::nn::optim::RmsProp;
+use crate::nn::params::ParamStore;
+
+/// What a run is: env, its config, seed, budget and the IC3Net config.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RunSpec {
+    /// env name (or model path)
+    pub env: String,
+    /// the env's TOML table as text ("" for defaults)
+    pub env_toml: String,
+    /// the run's seed
+    pub seed: u64,
+    /// total env steps
+    pub steps: u64,
+    /// the hyper-parameters
+    pub ic3net: Ic3netConfig,
+}
+
+/// Counters that a checkpoint restores.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Counters {
+    /// env steps taken
+    pub step: u64,
+    /// episodes started
+    pub episode: u64,
+    /// updates done
+    pub updates: u64,
+    /// next step at which a checkpoint is due
+    pub next_ckpt: u64,
+}
+
+/// One collected episode: its recorded steps (returns filled) and its metrics row.
+struct Collected {
+    seq: Vec<SeqStep<f32>>,
+    row: EpisodeRow,
+    /// the budget ended it before the env did
+    cut: bool,
+}
+
+/// An IC3Net learner bound to one env.
+pub struct Trainer {
+    /// the run
+    pub spec: RunSpec,
+    /// the env
+    pub env: Box<dyn MultiAgentEnv>,
+    /// the shared network's layers
+    pub net: Net,
+    /// its parameters
+    pub params: ParamStore<f32>,
+    /// RMSprop over `params`
+    pub opt: RmsProp<f32>,
+    /// counters
+    pub counters: Counters,
+    /// slots M (the env's `max_agents`)
+    pub slots: usize,
+    /// whether the state after the last update is a resume point (see [`Trainer::run`])
+    pub at_resume_point: bool,
+    last_time: Option<(Instant, u64)>,
+    last_ckpt: Option<u64>,
+}
+
+impl Trainer {
+    /// Builds the env and a fresh network; the init is drawn from the run's seed.
+    pub fn new(spec: RunSpec) -> Result<Self> {
+        spec.ic3net.validate()?;
+        let env_cfg = (!spec.env_toml.trim().is_empty()).then_some(spec.env_toml.as_str());
+        let env = registry::make(&spec.env, env_cfg)?;
+        let es = env.spec().clone();
+        let mut init_rng = ChaCha8Rng::seed_from_u64(copy_seed(spec.seed, u64::MAX));
+        let (net, params) =
+            build::<f32, _>(es.obs_dim, es.act_dim, spec.ic3net.hidden, &mut init_rng)?;
+        let c = &spec.ic3net;
+        let mut opt = RmsProp::with(c.lr, c.rms_alpha, c.rms_eps);
+        // state allocated up front, so a checkpoint always holds it
+        opt.v = params
+            .ids()
+            .map(|id| {
+                let (r, k) = params.value(id).shape();
+                DMatrix::zeros(r, k)
+            })
+            .collect();
+        Ok(Self {
+            env,
+            net,
+            params,
+            opt,
+            counters: Counters {
+                next_ckpt: c.checkpoint_every as u64,
+                ..Default::default()
+            },
+            slots: es.max_agents,
+            at_resume_point: true,
+            last_time: None,
+            last_ckpt: None,
+            spec,
+        })
+    }
+
+    fn slot_of(&self, id: AgentId) -> Result<usize> {
+        let s = id as usize;
+        if s >= self.slots {
+            return Err(AlgoError::Config {
+                key: "env".into(),
+                message: format!("agent id {id} has no slot (max_agents = {})", self.slots),
+            });
+        }
+        Ok(s)
+    }
+
+    /// Runs one episode (`counters.episode`, seeded from (`seed`, episode)) for at most
+    /// `limit` env steps with the current parameters: sampled actions and gates, or (if
+    /// `deterministic`) the Gaussian mean and the gate `sigmoid(ℓ) > 0.5`. Counts env steps
+    /// into `counters.step` and reports progress to `obs`.
+    fn episode(
+        &mut self,
+        seed: u64,
+        limit: u64,
+        deterministic: bool,
+        obs: &mut dyn Observer,
+    ) -> Result<Collected> {
+        let (m, od, ad, hd) = (self.slots, self.net.obs, self.net.act, self.net.hidden);
+        let cfg = self.spec.ic3net.clone();
+        let k = self.counters.episode;
+        self.env.reset(copy_seed(seed, k))?;
+        self.counters.episode += 1;
+        let mut rng = ChaCha8Rng::seed_from_u64(copy_seed(seed ^ 0x1C3E_7000_5EED_0001, k));
+        let n_terms = self.env.spec().reward_terms.len();
+        let (mut h, mut c) = (DMatrix::<f32>::zeros(hd, m), DMatrix::<f32>::zeros(hd, m));
+        let mut carried = vec![false; m];
+        let mut gate_prev = vec![0.0f32; m];
+        let mut cache = StepCache::default();
+        let mut seq: Vec<SeqStep<f32>> = Vec::new();
+        // per step: scaled reward and terminated flag of each slot
+        let mut rewards: Vec<Vec<f64>> = Vec::new();
+        let mut ended: Vec<Vec<bool>> = Vec::new();
+        let (mut team, mut terms, mut links) = (0.0, vec![0.0; n_terms], 0.0);
+        let mut seen = std::collections::BTreeSet::new();
+        let log_std: Vec<f64> = (0..ad)
+            .map(|r| self.params.value(self.net.log_std)[(r, 0)] as f64)
+            .collect();
+        let (cut, truncated, boot) = loop {
+            let last = self.env.last();
+            let (ids, o) = (last.alive.clone(), last.obs.clone());
+            let mut alive = vec![false; m];
+            let mut x = DMatrix::<f32>::zeros(od, m);
+            for (r, &id) in ids.iter().enumerate() {
+                let s = self.slot_of(id)?;
+                alive[s] = true;
+                for q in 0..od {
+                    x[(q, s)] = o[r * od + q] as f32;
+                }
+            }
+            let cont: Vec<bool> = (0..m).map(|s| alive[s] && carried[s]).collect();
+            let gate_in: Vec<f32> = (0..m)
+                .map(|s| if cont[s] { gate_prev[s] } else { 0.0 })
+                .collect();
+            // --- act ---
+            let inp = StepInput {
+                obs: &x,
+                alive: &alive,
+                cont: &cont,
+                gate_in: &gate_in,
+            };
+            self.net.step(&self.params, &h, &c, &inp, &mut cache)?;
+            let mut action = DMatrix::<f32>::zeros(ad, m);
+            let mut gate = vec![0.0f32; m];
+            let mut flat = Vec::with_capacity(ids.len() * ad);
+            for &id in &ids {
+                let s = id as usize;
+                for q in 0..ad {
+                    let mu = cache.mean[(q, s)] as f64;
+                    let a = if deterministic {
+                        mu
+                    } else {
+                        mu + log_std[q].exp() * standard_normal(&mut rng)
+                    };
+                    action[(q, s)] = a as f32;
+                    flat.push(action[(q, s)] as f64);
+                }
+                let p = sigmoid(cache.logit[(0, s)] as f64);
+                let talk = if deterministic {
+                    p > 0.5
+                } else {
+                    rng.random::<f64>() < p
+                };
+                gate[s] = if talk { 1.0 } else { 0.0 };
+            }
+            links += cache.links as f64;
+            h.copy_from(cache.h());
+            c.copy_from(cache.c());
+            // --- env step ---
+            let step = self.env.step(&flat)?;
+            let mut r_t = vec![0.0; m];
+            let mut end_t = vec![false; m];
+            for (j, &id) in step.acted.iter().enumerate() {
+                let s = id as usize;
+                r_t[s] = step.reward[j] * cfg.reward_scale;
+                end_t[s] = step.terminated[j];
+            }
+            team += step.team_reward;
+            for (a, b) in terms.iter_mut().zip(&step.terms) {
+                *a += b;
+            }
+            seen.extend(step.acted.iter().copied());
+            let done = step.done();
+            let (truncated, next_ids, next_obs) =
+                (step.truncated, step.alive.clone(), step.obs.clone());
+            carried = (0..m).map(|s| alive[s] && !end_t[s]).collect();
+            gate_prev = gate.clone();
+            rewards.push(r_t);
+            ended.push(end_t);
+            seq.push(SeqStep {
+                obs: x,
+                alive,
+                cont,
+                gate_in,
+                action,
+                gate,
+                ret: vec![0.0; m],
+            });
+            self.counters.step += 1;
+            obs.progress(self.counters.step, self.spec.steps);
+            let cut = !done && seq.len() as u64 >= limit;
+            if done || cut {
+                // --- returns: bootstrap V(s_T) where the episode was cut, not ended ---
+                let mut boot = vec![0.0; m];
+                if (truncated || cut) && !next_ids.is_empty() {
+                    let mut alive = vec![false; m];
+                    let mut x = DMatrix::<f32>::zeros(od, m);
+                    for (r, &id) in next_ids.iter().enumerate() {
+                        let s = self.slot_of(id)?;
+                        alive[s] = true;
+                        for q in 0..od {
+                            x[(q, s)] = next_obs[r * od + q] as f32;
+                        }
+                    }
+                    let cont: Vec<bool> = (0..m).map(|s| alive[s] && carried[s]).collect();
+                    let gate_in: Vec<f32> = (0..m)
+                        .map(|s| if cont[s] { gate_prev[s] } else { 0.0 })
+                        .collect();
+                    let inp = StepInput {
+                        obs: &x,
+                        alive: &alive,
+                        cont: &cont,
+                        gate_in: &gate_in,
+                    };
+                    self.net.step(&self.params, &h, &c, &inp, &mut cache)?;
+                    for s in (0..m).filter(|&s| cont[s]) {
+                        boot[s] = cache.value[(0, s)] as f64;
+                    }
+                }
+                break (cut, truncated || cut, boot);
+            }
+        };
+        // --- returns --- G_t = r_t + γ G_{t+1} along each agent's own trajectory
+        let t_len = seq.len();
+        let mut next = vec![0.0f64; m];
+        for t in (0..t_len).rev() {
+            for s in 0..m {
+                if !seq[t].alive[s] {
+                    continue;
+                }
+                let later = if ended[t][s] {
+                    0.0
+                } else if t + 1 < t_len {
+                    if seq[t + 1].cont[s] {
+                        next[s]
+                    } else {
+                        0.0
+                    }
+                } else if truncated {
+                    boot[s]
+                } else {
+                    0.0
+                };
+                let g = rewards[t][s] + cfg.gamma * later;
+                next[s] = g;
+                seq[t].ret[s] = g as f32;
+            }
+        }
+        let agents = seen.len().max(1) as f64;
+        let row = EpisodeRow {
+            episode: k,
+            step: self.counters.step,
+            length: t_len,
+            team_return: team,
+            agent_return: team / agents,
+            terms,
+            edges: links / t_len.max(1) as f64,
+        };
+        Ok(Collected { seq, row, cut })
+    }
+
+    /// One iteration: collects a batch, updates once, logs, and checkpoints when due. Returns
+    /// whether the state after it is a resume point (a full batch whose last episode the budget
+    /// did not cut).
+    pub fn train_batch(&mut self, obs: &mut dyn Observer) -> Result<bool> {
+        let cfg = self.spec.ic3net.clone();
+        let total = self.spec.steps;
+        // --- rollout --- whole episodes until batch_steps env steps (the budget may cut one)
+        let mut batch = Vec::new();
+        let (mut n, mut cut) = (0usize, false);
+        while n < cfg.batch_steps && self.counters.step < total {
+            let ep = self.episode(self.spec.seed, total - self.counters.step, false, obs)?;
+            n += ep.seq.len();
+            cut |= ep.cut;
+            // --- log: episode ---
+            obs.episode(&ep.row)?;
+            batch.push(ep.seq);
+        }
+        // --- update ---
+        let row = self.update(&batch, n)?;
+        // --- log: update ---
+        obs.update(&row)?;
+        let resumable = !cut && n >= cfg.batch_steps;
+        self.at_resume_point = resumable;
+        // --- checkpoint --- at an update boundary
+        let step = self.counters.step;
+        if resumable && step >= self.counters.next_ckpt && obs.wants_checkpoints() {
+            while self.counters.next_ckpt <= step {
+                self.counters.next_ckpt += cfg.checkpoint_every as u64;
+            }
+            let bytes = super::checkpoint::to_bytes(self, true)?;
+            obs.checkpoint(step, bytes, true)?;
+            self.last_ckpt = Some(step);
+        }
+        Ok(resumable)
+    }
+
+    /// Trains until `spec.steps` env steps, sending rows and checkpoints to `obs`. A final
+    /// checkpoint is always written; it is a resume point only if the last batch was full and
+    /// uncut (otherwise the newest earlier resumable one is).
+    pub fn run(&mut self, obs: &mut dyn Observer) -> Result<()> {
+        self.last_time = Some((Instant::now(), self.counters.step));
+        while self.counters.step < self.spec.steps {
+            self.train_batch(obs)?;
+        }
+        if !obs.wants_checkpoints() || self.last_ckpt == Some(self.counters.step) {
+            return Ok(());
+        }
+        let bytes = super::checkpoint::to_bytes(self, self.at_resume_point)?;
+        obs.checkpoint(self.counters.step, bytes, self.at_resume_point)?;
+        self.last_ckpt = Some(self.counters.step);
+        Ok(())
+    }
+
+    /// One RMSprop step on the batch's episodes (`n` env steps in all).
+    fn update(&mut self, batch: &[Vec<SeqStep<f32>>], n: usize) -> Result<UpdateRow> {
+        let cfg = &self.spec.ic3net;
+        let coefs = LossCoefs {
+            value_coef: cfg.value_coef,
+            entropy_coef: cfg.entropy_coef,
+            detach_gap: cfg.detach_gap,
+            scale: 1.0 / n.max(1) as f64,
+        };
+        // --- update: loss and BPTT --- one episode per task
+        let (net, params) = (&self.net, &self.params);
+        let parts: Vec<(ParamStore<f32>, SeqStats)> = batch
+            .par_iter()
+            .map(|seq| {
+                let mut s = params.clone();
+                s.zero_grad();
+                let st = sequence_loss(net, &mut s, seq, &coefs, None, true)?;
+                Ok((s, st))
+            })
+            .collect::<Result<_>>()?;
+        // --- update: sum --- in episode order, so the thread count does not matter
+        self.params.zero_grad();
+        let ids: Vec<_> = self.params.ids().collect();
+        for (s, _) in &parts {
+            for &id in &ids {
+                *self.params.grad_mut(id) += s.grad(id);
+            }
+        }
+        self.opt.step(&mut self.params)?;
+        // --- log ---
+        let mut sum = SeqStats::default();
+        for (_, st) in &parts {
+            sum.total += st.total;
+            sum.policy_sum += st.policy_sum;
+            sum.value_sq_sum += st.value_sq_sum;
+            sum.entropy_sum += st.entropy_sum;
+            sum.value_sum += st.value_sum;
+            sum.agent_steps += st.agent_steps;
+            sum.links_sum += st.links_sum;
+            sum.steps += st.steps;
+        }
+        let (ns, na) = (n.max(1) as f64, sum.agent_steps.max(1) as f64);
+        let loss = LossStats {
+            total: sum.total,
+            critic: cfg.value_coef * sum.value_sq_sum / ns,
+            actor: sum.policy_sum / ns,
+            graph: 0.0,
+            j2: 0.0,
+            entropy: sum.entropy_sum / na,
+            value: sum.value_sum / na,
+        };
+        let now = Instant::now();
+        let sps = match self.last_time {
+            Some((t, s)) => {
+                (self.counters.step - s) as f64 / now.duration_since(t).as_secs_f64().max(1e-9)
+            }
+            None => 0.0,
+        };
+        self.last_time = Some((now, self.counters.step));
+        let row = UpdateRow {
+            update: self.counters.updates,
+            step: self.counters.step,
+            loss,
+            edges: sum.links_sum / ns,
+            graph_step: false,
+            sps,
+        };
+        self.counters.updates += 1;
+        Ok(row)
+    }
+}
+
+impl Algorithm for Trainer {
+    fn reward_terms(&self) -> Vec<String> {
+        self.env.spec().reward_terms.clone()
+    }
+    fn log_every(&self) -> u64 {
+        self.spec.ic3net.log_every as u64
+    }
+    fn step(&self) -> u64 {
+        self.counters.step
+    }
+    fn train(&mut self, obs: &mut dyn Observer) -> Result<()> {
+        self.run(obs)
+    }
+}
+
+fn mean_std(x: &[f64]) -> (f64, f64) {
+    let n = x.len().max(1) as f64;
+    let m = x.iter().sum::<f64>() / n;
+    (
+        m,
+        (x.iter().map(|v| (v - m).powi(2)).sum::<f64>() / n).sqrt(),
+    )
+}
+
+/// Runs `episodes` episodes with the deterministic policy (Gaussian mean, gate
+/// `sigmoid(ℓ) > 0.5`), episode k seeded from `copy_seed(seed, k)`. The trainer's counters
+/// are left as they were. `edges` are the mean ordered talking pairs per step.
+pub fn evaluate(tr: &mut Trainer, episodes: usize, seed: u64) -> Result<EvalSummary> {
+    let saved = tr.counters.clone();
+    let (mut returns, mut lengths, mut edges) = (Vec::new(), Vec::new(), Vec::new());
+    for k in 0..episodes {
+        tr.counters.episode = k as u64;
+        let ep = tr.episode(seed, u64::MAX, true, &mut NullObserver)?;
+        returns.push(ep.row.team_return);
+        lengths.push(ep.row.length);
+        edges.push(ep.row.edges);
+    }
+    tr.counters = saved;
+    let (return_mean, return_std) = mean_std(&returns);
+    let (edges_mean, edges_std) = mean_std(&edges);
+    Ok(EvalSummary {
+        edges,
+        returns,
+        lengths,
+        return_mean,
+        return_std,
+        edges_mean,
+        edges_std,
+    })
+}
+
+/// Trains IC3Net (default config) on `env_name` for about `seconds` of wall time after one
+/// warm-up batch, and returns env steps per second including updates (one update per
+/// `batch_steps` = 8000 env steps). For `smal bench train`.
+pub fn bench_train(env_name: &str, seconds: f64) -> Result<f64> {
+    let ic3net = Ic3netConfig {
+        checkpoint_every: usize::MAX / 2,
+        ..Default::default()
+    };
+    let batch = ic3net.batch_steps as u64;
+    let spec = RunSpec {
+        env: env_name.to_string(),
+        env_toml: String::new(),
+        seed: 0,
+        steps: batch,
+        ic3net,
+    };
+    let mut tr = Trainer::new(spec)?;
+    tr.run(&mut NullObserver)?;
+    let first = tr.counters.step;
+    crate::algos::run::timed_steps_per_second(seconds, first, |_| {
+        // whole batches: the timed unit is one rollout plus its update
+        tr.spec.steps = tr.counters.step + batch;
+        tr.train_batch(&mut NullObserver)?;
+        Ok(tr.counters.step)
+    })
+}
