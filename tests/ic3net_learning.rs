@@ -66,3 +66,32 @@ fn ic3net_beats_random_on_signal() {
     // messages: better than the silent optimum −7.68, with open gates
     assert!(t > -6.0 && edges > 1.0, "ic3net {t}, talking pairs {edges}");
 }
+
+#[test]
+fn ic3net_run_does_not_depend_on_the_thread_count() {
+    let run = |threads: usize| {
+        let spec = RunSpec {
+            env: "signal".into(),
+            env_toml: ENV.into(),
+            seed: 4,
+            steps: 1200,
+            ic3net: Ic3netConfig {
+                hidden: 16,
+                batch_steps: 200,
+                ..Default::default()
+            },
+        };
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| {
+            let mut tr = Trainer::new(spec).unwrap();
+            tr.run(&mut NullObserver).unwrap();
+            assert_eq!(tr.counters.updates, 6);
+            smal::algos::ic3net::checkpoint::to_bytes(&tr, true).unwrap()
+        })
+    };
+    let one = run(1);
+    assert!(one == run(3), "1 and 3 threads give different checkpoints");
+}
