@@ -42,7 +42,7 @@ pub enum BenchWhat {
         json: bool,
     },
     /// SMAL training env-steps/s, updates included, at the default schedule (one update of
-    /// batch 250 every 25 env steps).
+    /// batch 250 every 25 env steps); on Waterworld also MADDPG and IC3Net.
     Train {
         /// envs to run (default: waterworld, multiwalker, multiant)
         #[arg(long = "env")]

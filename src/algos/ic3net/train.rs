@@ -339,6 +339,10 @@ impl Trainer {
             obs.episode(&ep.row)?;
             batch.push(ep.seq);
         }
+        if batch.is_empty() {
+            // the budget is spent: nothing to learn from
+            return Ok(self.at_resume_point);
+        }
         // --- update ---
         let row = self.update(&batch, n)?;
         // --- log: update ---
