@@ -2,7 +2,7 @@
 # A learning benchmark (not a test): one algorithm with its default config on one env for a
 # fixed budget and 3 seeds, against the random policy; keeps each run's episodes.csv and text
 # curve and prints the final returns.
-# Usage: scripts/bench_learning.sh [ENV] [STEPS] [ALGO] [OUT_DIR]   (ALGO: smal, maddpg, cmaddpg, trpo)
+# Usage: scripts/bench_learning.sh [ENV] [STEPS] [ALGO] [OUT_DIR]   (ALGO: smal, maddpg, cmaddpg, ic3net, trpo)
 # The binary is $SMAL_BIN when set (no build), else built into ${CARGO_TARGET_DIR:-target}.
 set -euo pipefail
 cd "$(dirname "$0")/.."

@@ -42,7 +42,7 @@ pub enum BenchWhat {
         json: bool,
     },
     /// SMAL training env-steps/s, updates included, at the default schedule (one update of
-    /// batch 250 every 25 env steps).
+    /// batch 250 every 25 env steps); on Waterworld also MADDPG and IC3Net.
     Train {
         /// envs to run (default: waterworld, multiwalker, multiant)
         #[arg(long = "env")]
@@ -141,6 +141,16 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
                 );
                 rows.push(serde_json::json!({
                     "env": "waterworld", "algo": "maddpg", "batch": 128, "update_every": 10,
+                    "env_steps_per_s": rate
+                }));
+                // IC3Net at its default schedule: one update per 8000 env steps of whole episodes
+                let rate = crate::algos::ic3net::bench_train("waterworld", *seconds)?;
+                super::outln!(
+                    "  {:<14} ic3net    {rate:>10.0}  (one update per 8000 steps)",
+                    "waterworld"
+                );
+                rows.push(serde_json::json!({
+                    "env": "waterworld", "algo": "ic3net", "batch_steps": 8000,
                     "env_steps_per_s": rate
                 }));
             }

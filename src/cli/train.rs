@@ -1,6 +1,8 @@
-//! `smal train`: train SMAL, MADDPG, C-MADDPG or PS-TRPO on an env in a run directory, or resume one.
+//! `smal train`: train SMAL, MADDPG, C-MADDPG, IC3Net or PS-TRPO on an env in a run
+//! directory, or resume one.
 
 use super::outln;
+use crate::algos::ic3net::{self, Ic3netConfig};
 use crate::algos::maddpg::{self, MaddpgConfig};
 use crate::algos::run::Progress;
 use crate::algos::smal::run::train_in_dir;
@@ -23,6 +25,8 @@ pub enum Algo {
     Cmaddpg,
     /// PS-TRPO: one shared Gaussian policy, each agent's trajectory its own path
     Trpo,
+    /// IC3Net: shared LSTM policy with gated communication, REINFORCE (continuous port)
+    Ic3net,
 }
 
 impl Algo {
@@ -33,6 +37,7 @@ impl Algo {
             Algo::Maddpg => "maddpg",
             Algo::Cmaddpg => "cmaddpg",
             Algo::Trpo => "trpo",
+            Algo::Ic3net => "ic3net",
         }
     }
 }
@@ -46,7 +51,7 @@ pub struct TrainArgs {
     /// env name (waterworld, multiant, …; signal and share are the tiny test envs)
     #[arg(long, default_value = "waterworld")]
     pub env: String,
-    /// TOML file with `[env]` and `[smal]` / `[maddpg]` / `[trpo]` (or `[algo]`) tables
+    /// TOML file with `[env]` and `[smal]` / `[maddpg]` / `[ic3net]` / `[trpo]` (or `[algo]`) tables
     #[arg(long)]
     pub config: Option<PathBuf>,
     /// the run's seed
@@ -77,6 +82,8 @@ pub struct TrainFile {
     pub maddpg: Option<toml::Table>,
     /// PS-TRPO hyper-parameters (`preset = "trpo_baselines"` picks the baselines defaults)
     pub trpo: Option<toml::Table>,
+    /// IC3Net hyper-parameters (`preset = "ic3net_reference"` restores γ = 1)
+    pub ic3net: Option<toml::Table>,
     /// the hyper-parameters of the algorithm given by `--algo`
     pub algo: Option<toml::Table>,
 }
@@ -89,7 +96,7 @@ fn default_algo() -> String {
 #[derive(Debug, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RunTable {
-    /// the algorithm (`smal`, `maddpg`, `cmaddpg` or `trpo`)
+    /// the algorithm (`smal`, `maddpg`, `cmaddpg`, `ic3net` or `trpo`)
     #[serde(default = "default_algo")]
     pub algo: String,
     /// env name
@@ -161,6 +168,11 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
                 .context("resume")?
                 .counters
                 .step
+        } else if algo == "ic3net" {
+            ic3net::train_in_dir(dir, None, Some(args.steps), &mut bar)
+                .context("resume")?
+                .counters
+                .step
         } else {
             maddpg::train_in_dir(dir, None, Some(args.steps), &mut bar)
                 .context("resume")?
@@ -185,16 +197,18 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
         ("smal", file.smal.is_some()),
         ("maddpg", file.maddpg.is_some()),
         ("trpo", file.trpo.is_some()),
+        ("ic3net", file.ic3net.is_some()),
         ("algo", file.algo.is_some()),
     ];
     let tables: Vec<&str> = given.iter().filter(|g| g.1).map(|g| g.0).collect();
     if tables.len() > 1 {
-        bail!("config: give one of [smal], [maddpg], [trpo] or [algo], not {tables:?}");
+        bail!("config: give one of [smal], [maddpg], [ic3net], [trpo] or [algo], not {tables:?}");
     }
     let algo = args.algo;
     let expected = match algo {
         Algo::Smal => "smal",
         Algo::Trpo => "trpo",
+        Algo::Ic3net => "ic3net",
         Algo::Maddpg | Algo::Cmaddpg => "maddpg",
     };
     if let Some(t) = tables.first().filter(|t| **t != "algo" && **t != expected) {
@@ -266,6 +280,30 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
         outln!("run directory {}", dir.display());
         outln!("config:\n{config_toml}");
         let tr = trpo::train_in_dir(&dir, Some((&spec, &config_toml)), None, &mut bar)
+            .context("train")?;
+        let c = &tr.counters;
+        (dir, (c.step, c.updates, c.episode))
+    } else if algo == Algo::Ic3net {
+        let table = file.ic3net.or(file.algo).unwrap_or_default();
+        let cfg = Ic3netConfig::from_table(&table).context("config [ic3net]")?;
+        let spec = ic3net::RunSpec {
+            env: args.env.clone(),
+            env_toml,
+            seed: args.seed,
+            steps,
+            ic3net: cfg.clone(),
+        };
+        let saved = TrainFile {
+            run: Some(run_table),
+            env: Some(env_table),
+            ic3net: Some(toml::Value::try_from(&cfg)?.try_into()?),
+            ..Default::default()
+        };
+        let config_toml = toml::to_string(&saved)?;
+        let dir = crate::record::claim_run_dir(&args.out, &name)?;
+        outln!("run directory {}", dir.display());
+        outln!("config:\n{config_toml}");
+        let tr = ic3net::train_in_dir(&dir, Some((&spec, &config_toml)), None, &mut bar)
             .context("train")?;
         let c = &tr.counters;
         (dir, (c.step, c.updates, c.episode))
