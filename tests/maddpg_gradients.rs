@@ -7,9 +7,10 @@ use nalgebra::DMatrix;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use smal::algos::maddpg::config::{ActorMode, MaddpgConfig};
-use smal::algos::maddpg::losses::{actor_loss, critic_loss, critic_target};
+use smal::algos::maddpg::losses::{actor_loss, critic_loss, critic_target, ActorCaches};
 use smal::algos::maddpg::networks::{build, Arch, Group};
 use smal::nn::gradcheck::{compare, numeric_param_gradient, STEP};
+use smal::nn::mlp::MlpCache;
 use smal::nn::params::ParamStore;
 
 fn rand_mat(r: usize, c: usize, s: f64, rng: &mut ChaCha8Rng) -> DMatrix<f64> {
@@ -80,17 +81,41 @@ fn check(cfg: MaddpgConfig, label: &str) {
     for id in target.ids().collect::<Vec<_>>() {
         target.value_mut(id).apply(|v| *v *= 0.8);
     }
-    let y = critic_target(&arch.critic, &target, &xn, &r, &done, 0.95).unwrap();
+    let y = critic_target(
+        &arch.critic,
+        &target,
+        &xn,
+        &r,
+        &done,
+        0.95,
+        &mut MlpCache::default(),
+    )
+    .unwrap();
     // critic loss w.r.t. every critic tensor
     let mut critic = grp.critic.clone();
     critic.zero_grad();
-    let cs = critic_loss(&arch.critic, &mut critic, &x, &y, &mask).unwrap();
+    let cs = critic_loss(
+        &arch.critic,
+        &mut critic,
+        &x,
+        &y,
+        &mask,
+        &mut MlpCache::default(),
+    )
+    .unwrap();
     assert!(cs.loss.is_finite() && cs.loss > 0.0);
     check_store(&format!("{label} critic"), &grp.critic, &critic, |s| {
         let mut s = s.clone();
-        critic_loss(&arch.critic, &mut s, &x, &y, &mask)
-            .unwrap()
-            .loss
+        critic_loss(
+            &arch.critic,
+            &mut s,
+            &x,
+            &y,
+            &mask,
+            &mut MlpCache::default(),
+        )
+        .unwrap()
+        .loss
     });
     // actor loss w.r.t. every actor tensor
     let rows = arch.action_rows(g);
@@ -105,6 +130,7 @@ fn check(cfg: MaddpgConfig, label: &str) {
         rows.clone(),
         &eps,
         &mask,
+        &mut ActorCaches::default(),
     )
     .unwrap();
     check_store(&format!("{label} actor"), &grp.actor, &actor, |s| {
@@ -118,6 +144,7 @@ fn check(cfg: MaddpgConfig, label: &str) {
             rows.clone(),
             &eps,
             &mask,
+            &mut ActorCaches::default(),
         )
         .unwrap()
         .loss
@@ -175,12 +202,26 @@ fn masked_samples_do_not_move_the_losses() {
     let y = rand_mat(1, 4, 1.0, &mut rng);
     let mask = DMatrix::from_row_slice(1, 4, &[1.0, 0.0, 1.0, 1.0]);
     let mut c = groups[0].critic.clone();
-    let l0 = critic_loss(&arch.critic, &mut c, &x, &y, &mask)
-        .unwrap()
-        .loss;
+    let l0 = critic_loss(
+        &arch.critic,
+        &mut c,
+        &x,
+        &y,
+        &mask,
+        &mut MlpCache::default(),
+    )
+    .unwrap()
+    .loss;
     x.column_mut(1).fill(5.0);
-    let l1 = critic_loss(&arch.critic, &mut c, &x, &y, &mask)
-        .unwrap()
-        .loss;
+    let l1 = critic_loss(
+        &arch.critic,
+        &mut c,
+        &x,
+        &y,
+        &mask,
+        &mut MlpCache::default(),
+    )
+    .unwrap()
+    .loss;
     assert_eq!(l0.to_bits(), l1.to_bits());
 }

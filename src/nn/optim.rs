@@ -11,6 +11,11 @@ use super::error::{check_shape, NnError, Result};
 use super::params::ParamStore;
 use super::scalar::Scalar;
 
+/// Adam moments smaller than this are set to zero (far above f32's subnormal range, 1.2e-38).
+pub const TINY: f64 = 1e-30;
+/// Gradients smaller than this in magnitude enter Adam as zero (their square would be subnormal).
+pub const TINY_GRAD: f64 = 1e-18;
+
 /// Optimiser state that a checkpoint saves: named tensors plus a step counter.
 pub trait OptimizerState<T: Scalar> {
     /// Short name used as tensor prefix (`"adam"`).
@@ -94,6 +99,9 @@ impl<T: Scalar> Adam<T> {
         let one = T::one();
         let bc1 = one - self.beta1.powi(t);
         let bc2 = one - self.beta2.powi(t);
+        let (b1, b2, eps) = (self.beta1, self.beta2, self.eps);
+        let (c1, c2) = (one - b1, one - b2);
+        let (step, inv_bc2) = (self.lr / bc1, one / bc2);
         let (values, grads) = store.values_mut_and_grads();
         for (((p, g), m), v) in values
             .iter_mut()
@@ -107,12 +115,21 @@ impl<T: Scalar> Adam<T> {
                 .zip(g.as_slice())
                 .zip(m.as_mut_slice())
                 .zip(v.as_mut_slice());
+            // p -= lr·m̂ / (√v̂ + ε) with m̂ = m / bc1, v̂ = v / bc2: one square root and one
+            // division per element, the bias corrections folded into two constants. Moments
+            // below TINY (gradients below TINY_GRAD) are flushed to zero, as a CPU's
+            // flush-to-zero mode would: a parameter whose gradient stops (an input that is
+            // mostly 0) otherwise decays through the subnormal range, where x86 arithmetic
+            // is ~100× slower, for thousands of steps (v shrinks by β2 per step). The change
+            // to the step is below lr·1e-10.
+            let (tiny, tiny_g, zero) = (T::of_f64(TINY), T::of_f64(TINY_GRAD), T::zero());
             for (((p, &g), m), v) in it {
-                *m = self.beta1 * *m + (one - self.beta1) * g;
-                *v = self.beta2 * *v + (one - self.beta2) * g * g;
-                let mhat = *m / bc1;
-                let vhat = *v / bc2;
-                *p -= self.lr * mhat / (vhat.sqrt() + self.eps);
+                let g = if g.abs() < tiny_g { zero } else { g };
+                let mn = b1 * *m + c1 * g;
+                let vn = b2 * *v + c2 * (g * g);
+                *m = if mn.abs() < tiny { zero } else { mn };
+                *v = if vn < tiny { zero } else { vn };
+                *p -= step * *m / ((*v * inv_bc2).sqrt() + eps);
             }
         }
         Ok(())

@@ -134,9 +134,9 @@ pub fn critic_target<T: Scalar>(
     r: &DMatrix<T>,
     done: &DMatrix<T>,
     gamma: f64,
+    cache: &mut MlpCache<T>,
 ) -> Result<DMatrix<T>> {
-    let mut cache = MlpCache::default();
-    let q = critic.forward(target, x_next, &mut cache)?;
+    let q = critic.forward(target, x_next, cache)?;
     let g = T::of_f64(gamma);
     Ok(DMatrix::from_fn(1, r.ncols(), |_, c| {
         r[(0, c)] + g * (T::one() - done[(0, c)]) * q[(0, c)]
@@ -169,19 +169,29 @@ pub fn critic_loss<T: Scalar>(
     x: &DMatrix<T>,
     y: &DMatrix<T>,
     mask: &DMatrix<T>,
+    cache: &mut MlpCache<T>,
 ) -> Result<CriticStats> {
     let n = count(mask);
-    let mut cache = MlpCache::default();
-    let q = critic.forward(store, x, &mut cache)?.clone();
+    let q = critic.forward(store, x, cache)?.clone();
     let diff = DMatrix::from_fn(1, q.ncols(), |_, c| (q[(0, c)] - y[(0, c)]) * mask[(0, c)]);
     let loss = diff.iter().fold(T::zero(), |a, &d| a + d * d) / n;
     let qm = q.zip_fold(mask, T::zero(), |a, q, m| a + q * m) / n;
     let dq = diff.map(|d| T::of_f64(2.0) * d / n);
-    backward_params(critic, store, &cache, &dq)?;
+    backward_params(critic, store, cache, &dq)?;
     Ok(CriticStats {
         loss: loss.as_f64(),
         q: qm.as_f64(),
     })
+}
+
+/// The layer caches of [`actor_loss`]: the actor's pass and the critic's pass at its action
+/// (kept by the trainer between updates, so steady updates reuse their buffers).
+#[derive(Clone, Debug, Default)]
+pub struct ActorCaches<T: Scalar> {
+    /// the actor's forward and backward
+    pub actor: MlpCache<T>,
+    /// the critic at the actor's action
+    pub critic: MlpCache<T>,
 }
 
 /// Scalars of one actor step.
@@ -208,18 +218,21 @@ pub fn actor_loss<T: Scalar>(
     rows: Range<usize>,
     eps: &DMatrix<T>,
     mask: &DMatrix<T>,
+    caches: &mut ActorCaches<T>,
 ) -> Result<ActorStats> {
     let mode = arch.cfg.actor;
     let reg = T::of_f64(arch.cfg.actor_reg);
     let n = count(mask);
     let b = x.ncols();
-    let mut ac = MlpCache::default();
-    let p = arch.actor.forward(actor_store, actor_in, &mut ac)?.clone();
+    let ActorCaches {
+        actor: ac,
+        critic: cc,
+    } = caches;
+    let p = arch.actor.forward(actor_store, actor_in, ac)?.clone();
     let a = head_action(mode, &p, eps, false);
     let mut xa = x.clone();
     xa.rows_mut(rows.start, rows.len()).copy_from(&a);
-    let mut cc = MlpCache::default();
-    let q = arch.critic.forward(critic_store, &xa, &mut cc)?.clone();
+    let q = arch.critic.forward(critic_store, &xa, cc)?.clone();
     let width = T::of_f64(p.nrows() as f64);
     let mut loss = T::zero();
     let mut qm = T::zero();
@@ -229,7 +242,7 @@ pub fn actor_loss<T: Scalar>(
         qm += mask[(0, c)] * q[(0, c)];
     }
     let dq = mask.map(|m| -m / n);
-    let da = input_grad_rows(&arch.critic, critic_store, &cc, &dq, rows);
+    let da = input_grad_rows(&arch.critic, critic_store, cc, &dq, rows);
     let mut dp = head_backward(mode, &p, eps, &da);
     let two = T::of_f64(2.0);
     for c in 0..b {
@@ -238,7 +251,7 @@ pub fn actor_loss<T: Scalar>(
             dp[(r, c)] += k * p[(r, c)];
         }
     }
-    arch.actor.backward(actor_store, &mut ac, &dp)?;
+    arch.actor.backward(actor_store, ac, &dp)?;
     let entropy = match mode {
         ActorMode::Gaussian => {
             let d = p.nrows() / 2;

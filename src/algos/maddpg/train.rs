@@ -8,6 +8,7 @@
 //! `update: target actions`, per group `update: critic` and `update: actor`, `update:
 //! targets`); then `log` and, at an episode boundary, `checkpoint`.
 
+use std::borrow::Cow;
 use std::time::Instant;
 
 use nalgebra::DMatrix;
@@ -17,7 +18,9 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::config::{ActorMode, Clip, MaddpgConfig};
-use super::losses::{actor_loss, critic_loss, critic_target, head_action, ActorStats, CriticStats};
+use super::losses::{
+    actor_loss, critic_loss, critic_target, head_action, ActorCaches, ActorStats, CriticStats,
+};
 use super::networks::{build, polyak, Arch, Group};
 use super::Result;
 use crate::algos::replay::{Replay, StepRecord};
@@ -106,6 +109,17 @@ pub struct Trainer {
     pub counters: Counters,
     ep: Episode,
     last_time: Option<(Instant, u64)>,
+    /// per-group layer caches of the updates (derived, not checkpointed)
+    work: Vec<GroupCaches>,
+}
+
+/// One group's layer caches, kept between updates so steady updates reuse their buffers.
+#[derive(Clone, Debug, Default)]
+struct GroupCaches {
+    target_actor: MlpCache<f32>,
+    target_critic: MlpCache<f32>,
+    critic: MlpCache<f32>,
+    actor: ActorCaches<f32>,
 }
 
 /// Whether an env (by name and config) keeps a fixed set of agents for its whole episode, as
@@ -207,6 +221,7 @@ impl Trainer {
             },
             ep: Episode::default(),
             last_time: None,
+            work: Vec::new(),
             spec,
         })
     }
@@ -546,13 +561,14 @@ impl Trainer {
             .collect();
         // --- update: target actions --- a' = μ'_g(o'), zero for slots absent next
         let act0 = d.slots * d.obs;
+        self.work.resize_with(d.groups, GroupCaches::default);
         for (g, eps) in eps_next.iter().enumerate() {
             let xin = self.actor_input(g, &b.x_next);
-            let mut cache = MlpCache::default();
+            let cache = &mut self.work[g].target_actor;
             let p = self
                 .arch
                 .actor
-                .forward(&self.groups[g].actor_target, &xin, &mut cache)?;
+                .forward(&self.groups[g].actor_target, &xin, cache)?;
             let a = head_action(cfg.actor, p, eps, !gaussian);
             for (j, s) in self.arch.group_slots(g).enumerate() {
                 for c in 0..bsz {
@@ -574,9 +590,9 @@ impl Trainer {
                         .copy_from(&m.rows(act0 + g * d.act, d.act));
                     o
                 };
-                (local(&b.x), local(&b.x_next))
+                (Cow::Owned(local(&b.x)), Cow::Owned(local(&b.x_next)))
             } else {
-                (b.x.clone(), b.x_next.clone())
+                (Cow::Borrowed(&b.x), Cow::Borrowed(&b.x_next))
             };
             let (r, done, mask) = if cfg.centralised {
                 // team reward; the episode's end is every agent's
@@ -623,10 +639,13 @@ impl Trainer {
             .par_iter_mut()
             .zip(self.opt_actor.par_iter_mut())
             .zip(self.opt_critic.par_iter_mut())
+            .zip(self.work.par_iter_mut())
             .zip(jobs.par_iter())
             .zip(eps_act.par_iter())
             .enumerate()
-            .map(|(g, ((((grp, oa), oc), job), eps))| update_group(arch, g, grp, oa, oc, job, eps))
+            .map(|(g, (((((grp, oa), oc), work), job), eps))| {
+                update_group(arch, g, grp, oa, oc, work, job, eps)
+            })
             .collect::<Result<_>>()?;
         // --- update: targets ---
         for grp in &mut self.groups {
@@ -672,10 +691,10 @@ impl Trainer {
     }
 }
 
-/// One group's share of a batch.
-struct GroupJob {
-    x: DMatrix<f32>,
-    xn: DMatrix<f32>,
+/// One group's share of a batch (the joint inputs are shared unless the critics are local).
+struct GroupJob<'a> {
+    x: Cow<'a, DMatrix<f32>>,
+    xn: Cow<'a, DMatrix<f32>>,
     r: DMatrix<f32>,
     done: DMatrix<f32>,
     mask: DMatrix<f32>,
@@ -696,12 +715,14 @@ fn clip(store: &mut ParamStore<f32>, cfg: &MaddpgConfig) -> Result<()> {
 }
 
 /// The critic step, then the actor step on the updated critic (the official order).
+#[allow(clippy::too_many_arguments)]
 fn update_group(
     arch: &Arch,
     g: usize,
     grp: &mut Group<f32>,
     opt_actor: &mut Adam<f32>,
     opt_critic: &mut Adam<f32>,
+    work: &mut GroupCaches,
     job: &GroupJob,
     eps: &DMatrix<f32>,
 ) -> Result<(CriticStats, ActorStats)> {
@@ -714,9 +735,17 @@ fn update_group(
         &job.r,
         &job.done,
         cfg.gamma,
+        &mut work.target_critic,
     )?;
     grp.critic.zero_grad();
-    let cs = critic_loss(&arch.critic, &mut grp.critic, &job.x, &y, &job.mask)?;
+    let cs = critic_loss(
+        &arch.critic,
+        &mut grp.critic,
+        &job.x,
+        &y,
+        &job.mask,
+        &mut work.critic,
+    )?;
     clip(&mut grp.critic, cfg)?;
     opt_critic.step(&mut grp.critic)?;
     // --- update: actor --- −Q(o, a_1..μ_g(o)..a_N) + reg
@@ -730,6 +759,7 @@ fn update_group(
         arch.action_rows(g),
         eps,
         &job.mask,
+        &mut work.actor,
     )?;
     clip(&mut grp.actor, cfg)?;
     opt_actor.step(&mut grp.actor)?;
