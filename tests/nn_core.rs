@@ -577,3 +577,55 @@ fn orthogonal_init_gives_orthonormal_rows_or_columns_and_default_init_is_bounded
         "U(−1/5, 1/5)"
     );
 }
+
+#[test]
+fn predict_equals_forward_and_refuses_backward() {
+    let mut rng = ChaCha8Rng::seed_from_u64(4);
+    let mut store = ParamStore::<f32>::new();
+    let mlp = Mlp::new(
+        &mut store,
+        "q",
+        &[9, 16, 16, 2],
+        Activation::Relu,
+        Activation::Identity,
+        &mut rng,
+    )
+    .unwrap();
+    let x: DMatrix<f32> = init::uniform(9, 7, -1.0, 1.0, &mut rng);
+    let (mut a, mut b) = (MlpCache::default(), MlpCache::default());
+    let y = mlp.forward(&store, &x, &mut a).unwrap().clone();
+    let p = mlp.predict(&store, &x, &mut b).unwrap().clone();
+    assert!(y
+        .iter()
+        .zip(p.iter())
+        .all(|(u, v)| u.to_bits() == v.to_bits()));
+    let err = mlp
+        .backward(&mut store, &mut b, &DMatrix::zeros(2, 7))
+        .unwrap_err();
+    assert!(err.to_string().contains("predict"), "{err}");
+}
+
+#[test]
+fn adam_flushes_moments_before_they_go_subnormal() {
+    // a gradient that stops: v decays by β2 per step and would sink through f32's subnormal
+    // range (slow arithmetic); the flush sets it to 0 first, and p stays put from then on
+    let mut store = ParamStore::<f32>::new();
+    let id = store.add("p", DMatrix::from_element(1, 1, 1.0)).unwrap();
+    let mut adam = Adam::new(1e-3);
+    store.grad_mut(id)[(0, 0)] = 1e-12;
+    adam.step(&mut store).unwrap();
+    store.zero_grad();
+    for _ in 0..2000 {
+        adam.step(&mut store).unwrap();
+    }
+    let state = smal::nn::optim::OptimizerState::state_tensors(&adam, &store);
+    for (name, t) in state {
+        let v = t[(0, 0)];
+        assert!(v == 0.0 || v.is_normal(), "{name} = {v:e} is subnormal");
+    }
+    // a tiny gradient enters as zero
+    store.grad_mut(id)[(0, 0)] = 1e-20;
+    let before = store.value(id)[(0, 0)];
+    adam.step(&mut store).unwrap();
+    assert_eq!(store.value(id)[(0, 0)], before);
+}

@@ -134,11 +134,37 @@ impl Mlp {
             cache.grads = vec![DMatrix::zeros(0, 0); n + 1];
         }
         ensure_shape(&mut cache.acts[0], x.nrows(), x.ncols());
-        cache.acts[0].copy_from(x);
+        cache.acts[0].as_mut_slice().copy_from_slice(x.as_slice());
         // each layer reads acts[i] and writes acts[i + 1]
         for (i, layer) in self.layers.iter().enumerate() {
             let (head, tail) = cache.acts.split_at_mut(i + 1);
             layer.forward_into(store, &head[i], &mut tail[0])?;
+            self.activation(i).forward_inplace(&mut tail[0]);
+        }
+        Ok(&cache.acts[n])
+    }
+
+    /// Forward pass for inference only (target networks, acting): as [`Mlp::forward`] but the
+    /// input is read in place, not copied into the cache, so [`Mlp::backward`] must not follow
+    /// (it reports an error if it does). x (in, batch); returns the output (out, batch).
+    pub fn predict<'c, T: Scalar>(
+        &self,
+        store: &ParamStore<T>,
+        x: &DMatrix<T>,
+        cache: &'c mut MlpCache<T>,
+    ) -> Result<&'c DMatrix<T>> {
+        check_shape(&self.name, (self.in_dim(), x.ncols()), x.shape())?;
+        let n = self.layers.len();
+        if cache.acts.len() != n + 1 {
+            cache.acts = vec![DMatrix::zeros(0, 0); n + 1];
+            cache.grads = vec![DMatrix::zeros(0, 0); n + 1];
+        }
+        // no copy of the input: mark the cache as not backward-able
+        ensure_shape(&mut cache.acts[0], 0, 0);
+        for (i, layer) in self.layers.iter().enumerate() {
+            let (head, tail) = cache.acts.split_at_mut(i + 1);
+            let input = if i == 0 { x } else { &head[i] };
+            layer.forward_into(store, input, &mut tail[0])?;
             self.activation(i).forward_inplace(&mut tail[0]);
         }
         Ok(&cache.acts[n])
@@ -160,6 +186,12 @@ impl Mlp {
                 message: "called before forward".to_string(),
             });
         }
+        if cache.acts[0].nrows() == 0 {
+            return Err(NnError::InvalidArgument {
+                what: format!("{}: backward", self.name),
+                message: "the cache holds a predict pass, which keeps no input".to_string(),
+            });
+        }
         let batch = cache.acts[0].ncols();
         check_shape_with(
             || format!("{} (output gradient)", self.name),
@@ -167,7 +199,9 @@ impl Mlp {
             dout.shape(),
         )?;
         ensure_shape(&mut cache.grads[n], self.out_dim(), batch);
-        cache.grads[n].copy_from(dout);
+        cache.grads[n]
+            .as_mut_slice()
+            .copy_from_slice(dout.as_slice());
         // walk back: activation derivative in place, then the layer's products
         for (i, layer) in self.layers.iter().enumerate().rev() {
             let (gh, gt) = cache.grads.split_at_mut(i + 1);

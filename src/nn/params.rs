@@ -114,7 +114,7 @@ impl<T: Scalar> ParamStore<T> {
     /// Sets every gradient to zero (no allocation).
     pub fn zero_grad(&mut self) {
         for g in &mut self.grads {
-            g.fill(T::zero());
+            g.as_mut_slice().fill(T::zero());
         }
     }
 

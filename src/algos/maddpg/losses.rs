@@ -136,7 +136,7 @@ pub fn critic_target<T: Scalar>(
     gamma: f64,
     cache: &mut MlpCache<T>,
 ) -> Result<DMatrix<T>> {
-    let q = critic.forward(target, x_next, cache)?;
+    let q = critic.predict(target, x_next, cache)?;
     let g = T::of_f64(gamma);
     Ok(DMatrix::from_fn(1, r.ncols(), |_, c| {
         r[(0, c)] + g * (T::one() - done[(0, c)]) * q[(0, c)]

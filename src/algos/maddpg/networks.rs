@@ -188,10 +188,10 @@ pub fn polyak<T: Scalar>(target: &mut ParamStore<T>, source: &ParamStore<T>, tau
     let keep = T::one() - tau;
     let ids: Vec<_> = source.ids().collect();
     for id in ids {
-        let src = source.value(id);
-        target
-            .value_mut(id)
-            .zip_apply(src, |t, s| *t = keep * *t + tau * s);
+        let src = source.value(id).as_slice();
+        for (t, &s) in target.value_mut(id).as_mut_slice().iter_mut().zip(src) {
+            *t = keep * *t + tau * s;
+        }
     }
 }
 

@@ -316,7 +316,7 @@ impl Trainer {
             let p = self
                 .arch
                 .actor
-                .forward(&self.groups[g].actor, &x, &mut cache)?
+                .predict(&self.groups[g].actor, &x, &mut cache)?
                 .clone();
             let rng = self.ep.rng.as_mut().expect("episode rng");
             let eps = match (mode, deterministic) {
@@ -490,14 +490,13 @@ impl Trainer {
             let rec = &self.replay.records[k];
             for (i, &id) in rec.ids.iter().enumerate() {
                 let s = id as usize;
-                let (mut x, mut xn) = (out.x.column_mut(c), out.x_next.column_mut(c));
-                for q in 0..d.obs {
-                    x[s * d.obs + q] = rec.obs[i * d.obs + q];
-                    xn[s * d.obs + q] = rec.next_obs[i * d.obs + q];
-                }
-                for q in 0..d.act {
-                    x[act0 + s * d.act + q] = rec.u[i * d.act + q];
-                }
+                let x = &mut out.x.as_mut_slice()[c * rows..(c + 1) * rows];
+                let xn = &mut out.x_next.as_mut_slice()[c * rows..(c + 1) * rows];
+                let (o, a) = (s * d.obs..(s + 1) * d.obs, i * d.obs..(i + 1) * d.obs);
+                x[o.clone()].copy_from_slice(&rec.obs[a.clone()]);
+                xn[o].copy_from_slice(&rec.next_obs[a]);
+                x[act0 + s * d.act..act0 + (s + 1) * d.act]
+                    .copy_from_slice(&rec.u[i * d.act..(i + 1) * d.act]);
                 x[alive0 + s] = 1.0;
                 // not terminated: alive in the next state (truncation bootstraps)
                 xn[alive0 + s] = if rec.done[i] < 0.5 { 1.0 } else { 0.0 };
@@ -521,7 +520,16 @@ impl Trainer {
                 .copy_from(&x.rows(d.slots * d.obs + d.slots * d.act, d.slots));
             a
         } else {
-            x.rows(g * d.obs, d.obs).into_owned()
+            let (rows, at) = (x.nrows(), g * d.obs);
+            let mut a = DMatrix::zeros(d.obs, x.ncols());
+            for (dst, src) in a
+                .as_mut_slice()
+                .chunks_exact_mut(d.obs)
+                .zip(x.as_slice().chunks_exact(rows))
+            {
+                dst.copy_from_slice(&src[at..at + d.obs]);
+            }
+            a
         }
     }
 
@@ -559,17 +567,27 @@ impl Trainer {
                 }
             })
             .collect();
-        // --- update: target actions --- a' = μ'_g(o'), zero for slots absent next
+        // --- update: target actions --- a' = μ'_g(o'), zero for slots absent next (groups in
+        // parallel: each reads its own target actor and writes its own cache)
         let act0 = d.slots * d.obs;
         self.work.resize_with(d.groups, GroupCaches::default);
-        for (g, eps) in eps_next.iter().enumerate() {
-            let xin = self.actor_input(g, &b.x_next);
-            let cache = &mut self.work[g].target_actor;
-            let p = self
-                .arch
-                .actor
-                .forward(&self.groups[g].actor_target, &xin, cache)?;
-            let a = head_action(cfg.actor, p, eps, !gaussian);
+        let inputs: Vec<DMatrix<f32>> = (0..d.groups)
+            .map(|g| self.actor_input(g, &b.x_next))
+            .collect();
+        let arch = &self.arch;
+        let next_actions: Vec<DMatrix<f32>> = self
+            .groups
+            .par_iter()
+            .zip(self.work.par_iter_mut())
+            .zip(inputs.par_iter().zip(eps_next.par_iter()))
+            .map(|((grp, work), (xin, eps))| {
+                let p = arch
+                    .actor
+                    .predict(&grp.actor_target, xin, &mut work.target_actor)?;
+                Ok(head_action(cfg.actor, p, eps, !gaussian))
+            })
+            .collect::<Result<_>>()?;
+        for (g, a) in next_actions.iter().enumerate() {
             for (j, s) in self.arch.group_slots(g).enumerate() {
                 for c in 0..bsz {
                     let alive = b.next_alive[(s, c)];
@@ -644,14 +662,14 @@ impl Trainer {
             .zip(eps_act.par_iter())
             .enumerate()
             .map(|(g, (((((grp, oa), oc), work), job), eps))| {
-                update_group(arch, g, grp, oa, oc, work, job, eps)
+                let st = update_group(arch, g, grp, oa, oc, work, job, eps)?;
+                // --- update: targets --- (a group's targets are read only by its own next
+                // update, so each group moves its own here, in parallel)
+                polyak(&mut grp.actor_target, &grp.actor, cfg.tau);
+                polyak(&mut grp.critic_target, &grp.critic, cfg.tau);
+                Ok(st)
             })
             .collect::<Result<_>>()?;
-        // --- update: targets ---
-        for grp in &mut self.groups {
-            polyak(&mut grp.actor_target, &grp.actor, cfg.tau);
-            polyak(&mut grp.critic_target, &grp.critic, cfg.tau);
-        }
         Ok(self.update_row(&stats))
     }
 
