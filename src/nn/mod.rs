@@ -9,7 +9,7 @@
 //! | module | what it holds |
 //! |---|---|
 //! | [`scalar`], [`error`], [`params`], [`init`] | the scalar trait, [`NnError`], the named store, initialisers |
-//! | [`matmul`] | every matrix product (in place, transposes as views, no allocation) |
+//! | [`matmul`], [`simd`] | every matrix product (in place, transposes as views, no allocation); element-wise loops at full vector width |
 //! | [`linear`], [`activation`], [`mlp`], [`lstm`] | dense layers and the LSTM, forward and backward |
 //! | [`graph`] | Chebyshev, exact spectral and mean-aggregation graph layers for ψ |
 //! | [`dist`] | Gaussian, tanh squashing, Bernoulli, hard-concrete gate |
@@ -33,6 +33,7 @@ pub mod mlp;
 pub mod optim;
 pub mod params;
 pub mod scalar;
+pub mod simd;
 
 pub use activation::Activation;
 pub use error::{NnError, Result};

@@ -10,6 +10,7 @@ use nalgebra::DMatrix;
 use super::error::{check_shape, NnError, Result};
 use super::params::ParamStore;
 use super::scalar::Scalar;
+use super::simd::vectorized;
 
 /// Adam moments smaller than this are set to zero (far above f32's subnormal range, 1.2e-38).
 pub const TINY: f64 = 1e-30;
@@ -123,14 +124,16 @@ impl<T: Scalar> Adam<T> {
             // is ~100× slower, for thousands of steps (v shrinks by β2 per step). The change
             // to the step is below lr·1e-10.
             let (tiny, tiny_g, zero) = (T::of_f64(TINY), T::of_f64(TINY_GRAD), T::zero());
-            for (((p, &g), m), v) in it {
-                let g = if g.abs() < tiny_g { zero } else { g };
-                let mn = b1 * *m + c1 * g;
-                let vn = b2 * *v + c2 * (g * g);
-                *m = if mn.abs() < tiny { zero } else { mn };
-                *v = if vn < tiny { zero } else { vn };
-                *p -= step * *m / ((*v * inv_bc2).sqrt() + eps);
-            }
+            vectorized(move || {
+                for (((p, &g), m), v) in it {
+                    let g = if g.abs() < tiny_g { zero } else { g };
+                    let mn = b1 * *m + c1 * g;
+                    let vn = b2 * *v + c2 * (g * g);
+                    *m = if mn.abs() < tiny { zero } else { mn };
+                    *v = if vn < tiny { zero } else { vn };
+                    *p -= step * *m / ((*v * inv_bc2).sqrt() + eps);
+                }
+            });
         }
         Ok(())
     }

@@ -18,14 +18,17 @@ use super::Result;
 use crate::nn::matmul::gemm_tn;
 use crate::nn::mlp::{Mlp, MlpCache};
 use crate::nn::params::ParamStore;
+use crate::nn::scalar::ensure_shape;
 use crate::nn::Scalar;
 
-/// Backward of `mlp` after its forward into `cache`: accumulates every parameter gradient for
-/// the output gradient `dout` (out, B), and skips the first layer's input gradient.
+/// Backward of `mlp` after its forward (or predict) of `x` into `cache`: accumulates every
+/// parameter gradient for the output gradient `dout` (out, B), and skips the first layer's
+/// input gradient.
 fn backward_params<T: Scalar>(
     mlp: &Mlp,
     store: &mut ParamStore<T>,
     cache: &MlpCache<T>,
+    x: &DMatrix<T>,
     dout: &DMatrix<T>,
 ) -> Result<()> {
     let mut g = dout.clone();
@@ -33,7 +36,7 @@ fn backward_params<T: Scalar>(
         mlp.activation(i)
             .backward_inplace(&cache.acts[i + 1], &mut g);
         if i == 0 {
-            layer.backward_into(store, &cache.acts[0], &g, None)?;
+            layer.backward_into(store, x, &g, None)?;
         } else {
             let mut dx = DMatrix::zeros(layer.in_dim, g.ncols());
             layer.backward_into(store, &cache.acts[i], &g, Some(&mut dx))?;
@@ -172,12 +175,13 @@ pub fn critic_loss<T: Scalar>(
     cache: &mut MlpCache<T>,
 ) -> Result<CriticStats> {
     let n = count(mask);
-    let q = critic.forward(store, x, cache)?.clone();
+    // predict: the input stays in `x` (no copy of the joint batch into the cache)
+    let q = critic.predict(store, x, cache)?.clone();
     let diff = DMatrix::from_fn(1, q.ncols(), |_, c| (q[(0, c)] - y[(0, c)]) * mask[(0, c)]);
     let loss = diff.iter().fold(T::zero(), |a, &d| a + d * d) / n;
     let qm = q.zip_fold(mask, T::zero(), |a, q, m| a + q * m) / n;
     let dq = diff.map(|d| T::of_f64(2.0) * d / n);
-    backward_params(critic, store, cache, &dq)?;
+    backward_params(critic, store, cache, x, &dq)?;
     Ok(CriticStats {
         loss: loss.as_f64(),
         q: qm.as_f64(),
@@ -192,6 +196,8 @@ pub struct ActorCaches<T: Scalar> {
     pub actor: MlpCache<T>,
     /// the critic at the actor's action
     pub critic: MlpCache<T>,
+    /// the joint input with the actor's action, (critic_in, B)
+    pub input: DMatrix<T>,
 }
 
 /// Scalars of one actor step.
@@ -227,12 +233,15 @@ pub fn actor_loss<T: Scalar>(
     let ActorCaches {
         actor: ac,
         critic: cc,
+        input: xa,
     } = caches;
     let p = arch.actor.forward(actor_store, actor_in, ac)?.clone();
     let a = head_action(mode, &p, eps, false);
-    let mut xa = x.clone();
+    ensure_shape(xa, x.nrows(), x.ncols());
+    xa.as_mut_slice().copy_from_slice(x.as_slice());
     xa.rows_mut(rows.start, rows.len()).copy_from(&a);
-    let q = arch.critic.forward(critic_store, &xa, cc)?.clone();
+    // only input gradients flow back through the critic, so its pass keeps no input copy
+    let q = arch.critic.predict(critic_store, xa, cc)?.clone();
     let width = T::of_f64(p.nrows() as f64);
     let mut loss = T::zero();
     let mut qm = T::zero();

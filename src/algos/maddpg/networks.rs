@@ -189,9 +189,12 @@ pub fn polyak<T: Scalar>(target: &mut ParamStore<T>, source: &ParamStore<T>, tau
     let ids: Vec<_> = source.ids().collect();
     for id in ids {
         let src = source.value(id).as_slice();
-        for (t, &s) in target.value_mut(id).as_mut_slice().iter_mut().zip(src) {
-            *t = keep * *t + tau * s;
-        }
+        let dst = target.value_mut(id).as_mut_slice();
+        crate::nn::simd::vectorized(move || {
+            for (t, &s) in dst.iter_mut().zip(src) {
+                *t = keep * *t + tau * s;
+            }
+        });
     }
 }
 

@@ -34,6 +34,7 @@ use crate::nn::init::standard_normal;
 use crate::nn::mlp::MlpCache;
 use crate::nn::optim::{clip_grad_norm, clip_grad_norm_per_tensor, Adam};
 use crate::nn::params::ParamStore;
+use crate::nn::scalar::ensure_shape;
 
 /// What a run is: env, its config, seed, budget and the MADDPG config.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -111,6 +112,8 @@ pub struct Trainer {
     last_time: Option<(Instant, u64)>,
     /// per-group layer caches of the updates (derived, not checkpointed)
     work: Vec<GroupCaches>,
+    /// the update's batch buffers (derived, not checkpointed)
+    batch_buf: Batch,
 }
 
 /// One group's layer caches, kept between updates so steady updates reuse their buffers.
@@ -171,7 +174,7 @@ fn row_mat(v: &[f32]) -> DMatrix<f32> {
 }
 
 /// A sampled batch, laid out for every group (M slots, B samples, see [`super::networks`]).
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, Default)]
 pub struct Batch {
     /// joint critic input with the replayed actions, (M·o + M·d + M, B)
     pub x: DMatrix<f32>,
@@ -222,6 +225,7 @@ impl Trainer {
             ep: Episode::default(),
             last_time: None,
             work: Vec::new(),
+            batch_buf: Batch::default(),
             spec,
         })
     }
@@ -473,18 +477,28 @@ impl Trainer {
 
     /// Assembles the batch of the records `idx` (positions in the buffer).
     pub fn batch(&self, idx: &[usize]) -> Batch {
+        let mut out = Batch::default();
+        self.batch_into(idx, &mut out);
+        out
+    }
+
+    /// [`Trainer::batch`] into `out`, reusing its buffers when the shapes match.
+    pub fn batch_into(&self, idx: &[usize], out: &mut Batch) {
         let d = &self.arch.dims;
         let (m, b) = (d.slots, idx.len());
         let rows = d.slots * d.obs + d.slots * d.act + d.slots;
         let (act0, alive0) = (m * d.obs, m * d.obs + m * d.act);
-        let mut out = Batch {
-            x: DMatrix::zeros(rows, b),
-            x_next: DMatrix::zeros(rows, b),
-            acted: DMatrix::zeros(m, b),
-            next_alive: DMatrix::zeros(m, b),
-            r: DMatrix::zeros(m, b),
-            done: DMatrix::zeros(m, b),
-        };
+        for (mat, r) in [
+            (&mut out.x, rows),
+            (&mut out.x_next, rows),
+            (&mut out.acted, m),
+            (&mut out.next_alive, m),
+            (&mut out.r, m),
+            (&mut out.done, m),
+        ] {
+            ensure_shape(mat, r, b);
+            mat.as_mut_slice().fill(0.0);
+        }
         let scale = self.arch.cfg.reward_scale as f32;
         for (c, &k) in idx.iter().enumerate() {
             let rec = &self.replay.records[k];
@@ -506,7 +520,6 @@ impl Trainer {
                 out.done[(s, c)] = rec.done[i];
             }
         }
-        out
     }
 
     /// Group `g`'s actor input from a joint input (critic layout), (actor_in, B).
@@ -542,7 +555,9 @@ impl Trainer {
         let idx: Vec<usize> = (0..cfg.batch)
             .map(|_| self.rng.random_range(0..len))
             .collect();
-        let mut b = self.batch(&idx);
+        // the batch buffers are reused from update to update
+        let mut b = std::mem::take(&mut self.batch_buf);
+        self.batch_into(&idx, &mut b);
         let bsz = idx.len();
         // all noise first, in group order, so the parallel part draws nothing
         let normal = |rows: usize, rng: &mut ChaCha8Rng| {
@@ -670,6 +685,8 @@ impl Trainer {
                 Ok(st)
             })
             .collect::<Result<_>>()?;
+        drop(jobs);
+        self.batch_buf = b;
         Ok(self.update_row(&stats))
     }
 
