@@ -2,6 +2,7 @@
 //! has its own folder with `config.rs`, `networks.rs`, `losses.rs`, `train.rs` and
 //! `checkpoint.rs`, and a doc page in `docs/algorithms/`.
 
+pub mod config;
 pub mod ic3net;
 pub mod maddpg;
 pub mod replay;

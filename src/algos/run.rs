@@ -35,6 +35,55 @@ pub trait Algorithm {
     fn train(&mut self, obs: &mut dyn Observer) -> Result<()>;
 }
 
+/// A trainer that starts from its run spec or from a checkpoint: what [`train_in_dir`] needs.
+pub trait Resumable: Algorithm + Sized {
+    /// What a fresh run is built from (env, config, seed, budget).
+    type Spec: Clone;
+    /// A fresh trainer; a bad config or an env the algorithm cannot run is an error here,
+    /// before any file is written.
+    fn fresh(spec: &Self::Spec) -> Result<Self>;
+    /// The trainer a checkpoint holds.
+    fn restore(path: &Path) -> Result<Self>;
+    /// Sets the total env-step budget (a resume may extend it).
+    fn set_budget(&mut self, steps: u64);
+}
+
+/// Trains in `dir`. Fresh (`resume = None`): builds the trainer from `spec`, then writes its
+/// `config_toml` as `config.toml` and new metrics files. Resume (`Some(steps)`): restores the
+/// newest resumable checkpoint in `dir`, cuts the metrics files back to its step and trains to
+/// `steps` total (or the stored budget).
+pub fn train_in_dir<T: Resumable>(
+    dir: &Path,
+    spec: Option<(&T::Spec, &str)>,
+    resume: Option<Option<u64>>,
+    progress: &mut dyn Progress,
+) -> Result<T> {
+    let mut tr = match (resume, spec) {
+        (Some(steps), _) => {
+            let path = last_resumable(dir)?;
+            progress.line(&format!("resuming from {}", path.display()));
+            let mut tr = T::restore(&path)?;
+            if let Some(s) = steps {
+                tr.set_budget(s);
+            }
+            tr
+        }
+        (None, Some((spec, config_toml))) => {
+            let tr = T::fresh(spec)?;
+            prepare_fresh(dir, config_toml)?;
+            tr
+        }
+        (None, None) => {
+            return Err(AlgoError::Config {
+                key: "run".into(),
+                message: "a fresh run needs its spec".into(),
+            })
+        }
+    };
+    drive(dir, &mut tr, resume.is_some(), progress)?;
+    Ok(tr)
+}
+
 /// Columns of `episodes.csv` for an env with these reward terms.
 pub fn episode_header(terms: &[String]) -> Vec<String> {
     let mut h: Vec<String> = ["episode", "step", "length", "team_return", "agent_return"]

@@ -95,29 +95,8 @@ impl Ic3netConfig {
     /// Parses an `[ic3net]` table: the `preset` key picks the defaults, the other keys
     /// override them. Unknown keys and wrong types are errors that name the key.
     pub fn from_table(table: &toml::Table) -> Result<Self, AlgoError> {
-        let bad = |key: &str, message: String| AlgoError::Config {
-            key: key.to_string(),
-            message,
-        };
-        let preset = match table.get("preset") {
-            Some(v) => v
-                .clone()
-                .try_into::<Preset>()
-                .map_err(|e| bad("preset", e.message().trim().to_string()))?,
-            None => Preset::Default,
-        };
-        let base = toml::Value::try_from(Self::of_preset(preset))
-            .map_err(|e| bad("ic3net", e.to_string()))?;
-        let mut merged = match base {
-            toml::Value::Table(t) => t,
-            _ => unreachable!("a struct serialises to a table"),
-        };
-        for (k, v) in table {
-            merged.insert(k.clone(), v.clone());
-        }
-        let cfg: Self = toml::Value::Table(merged)
-            .try_into()
-            .map_err(|e: toml::de::Error| bad("ic3net", e.message().trim().to_string()))?;
+        let cfg =
+            crate::algos::config::from_table(table, "ic3net", Preset::Default, Self::of_preset)?;
         cfg.validate()?;
         Ok(cfg)
     }
@@ -130,20 +109,14 @@ impl Ic3netConfig {
                 message: message.to_string(),
             })
         };
-        for (key, v) in [
+        crate::algos::config::at_least_one(&[
             ("hidden", self.hidden),
             ("batch_steps", self.batch_steps),
             ("detach_gap", self.detach_gap),
             ("checkpoint_every", self.checkpoint_every),
             ("log_every", self.log_every),
-        ] {
-            if v == 0 {
-                return bad(key, "must be ≥ 1");
-            }
-        }
-        if !(0.0..=1.0).contains(&self.gamma) {
-            return bad("gamma", "must be in [0, 1]");
-        }
+        ])?;
+        crate::algos::config::in_unit_interval(&[("gamma", self.gamma)])?;
         if !(0.0..1.0).contains(&self.rms_alpha) {
             return bad("rms_alpha", "must be in [0, 1)");
         }

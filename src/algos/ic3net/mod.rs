@@ -32,39 +32,25 @@ use crate::algos::run::{self, Progress};
 /// Result type of IC3Net (the learners' shared error).
 pub type Result<T> = std::result::Result<T, AlgoError>;
 
-/// Trains in `dir`, as `maddpg::train_in_dir`. Fresh (`resume = None`): writes `config_toml`
-/// as `config.toml` and new metrics files. Resume (`Some(steps)`): restores the newest
-/// resumable checkpoint in `dir`, cuts the metrics files back to its step and trains to
-/// `steps` total (or the stored budget).
+/// Trains in `dir`: [`crate::algos::run::train_in_dir`] for the IC3Net trainer.
 pub fn train_in_dir(
     dir: &Path,
     spec: Option<(&RunSpec, &str)>,
     resume: Option<Option<u64>>,
     progress: &mut dyn Progress,
 ) -> Result<Trainer> {
-    let mut tr = match (resume, spec) {
-        (Some(steps), _) => {
-            let path = run::last_resumable(dir)?;
-            progress.line(&format!("resuming from {}", path.display()));
-            let mut tr = checkpoint::restore(&path)?;
-            if let Some(s) = steps {
-                tr.spec.steps = s;
-            }
-            tr
-        }
-        (None, Some((spec, config_toml))) => {
-            // a bad config or env fails before any file is written
-            let tr = Trainer::new(spec.clone())?;
-            run::prepare_fresh(dir, config_toml)?;
-            tr
-        }
-        (None, None) => {
-            return Err(AlgoError::Config {
-                key: "run".into(),
-                message: "a fresh run needs its spec".into(),
-            })
-        }
-    };
-    run::drive(dir, &mut tr, resume.is_some(), progress)?;
-    Ok(tr)
+    run::train_in_dir(dir, spec, resume, progress)
+}
+
+impl run::Resumable for Trainer {
+    type Spec = RunSpec;
+    fn fresh(spec: &RunSpec) -> Result<Self> {
+        Trainer::new(spec.clone())
+    }
+    fn restore(path: &Path) -> Result<Self> {
+        checkpoint::restore(path)
+    }
+    fn set_budget(&mut self, steps: u64) {
+        self.spec.steps = steps;
+    }
 }

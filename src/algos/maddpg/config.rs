@@ -168,29 +168,7 @@ impl MaddpgConfig {
     /// Parses a `[maddpg]` table: the `preset` key picks the defaults, the other keys override
     /// them. Unknown keys and wrong types are errors that name the key.
     pub fn from_table(table: &toml::Table) -> Result<Self, AlgoError> {
-        let bad = |key: &str, message: String| AlgoError::Config {
-            key: key.to_string(),
-            message,
-        };
-        let preset = match table.get("preset") {
-            Some(v) => v
-                .clone()
-                .try_into::<Preset>()
-                .map_err(|e| bad("preset", e.message().trim().to_string()))?,
-            None => Preset::A2,
-        };
-        let base = toml::Value::try_from(Self::of_preset(preset))
-            .map_err(|e| bad("maddpg", e.to_string()))?;
-        let mut merged = match base {
-            toml::Value::Table(t) => t,
-            _ => unreachable!("a struct serialises to a table"),
-        };
-        for (k, v) in table {
-            merged.insert(k.clone(), v.clone());
-        }
-        let cfg: Self = toml::Value::Table(merged)
-            .try_into()
-            .map_err(|e: toml::de::Error| bad("maddpg", e.message().trim().to_string()))?;
+        let cfg = crate::algos::config::from_table(table, "maddpg", Preset::A2, Self::of_preset)?;
         cfg.validate()?;
         Ok(cfg)
     }
@@ -203,7 +181,7 @@ impl MaddpgConfig {
                 message: message.to_string(),
             })
         };
-        for (key, v) in [
+        crate::algos::config::at_least_one(&[
             ("hidden", self.hidden),
             ("buffer", self.buffer),
             ("batch", self.batch),
@@ -211,17 +189,9 @@ impl MaddpgConfig {
             ("checkpoint_every", self.checkpoint_every),
             ("log_every", self.log_every),
             ("noise_anneal_steps", self.noise_anneal_steps),
-        ] {
-            if v == 0 {
-                return bad(key, "must be ≥ 1");
-            }
-        }
-        if !(0.0..=1.0).contains(&self.gamma) {
-            return bad("gamma", "must be in [0, 1]");
-        }
-        if !(0.0..=1.0).contains(&self.tau) {
-            return bad("tau", "must be in [0, 1]");
-        }
+        ])?;
+        crate::algos::config::in_unit_interval(&[("gamma", self.gamma)])?;
+        crate::algos::config::in_unit_interval(&[("tau", self.tau)])?;
         let positive = |v: f64| v > 0.0 && v.is_finite();
         if self.clip != Clip::None && !positive(self.max_grad_norm) {
             return bad("max_grad_norm", "must be > 0 when clipping");

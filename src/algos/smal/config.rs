@@ -249,7 +249,7 @@ impl SmalConfig {
                 message: message.to_string(),
             })
         };
-        for (key, v) in [
+        crate::algos::config::at_least_one(&[
             ("h_dim", self.h_dim),
             ("m_dim", self.m_dim),
             ("g_dim", self.g_dim),
@@ -270,20 +270,12 @@ impl SmalConfig {
             ("pg.epochs", self.pg.epochs),
             ("checkpoint_every", self.checkpoint_every),
             ("log_every", self.log_every),
-        ] {
-            if v == 0 {
-                return bad(key, "must be ≥ 1");
-            }
-        }
+        ])?;
         if self.bptt > 1 {
             return bad("bptt", "only 0 and 1 are implemented");
         }
-        if !(0.0..=1.0).contains(&self.gamma) {
-            return bad("gamma", "must be in [0, 1]");
-        }
-        if !(0.0..=1.0).contains(&self.tau) {
-            return bad("tau", "must be in [0, 1]");
-        }
+        crate::algos::config::in_unit_interval(&[("gamma", self.gamma)])?;
+        crate::algos::config::in_unit_interval(&[("tau", self.tau)])?;
         if self.lambda < 0.0 || self.alpha < 0.0 || self.epsilon < 0.0 {
             return bad("lambda/alpha/epsilon", "must be ≥ 0");
         }

@@ -193,29 +193,7 @@ impl TrpoConfig {
     /// Parses a `[trpo]` table: the `preset` key picks the defaults, the other keys override
     /// them. Unknown keys and wrong types are errors that name the key.
     pub fn from_table(table: &toml::Table) -> Result<Self, AlgoError> {
-        let bad = |key: &str, message: String| AlgoError::Config {
-            key: key.to_string(),
-            message,
-        };
-        let preset = match table.get("preset") {
-            Some(v) => v
-                .clone()
-                .try_into::<Preset>()
-                .map_err(|e| bad("preset", e.message().trim().to_string()))?,
-            None => Preset::Gupta,
-        };
-        let base = toml::Value::try_from(Self::of_preset(preset))
-            .map_err(|e| bad("trpo", e.to_string()))?;
-        let mut merged = match base {
-            toml::Value::Table(t) => t,
-            _ => unreachable!("a struct serialises to a table"),
-        };
-        for (k, v) in table {
-            merged.insert(k.clone(), v.clone());
-        }
-        let cfg: Self = toml::Value::Table(merged)
-            .try_into()
-            .map_err(|e: toml::de::Error| bad("trpo", e.message().trim().to_string()))?;
+        let cfg = crate::algos::config::from_table(table, "trpo", Preset::Gupta, Self::of_preset)?;
         cfg.validate()?;
         Ok(cfg)
     }
@@ -228,7 +206,7 @@ impl TrpoConfig {
                 message: message.to_string(),
             })
         };
-        for (key, v) in [
+        crate::algos::config::at_least_one(&[
             ("hidden", self.hidden),
             ("batch", self.batch),
             ("max_path", self.max_path),
@@ -239,16 +217,8 @@ impl TrpoConfig {
             ("vf_minibatch", self.vf_minibatch),
             ("checkpoint_every", self.checkpoint_every),
             ("log_every", self.log_every),
-        ] {
-            if v == 0 {
-                return bad(key, "must be ≥ 1");
-            }
-        }
-        for (key, v) in [("gamma", self.gamma), ("lambda", self.lambda)] {
-            if !(0.0..=1.0).contains(&v) {
-                return bad(key, "must be in [0, 1]");
-            }
-        }
+        ])?;
+        crate::algos::config::in_unit_interval(&[("gamma", self.gamma), ("lambda", self.lambda)])?;
         if !(self.backtrack_ratio > 0.0 && self.backtrack_ratio < 1.0) {
             return bad("backtrack_ratio", "must be in (0, 1)");
         }
