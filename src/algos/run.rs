@@ -84,6 +84,28 @@ pub fn train_in_dir<T: Resumable>(
     Ok(tr)
 }
 
+/// Mean and population standard deviation (0, 0 for an empty slice).
+pub fn mean_std(x: &[f64]) -> (f64, f64) {
+    let n = x.len().max(1) as f64;
+    let m = x.iter().sum::<f64>() / n;
+    (
+        m,
+        (x.iter().map(|v| (v - m).powi(2)).sum::<f64>() / n).sqrt(),
+    )
+}
+
+/// Env steps per wall-clock second since the previous call (0 on the first), for the `sps`
+/// column; `last` holds the previous call's time and step.
+pub fn steps_per_second(last: &mut Option<(std::time::Instant, u64)>, step: u64) -> f64 {
+    let now = std::time::Instant::now();
+    let sps = match *last {
+        Some((t, s)) => (step - s) as f64 / now.duration_since(t).as_secs_f64().max(1e-9),
+        None => 0.0,
+    };
+    *last = Some((now, step));
+    sps
+}
+
 /// Columns of `episodes.csv` for an env with these reward terms.
 pub fn episode_header(terms: &[String]) -> Vec<String> {
     let mut h: Vec<String> = ["episode", "step", "length", "team_return", "agent_return"]

@@ -24,6 +24,7 @@ use super::losses::{
 use super::networks::{build, polyak, Arch, Group};
 use super::Result;
 use crate::algos::replay::{Replay, StepRecord};
+use crate::algos::run::mean_std;
 use crate::algos::run::Algorithm;
 use crate::algos::smal::losses::LossStats;
 use crate::algos::smal::train::{EpisodeRow, EvalSummary, NullObserver, Observer, UpdateRow};
@@ -705,14 +706,7 @@ impl Trainer {
             entropy: mean(&|s| s.1.entropy),
             value: mean(&|s| s.0.q),
         };
-        let now = Instant::now();
-        let sps = match self.last_time {
-            Some((t, s)) => {
-                (self.counters.step - s) as f64 / now.duration_since(t).as_secs_f64().max(1e-9)
-            }
-            None => 0.0,
-        };
-        self.last_time = Some((now, self.counters.step));
+        let sps = crate::algos::run::steps_per_second(&mut self.last_time, self.counters.step);
         let row = UpdateRow {
             update: self.counters.updates,
             step: self.counters.step,
@@ -814,15 +808,6 @@ impl Algorithm for Trainer {
     fn train(&mut self, obs: &mut dyn Observer) -> Result<()> {
         self.run(obs)
     }
-}
-
-fn mean_std(x: &[f64]) -> (f64, f64) {
-    let n = x.len().max(1) as f64;
-    let m = x.iter().sum::<f64>() / n;
-    (
-        m,
-        (x.iter().map(|v| (v - m).powi(2)).sum::<f64>() / n).sqrt(),
-    )
 }
 
 /// Runs `episodes` episodes with the deterministic policy (Gaussian mean, or tanh without

@@ -22,6 +22,7 @@ use super::networks::{build, messages, shared_rewards, Arch, Layout, PolicyHead,
 use super::{AlgoError, Result};
 use crate::algos::replay::{Replay, StepRecord};
 use crate::algos::returns::gae;
+use crate::algos::run::mean_std;
 use crate::envs::vec::copy_seed;
 use crate::envs::{registry, AgentId, MultiAgentEnv};
 use crate::nn::dist::HardConcrete;
@@ -738,14 +739,7 @@ impl Trainer {
                 .map(|v| self.arch.edge_count(v) as f64)
                 .sum::<f64>()
                 / b.v.len().max(1) as f64;
-        let now = Instant::now();
-        let sps = match self.last_time {
-            Some((t, s)) => {
-                (self.counters.step - s) as f64 / now.duration_since(t).as_secs_f64().max(1e-9)
-            }
-            None => 0.0,
-        };
-        self.last_time = Some((now, self.counters.step));
+        let sps = crate::algos::run::steps_per_second(&mut self.last_time, self.counters.step);
         let row = UpdateRow {
             update: self.counters.updates,
             step: self.counters.step,
@@ -912,15 +906,6 @@ pub struct EvalSummary {
     pub edges_mean: f64,
     /// standard deviation of `edges`
     pub edges_std: f64,
-}
-
-fn mean_std(x: &[f64]) -> (f64, f64) {
-    let n = x.len().max(1) as f64;
-    let m = x.iter().sum::<f64>() / n;
-    (
-        m,
-        (x.iter().map(|v| (v - m).powi(2)).sum::<f64>() / n).sqrt(),
-    )
 }
 
 /// Runs `episodes` episodes with the deterministic policy (mean action, deterministic gate),
