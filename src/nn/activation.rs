@@ -83,9 +83,12 @@ impl Activation {
         if self == Activation::Identity {
             return;
         }
-        for v in m.as_mut_slice() {
-            *v = self.apply_scalar(*v);
-        }
+        let data = m.as_mut_slice();
+        crate::nn::simd::vectorized(move || {
+            for v in data {
+                *v = self.apply_scalar(*v);
+            }
+        });
     }
 
     /// Turns the gradient w.r.t. the output into the gradient w.r.t. the input, in place.
@@ -95,8 +98,11 @@ impl Activation {
         if self == Activation::Identity {
             return;
         }
-        for (g, y) in grad.as_mut_slice().iter_mut().zip(output.as_slice()) {
-            *g *= self.derivative_from_output(*y);
-        }
+        let (grad, out) = (grad.as_mut_slice(), output.as_slice());
+        crate::nn::simd::vectorized(move || {
+            for (g, y) in grad.iter_mut().zip(out) {
+                *g *= self.derivative_from_output(*y);
+            }
+        });
     }
 }
