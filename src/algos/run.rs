@@ -84,6 +84,33 @@ pub fn train_in_dir<T: Resumable>(
     Ok(tr)
 }
 
+/// An algorithm's checkpoint metadata `meta` as the single JSON entry of `nn::checkpoint`.
+pub fn checkpoint_meta<M: serde::Serialize>(
+    meta: &M,
+    step: u64,
+    rng: Option<crate::nn::checkpoint::RngState>,
+) -> Result<crate::nn::checkpoint::CheckpointMeta> {
+    Ok(crate::nn::checkpoint::CheckpointMeta {
+        config: serde_json::to_value(meta).map_err(|e| AlgoError::Config {
+            key: "checkpoint".into(),
+            message: e.to_string(),
+        })?,
+        step,
+        rng,
+        optimizer: None,
+    })
+}
+
+/// Reads an algorithm's metadata from a checkpoint; `what` names the kind in the error
+/// ("a SMAL" gives "not a SMAL checkpoint: …").
+pub fn read_algo_meta<M: serde::de::DeserializeOwned>(path: &Path, what: &str) -> Result<M> {
+    let meta = crate::nn::checkpoint::read_meta(path)?;
+    serde_json::from_value(meta.config).map_err(|e| AlgoError::Checkpoint {
+        path: path.to_path_buf(),
+        message: format!("not {what} checkpoint: {e}"),
+    })
+}
+
 /// Mean and population standard deviation (0, 0 for an empty slice).
 pub fn mean_std(x: &[f64]) -> (f64, f64) {
     let n = x.len().max(1) as f64;

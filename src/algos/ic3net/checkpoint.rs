@@ -16,7 +16,7 @@ use serde::{Deserialize, Serialize};
 use super::train::{Counters, RunSpec, Trainer};
 use super::Result;
 use crate::algos::smal::AlgoError;
-use crate::nn::checkpoint::{self as ck, CheckpointMeta};
+use crate::nn::checkpoint as ck;
 
 /// What the metadata key holds.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -39,25 +39,13 @@ pub fn to_bytes(tr: &Trainer, resumable: bool) -> Result<Vec<u8>> {
         counters: tr.counters.clone(),
         resumable,
     };
-    let meta = CheckpointMeta {
-        config: serde_json::to_value(&meta).map_err(|e| AlgoError::Config {
-            key: "checkpoint".into(),
-            message: e.to_string(),
-        })?,
-        step: tr.counters.step,
-        rng: None,
-        optimizer: None,
-    };
+    let meta = crate::algos::run::checkpoint_meta(&meta, tr.counters.step, None)?;
     Ok(ck::to_bytes(&tr.params, Some(&tr.opt), &meta)?)
 }
 
 /// Reads only the IC3Net metadata of a checkpoint.
 pub fn read_meta(path: &Path) -> Result<Ic3netMeta> {
-    let meta = ck::read_meta(path)?;
-    let m: Ic3netMeta = serde_json::from_value(meta.config).map_err(|e| AlgoError::Checkpoint {
-        path: path.to_path_buf(),
-        message: format!("not an IC3Net checkpoint: {e}"),
-    })?;
+    let m: Ic3netMeta = crate::algos::run::read_algo_meta(path, "an IC3Net")?;
     if m.algo != "ic3net" {
         return Err(AlgoError::Checkpoint {
             path: path.to_path_buf(),

@@ -23,7 +23,7 @@ use super::train::{Counters, RunSpec, Trainer};
 use super::Result;
 use crate::algos::replay::{Replay, StepRecord};
 use crate::algos::smal::AlgoError;
-use crate::nn::checkpoint::{self as ck, CheckpointMeta, RngState};
+use crate::nn::checkpoint::{self as ck, RngState};
 use crate::nn::optim::Adam;
 use crate::nn::params::ParamStore;
 
@@ -154,25 +154,17 @@ pub fn to_bytes(tr: &Trainer, resumable: bool) -> Result<Vec<u8>> {
         replay_first_seq: tr.replay.first_seq,
         replay_lens: lens,
     };
-    let meta = CheckpointMeta {
-        config: serde_json::to_value(&meta).map_err(|e| AlgoError::Config {
-            key: "checkpoint".into(),
-            message: e.to_string(),
-        })?,
-        step: tr.counters.step,
-        rng: Some(RngState::capture(&tr.rng)),
-        optimizer: None,
-    };
+    let meta = crate::algos::run::checkpoint_meta(
+        &meta,
+        tr.counters.step,
+        Some(RngState::capture(&tr.rng)),
+    )?;
     Ok(ck::to_bytes(&store, None, &meta)?)
 }
 
 /// Reads only the MADDPG metadata of a checkpoint.
 pub fn read_meta(path: &Path) -> Result<MaddpgMeta> {
-    let meta = ck::read_meta(path)?;
-    serde_json::from_value(meta.config).map_err(|e| AlgoError::Checkpoint {
-        path: path.to_path_buf(),
-        message: format!("not a MADDPG checkpoint: {e}"),
-    })
+    crate::algos::run::read_algo_meta(path, "a MADDPG")
 }
 
 fn restore_adam(

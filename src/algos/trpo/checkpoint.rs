@@ -21,7 +21,7 @@ use super::networks::ObsNorm;
 use super::train::{Counters, RunSpec, Trainer};
 use super::Result;
 use crate::algos::smal::AlgoError;
-use crate::nn::checkpoint::{self as ck, CheckpointMeta, RngState};
+use crate::nn::checkpoint::{self as ck, RngState};
 use crate::nn::params::ParamStore;
 
 /// One group's f64 state, as bit patterns.
@@ -105,25 +105,17 @@ pub fn to_bytes(tr: &Trainer, resumable: bool) -> Result<Vec<u8>> {
             })
             .collect(),
     };
-    let meta = CheckpointMeta {
-        config: serde_json::to_value(&meta).map_err(|e| AlgoError::Config {
-            key: "checkpoint".into(),
-            message: e.to_string(),
-        })?,
-        step: tr.counters.step,
-        rng: Some(RngState::capture(&tr.rng)),
-        optimizer: None,
-    };
+    let meta = crate::algos::run::checkpoint_meta(
+        &meta,
+        tr.counters.step,
+        Some(RngState::capture(&tr.rng)),
+    )?;
     Ok(ck::to_bytes(&store, None, &meta)?)
 }
 
 /// Reads only the TRPO metadata of a checkpoint.
 pub fn read_meta(path: &Path) -> Result<TrpoMeta> {
-    let meta = ck::read_meta(path)?;
-    serde_json::from_value(meta.config).map_err(|e| AlgoError::Checkpoint {
-        path: path.to_path_buf(),
-        message: format!("not a TRPO checkpoint: {e}"),
-    })
+    crate::algos::run::read_algo_meta(path, "a TRPO")
 }
 
 /// Rebuilds a trainer from a checkpoint: env, networks, baselines, normalisers, optimisers,
