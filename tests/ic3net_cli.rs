@@ -3,28 +3,11 @@
 //! straight through (bitwise metrics but the `sps` column), and config errors that name the key.
 
 use std::path::{Path, PathBuf};
-use std::process::Command;
 
-fn smal(cwd: &Path, args: &[&str]) -> (bool, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_smal"))
-        .args(args)
-        .current_dir(cwd)
-        .output()
-        .unwrap();
-    (
-        out.status.success(),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
-}
+mod common;
+use common::{only_run, smal, strip_sps};
 
 const TINY: &str = "hidden = 16\nbatch_steps = 20\nlog_every = 20\ncheckpoint_every = 20\n";
-
-fn only_run(parent: &Path) -> PathBuf {
-    let runs: Vec<_> = std::fs::read_dir(parent).unwrap().collect();
-    assert_eq!(runs.len(), 1);
-    runs.into_iter().next().unwrap().unwrap().path()
-}
 
 fn smoke(env: &str, env_table: &str, n_updates: usize) {
     let tmp = tempfile::tempdir().unwrap();
@@ -90,14 +73,6 @@ fn ic3net_trains_on_every_paper_env() {
     // multiwalker: walkers that fall leave the episode (the default)
     smoke("multiwalker", "max_cycles = 15\n", 2);
     smoke("multiant", "max_steps = 15\n", 2);
-}
-
-// every column but the wall-clock speed
-fn strip_sps(text: &str) -> String {
-    text.lines()
-        .map(|l| l.rsplit_once(',').map_or(l, |(a, _)| a).to_string())
-        .collect::<Vec<_>>()
-        .join("\n")
 }
 
 fn train(dir: &Path, out: &str, steps: &str) -> PathBuf {

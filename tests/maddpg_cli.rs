@@ -2,29 +2,11 @@
 //! metrics, a checkpoint, `smal eval`), C-MADDPG's error on an env whose agents leave, and
 //! train → eval → resume on the tiny test env.
 
-use std::path::{Path, PathBuf};
-use std::process::Command;
 
-fn smal(cwd: &Path, args: &[&str]) -> (bool, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_smal"))
-        .args(args)
-        .current_dir(cwd)
-        .output()
-        .unwrap();
-    (
-        out.status.success(),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
-}
+mod common;
+use common::{only_run, smal};
 
 const TINY: &str = "hidden = 16\nwarmup = 20\nbatch = 8\nupdate_every = 10\nlog_every = 20\n";
-
-fn only_run(parent: &Path) -> PathBuf {
-    let runs: Vec<_> = std::fs::read_dir(parent).unwrap().collect();
-    assert_eq!(runs.len(), 1);
-    runs.into_iter().next().unwrap().unwrap().path()
-}
 
 fn smoke(algo: &str, env: &str, env_table: &str) {
     let tmp = tempfile::tempdir().unwrap();

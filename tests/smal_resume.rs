@@ -7,6 +7,9 @@ use smal::algos::smal::run::{train_in_dir, Quiet};
 use smal::algos::smal::train::stores;
 use smal::algos::smal::{RunSpec, SmalConfig};
 
+mod common;
+use common::strip_sps;
+
 fn spec(learner: Learner, steps: u64) -> RunSpec {
     RunSpec {
         env: "signal".into(),
@@ -35,14 +38,6 @@ fn spec(learner: Learner, steps: u64) -> RunSpec {
             ..Default::default()
         },
     }
-}
-
-// every column but the wall-clock speed
-fn strip_sps(text: &str) -> String {
-    text.lines()
-        .map(|l| l.rsplit_once(',').map_or(l, |(a, _)| a).to_string())
-        .collect::<Vec<_>>()
-        .join("\n")
 }
 
 fn check(learner: Learner) {

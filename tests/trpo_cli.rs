@@ -3,29 +3,12 @@
 //! for bit but the `sps` column, and the final checkpoint's parameters); config errors.
 
 use std::path::{Path, PathBuf};
-use std::process::Command;
 
-fn smal(cwd: &Path, args: &[&str]) -> (bool, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_smal"))
-        .args(args)
-        .current_dir(cwd)
-        .output()
-        .unwrap();
-    (
-        out.status.success(),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
-}
+mod common;
+use common::{only_run, smal, strip_sps};
 
 // 10-step paths, an iteration every ≥ 20 agent-steps
 const TINY: &str = "hidden = 16\nbatch = 20\nmax_path = 10\nlog_every = 20\n";
-
-fn only_run(parent: &Path) -> PathBuf {
-    let runs: Vec<_> = std::fs::read_dir(parent).unwrap().collect();
-    assert_eq!(runs.len(), 1);
-    runs.into_iter().next().unwrap().unwrap().path()
-}
 
 fn smoke(env: &str, extra: &str) {
     let tmp = tempfile::tempdir().unwrap();
@@ -87,14 +70,6 @@ fn trpo_trains_on_every_paper_env() {
 #[test]
 fn trpo_baselines_preset_trains_on_waterworld() {
     smoke("waterworld", "preset = \"trpo_baselines\"\n");
-}
-
-// every column but the wall-clock speed
-fn strip_sps(text: &str) -> String {
-    text.lines()
-        .map(|l| l.rsplit_once(',').map_or(l, |(a, _)| a).to_string())
-        .collect::<Vec<_>>()
-        .join("\n")
 }
 
 fn train(cwd: &Path, out: &str, steps: &str) -> PathBuf {

@@ -29,3 +29,32 @@ pub fn ctrl(i: usize, j: usize) -> f64 {
 pub fn bits(v: &[f64]) -> Vec<u64> {
     v.iter().map(|x| x.to_bits()).collect()
 }
+
+/// Runs the `smal` binary in `cwd`: (success, stdout, stderr).
+pub fn smal(cwd: &Path, args: &[&str]) -> (bool, String, String) {
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_smal"))
+        .args(args)
+        .current_dir(cwd)
+        .output()
+        .unwrap();
+    (
+        out.status.success(),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+/// The one run directory under `parent`.
+pub fn only_run(parent: &Path) -> PathBuf {
+    let runs: Vec<_> = std::fs::read_dir(parent).unwrap().collect();
+    assert_eq!(runs.len(), 1);
+    runs.into_iter().next().unwrap().unwrap().path()
+}
+
+/// A CSV without its last column (`sps`, the only non-deterministic one).
+pub fn strip_sps(text: &str) -> String {
+    text.lines()
+        .map(|l| l.rsplit_once(',').map_or(l, |(a, _)| a).to_string())
+        .collect::<Vec<_>>()
+        .join("\n")
+}
