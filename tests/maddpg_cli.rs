@@ -2,7 +2,6 @@
 //! metrics, a checkpoint, `smal eval`), C-MADDPG's error on an env whose agents leave, and
 //! train → eval → resume on the tiny test env.
 
-
 mod common;
 use common::{only_run, smal};
 
