@@ -90,3 +90,28 @@ fn resumed_cmaddpg_tanh_run_equals_straight_run() {
         ..Default::default()
     });
 }
+
+#[test]
+fn a_maddpg_run_is_the_same_on_1_and_3_threads() {
+    // the groups update in parallel, each with its own noise stream seeded in group order
+    let run = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        let tmp = tempfile::tempdir().unwrap();
+        let s = spec(&MaddpgConfig::default(), 300);
+        let tr = pool
+            .install(|| train_in_dir(tmp.path(), Some((&s, "")), None, &mut Quiet))
+            .unwrap();
+        let up = std::fs::read_to_string(tmp.path().join("updates.csv")).unwrap();
+        (strip_sps(&up), params(&tr))
+    };
+    let (u1, p1) = run(1);
+    let (u3, p3) = run(3);
+    assert!(u1.lines().count() > 20);
+    assert_eq!(u1, u3);
+    for ((name, a), (_, b)) in p1.iter().zip(&p3) {
+        assert!(a == b, "{name} differs between 1 and 3 threads");
+    }
+}

@@ -606,6 +606,59 @@ fn predict_equals_forward_and_refuses_backward() {
 }
 
 #[test]
+fn backward_params_gives_the_parameter_gradients_of_backward() {
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let mut store = ParamStore::<f32>::new();
+    let mlp = Mlp::new(
+        &mut store,
+        "q",
+        &[9, 16, 16, 3],
+        Activation::Relu,
+        Activation::Tanh,
+        &mut rng,
+    )
+    .unwrap();
+    let x: DMatrix<f32> = init::uniform(9, 7, -1.0, 1.0, &mut rng);
+    let dout: DMatrix<f32> = init::uniform(3, 7, -1.0, 1.0, &mut rng);
+    let grads = |s: &ParamStore<f32>| -> Vec<u32> {
+        s.ids()
+            .flat_map(|id| s.grad(id).iter().map(|v| v.to_bits()).collect::<Vec<_>>())
+            .collect()
+    };
+    // the reference: full backward after forward
+    let mut full = store.clone();
+    let mut c = MlpCache::default();
+    mlp.forward(&full, &x, &mut c).unwrap();
+    mlp.backward(&mut full, &mut c, &dout).unwrap();
+    // after forward, reading the cached input
+    let mut a = store.clone();
+    let mut ca = MlpCache::default();
+    mlp.forward(&a, &x, &mut ca).unwrap();
+    mlp.backward_params(&mut a, &mut ca, None, &dout).unwrap();
+    // after predict, given the input
+    let mut b = store.clone();
+    let mut cb = MlpCache::default();
+    mlp.predict(&b, &x, &mut cb).unwrap();
+    mlp.backward_params(&mut b, &mut cb, Some(&x), &dout)
+        .unwrap();
+    assert!(grads(&full).iter().any(|&g| g != 0));
+    assert_eq!(grads(&full), grads(&a));
+    assert_eq!(grads(&full), grads(&b));
+    // a predict pass without its input, a wrong input and a wrong output gradient are errors
+    let err = mlp
+        .backward_params(&mut b, &mut cb, None, &dout)
+        .unwrap_err();
+    assert!(err.to_string().contains("predict"), "{err}");
+    let short: DMatrix<f32> = DMatrix::zeros(9, 6);
+    assert!(mlp
+        .backward_params(&mut b, &mut cb, Some(&short), &dout)
+        .is_err());
+    assert!(mlp
+        .backward_params(&mut b, &mut cb, Some(&x), &DMatrix::zeros(2, 7))
+        .is_err());
+}
+
+#[test]
 fn adam_flushes_moments_before_they_go_subnormal() {
     // a gradient that stops: v decays by β2 per step and would sink through f32's subnormal
     // range (slow arithmetic); the flush sets it to 0 first, and p stays put from then on

@@ -50,6 +50,9 @@ pub enum BenchWhat {
         /// seconds per env
         #[arg(long, default_value_t = 10.0)]
         seconds: f64,
+        /// methods to run (smal, maddpg, ic3net, trpo; default: all)
+        #[arg(long = "algo", value_parser = ["smal", "maddpg", "ic3net", "trpo"])]
+        algos: Vec<String>,
         /// also print a one-line JSON summary
         #[arg(long)]
         json: bool,
@@ -106,8 +109,10 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
         BenchWhat::Train {
             envs: names,
             seconds,
+            algos,
             json,
         } => {
+            let wants = |a: &str| algos.is_empty() || algos.iter().any(|x| x == a);
             let names: Vec<String> = if names.is_empty() {
                 crate::envs::registry::ALL_ENVS
                     .iter()
@@ -118,11 +123,14 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
             };
             let mut rows = Vec::new();
             use crate::algos::smal::config::Learner;
-            super::outln!(
-                "train: SMAL env steps/s including updates (ac: batch 250 every 25 steps; \
-                 pg, the default: rollouts of 1000 steps, 4 epochs)"
-            );
-            for name in &names {
+            super::outln!("train: env steps/s including updates");
+            if wants("smal") {
+                super::outln!(
+                    "  SMAL ac: batch 250 every 25 steps; pg, the default: rollouts of 1000 \
+                     steps, 4 epochs"
+                );
+            }
+            for name in names.iter().filter(|_| wants("smal")) {
                 for (label, learner) in [("ac", Learner::Ac), ("pg", Learner::Pg)] {
                     let rate = crate::algos::smal::bench_train(name, learner, *seconds)?;
                     super::outln!("  {name:<14} smal/{label}  {rate:>10.0}");
@@ -133,7 +141,8 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
             }
             // MADDPG at the schedule a PyTorch framework uses by default (BenchMARL: batch 128,
             // one update every 10 env steps; about 150 env-steps/s on this machine)
-            if names.iter().any(|n| n == "waterworld") {
+            let waterworld = names.iter().any(|n| n == "waterworld");
+            if waterworld && wants("maddpg") {
                 let rate = crate::algos::maddpg::bench_train("waterworld", *seconds, 128, 10)?;
                 super::outln!(
                     "  {:<14} maddpg    {rate:>10.0}  (batch 128 every 10 steps)",
@@ -143,7 +152,9 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
                     "env": "waterworld", "algo": "maddpg", "batch": 128, "update_every": 10,
                     "env_steps_per_s": rate
                 }));
-                // IC3Net at its default schedule: one update per 8000 env steps of whole episodes
+            }
+            // IC3Net at its default schedule: one update per 8000 env steps of whole episodes
+            if waterworld && wants("ic3net") {
                 let rate = crate::algos::ic3net::bench_train("waterworld", *seconds)?;
                 super::outln!(
                     "  {:<14} ic3net    {rate:>10.0}  (one update per 8000 steps)",
@@ -155,7 +166,7 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
                 }));
             }
             // PS-TRPO at its default iteration (12 000 agent-steps, then one TRPO update)
-            if names.iter().any(|n| n == "waterworld") {
+            if waterworld && wants("trpo") {
                 let rate = crate::algos::trpo::bench_train("waterworld", *seconds)?;
                 super::outln!(
                     "  {:<14} trpo      {rate:>10.0}  (12 000 agent-steps per iteration)",

@@ -65,8 +65,23 @@ pub fn main() -> ExitCode {
     }
 }
 
-/// Runs a parsed command line.
+/// Runs a parsed command line on a worker of a rayon pool (as many threads as cores, or
+/// `RAYON_NUM_THREADS`).
+///
+/// The learners' parallel sections (shards, groups) then start on the calling thread and only
+/// the other halves go to the pool's other workers; called from outside a pool, each section
+/// would instead be handed to a sleeping worker while the caller sleeps until it finishes,
+/// two thread wake-ups per section (measured: about 3% of MADDPG's env-steps/s on 2 cores).
 pub fn run(cli: Cli) -> anyhow::Result<()> {
+    let pool = rayon::ThreadPoolBuilder::new()
+        .thread_name(|k| format!("smal-{k}"))
+        // the main thread's usual stack: model parsing and deep configs run here now
+        .stack_size(8 << 20)
+        .build()?;
+    pool.install(|| run_command(cli))
+}
+
+fn run_command(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Inspect(a) => inspect::run(&a),
         Command::Bench(a) => bench::run(&a),

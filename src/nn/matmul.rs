@@ -46,6 +46,23 @@ fn product<T: Scalar>(c: &mut DMatrix<T>, alpha: T, a: MatRef<'_, T>, b: MatRef<
     let (rows, cols) = c.shape();
     let dst = MatMut::from_column_major_slice_mut(c.as_mut_slice(), rows, cols);
     T::matmul(dst, accum, a, b, alpha);
+    clear_upper_simd_state();
+}
+
+/// Executes `vzeroupper` after a product on x86-64 CPUs with AVX2.
+///
+/// faer's x86 kernels are hand-written assembly that returns with the upper halves of the
+/// vector registers dirty, which the calling convention forbids. Until something clears them,
+/// every legacy-SSE instruction (all scalar float code compiled for baseline x86-64, libm's
+/// `expf`, MuJoCo) carries a false dependency on those halves: measured here, a 512-element
+/// Gaussian head took 77 µs after a product instead of 3.5 µs, and a MADDPG update spent ~30%
+/// of its time on such stalls. The instruction changes no value.
+#[inline]
+fn clear_upper_simd_state() {
+    #[cfg(target_arch = "x86_64")]
+    if let Some(simd) = pulp::x86::V3::try_new() {
+        simd.avx._mm256_zeroupper();
+    }
 }
 
 /// `c ← α a b + β c`; a (m, k), b (k, n), c (m, n). β = 0 ignores c's old values (NaN included).

@@ -211,4 +211,55 @@ impl Mlp {
         }
         Ok(&cache.grads[0])
     }
+
+    /// Backward pass for the parameters only: as [`Mlp::backward`], but the input gradient
+    /// (the first layer's `Wᵀ·dy`, as costly as the layer's forward) is not computed. Works
+    /// after [`Mlp::forward`] (`x = None`: the cached input copy) or after [`Mlp::predict`] of
+    /// `x` (`Some(x)`, the same input, (in, batch)). dout (out, batch).
+    pub fn backward_params<T: Scalar>(
+        &self,
+        store: &mut ParamStore<T>,
+        cache: &mut MlpCache<T>,
+        x: Option<&DMatrix<T>>,
+        dout: &DMatrix<T>,
+    ) -> Result<()> {
+        let n = self.layers.len();
+        if cache.acts.len() != n + 1 {
+            return Err(NnError::InvalidArgument {
+                what: format!("{}: backward", self.name),
+                message: "called before forward".to_string(),
+            });
+        }
+        let MlpCache { acts, grads } = cache;
+        let input = match x {
+            Some(x) => x,
+            None if acts[0].nrows() == 0 => {
+                return Err(NnError::InvalidArgument {
+                    what: format!("{}: backward", self.name),
+                    message: "the cache holds a predict pass and no input was given".to_string(),
+                })
+            }
+            None => &acts[0],
+        };
+        check_shape(&self.name, (self.in_dim(), acts[n].ncols()), input.shape())?;
+        let batch = input.ncols();
+        check_shape_with(
+            || format!("{} (output gradient)", self.name),
+            (self.out_dim(), batch),
+            dout.shape(),
+        )?;
+        ensure_shape(&mut grads[n], self.out_dim(), batch);
+        grads[n].as_mut_slice().copy_from_slice(dout.as_slice());
+        for (i, layer) in self.layers.iter().enumerate().rev() {
+            let (gh, gt) = grads.split_at_mut(i + 1);
+            self.activation(i)
+                .backward_inplace(&acts[i + 1], &mut gt[0]);
+            if i == 0 {
+                layer.backward_into(store, input, &gt[0], None)?;
+            } else {
+                layer.backward_into(store, &acts[i], &gt[0], Some(&mut gh[i]))?;
+            }
+        }
+        Ok(())
+    }
 }

@@ -21,31 +21,6 @@ use crate::nn::params::ParamStore;
 use crate::nn::scalar::ensure_shape;
 use crate::nn::Scalar;
 
-/// Backward of `mlp` after its forward (or predict) of `x` into `cache`: accumulates every
-/// parameter gradient for the output gradient `dout` (out, B), and skips the first layer's
-/// input gradient.
-fn backward_params<T: Scalar>(
-    mlp: &Mlp,
-    store: &mut ParamStore<T>,
-    cache: &MlpCache<T>,
-    x: &DMatrix<T>,
-    dout: &DMatrix<T>,
-) -> Result<()> {
-    let mut g = dout.clone();
-    for (i, layer) in mlp.layers.iter().enumerate().rev() {
-        mlp.activation(i)
-            .backward_inplace(&cache.acts[i + 1], &mut g);
-        if i == 0 {
-            layer.backward_into(store, x, &g, None)?;
-        } else {
-            let mut dx = DMatrix::zeros(layer.in_dim, g.ncols());
-            layer.backward_into(store, &cache.acts[i], &g, Some(&mut dx))?;
-            g = dx;
-        }
-    }
-    Ok(())
-}
-
 /// The gradient of `mlp`'s output w.r.t. the input rows `rows`, (rows.len(), B), for the output
 /// gradient `dout` (out, B), after its forward into `cache`; no parameter gradient.
 fn input_grad_rows<T: Scalar>(
@@ -181,7 +156,7 @@ pub fn critic_loss<T: Scalar>(
     let loss = diff.iter().fold(T::zero(), |a, &d| a + d * d) / n;
     let qm = q.zip_fold(mask, T::zero(), |a, q, m| a + q * m) / n;
     let dq = diff.map(|d| T::of_f64(2.0) * d / n);
-    backward_params(critic, store, cache, x, &dq)?;
+    critic.backward_params(store, cache, Some(x), &dq)?;
     Ok(CriticStats {
         loss: loss.as_f64(),
         q: qm.as_f64(),
@@ -235,7 +210,7 @@ pub fn actor_loss<T: Scalar>(
         critic: cc,
         input: xa,
     } = caches;
-    let p = arch.actor.forward(actor_store, actor_in, ac)?.clone();
+    let p = arch.actor.predict(actor_store, actor_in, ac)?.clone();
     let a = head_action(mode, &p, eps, false);
     ensure_shape(xa, x.nrows(), x.ncols());
     xa.as_mut_slice().copy_from_slice(x.as_slice());
@@ -260,7 +235,8 @@ pub fn actor_loss<T: Scalar>(
             dp[(r, c)] += k * p[(r, c)];
         }
     }
-    arch.actor.backward(actor_store, ac, &dp)?;
+    arch.actor
+        .backward_params(actor_store, ac, Some(actor_in), &dp)?;
     let entropy = match mode {
         ActorMode::Gaussian => {
             let d = p.nrows() / 2;

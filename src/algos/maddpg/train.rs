@@ -124,6 +124,14 @@ struct GroupCaches {
     target_critic: MlpCache<f32>,
     critic: MlpCache<f32>,
     actor: ActorCaches<f32>,
+    /// the group's actor input in the batch, (actor_in, B), and in the next step
+    actor_in: DMatrix<f32>,
+    target_in: DMatrix<f32>,
+    /// the group's update noise: seeded from the learner's stream, so groups draw in parallel
+    rng: Option<ChaCha8Rng>,
+    /// the rollout's actor input, (actor_in, 1), and its pass
+    act_in: DMatrix<f32>,
+    act: MlpCache<f32>,
 }
 
 /// Whether an env (by name and config) keeps a fixed set of agents for its whole episode, as
@@ -298,31 +306,39 @@ impl Trainer {
         let scale = self.noise_scale();
         let (theta, sigma) = (self.arch.cfg.ou_theta, self.arch.cfg.ou_sigma);
         let mut out = vec![0.0; alive.len() * d.act];
-        // (group, actor input, slots written) per actor evaluation
-        let mut jobs: Vec<(usize, DMatrix<f32>)> = Vec::new();
+        // the groups that act, each with its input in its own (reused) buffer
+        self.work.resize_with(d.groups, GroupCaches::default);
+        let mut jobs: Vec<usize> = Vec::with_capacity(alive.len());
         if self.arch.cfg.centralised {
-            let mut x = DMatrix::zeros(d.actor_in, 1);
+            let x = &mut self.work[0].act_in;
+            ensure_shape(x, d.actor_in, 1);
+            x.as_mut_slice().fill(0.0);
             for (k, &id) in alive.iter().enumerate() {
                 let s = id as usize;
-                for q in 0..d.obs {
-                    x[(s * d.obs + q, 0)] = obs[k * d.obs + q] as f32;
+                let src = &obs[k * d.obs..(k + 1) * d.obs];
+                for (dst, &v) in x.as_mut_slice()[s * d.obs..].iter_mut().zip(src) {
+                    *dst = v as f32;
                 }
                 x[(d.slots * d.obs + s, 0)] = 1.0;
             }
-            jobs.push((0, x));
+            jobs.push(0);
         } else {
             for (k, &id) in alive.iter().enumerate() {
-                let x = DMatrix::from_fn(d.obs, 1, |r, _| obs[k * d.obs + r] as f32);
-                jobs.push((id as usize, x));
+                let x = &mut self.work[id as usize].act_in;
+                ensure_shape(x, d.obs, 1);
+                let src = &obs[k * d.obs..(k + 1) * d.obs];
+                for (dst, &v) in x.as_mut_slice().iter_mut().zip(src) {
+                    *dst = v as f32;
+                }
+                jobs.push(id as usize);
             }
         }
-        for (g, x) in jobs {
-            let mut cache = MlpCache::default();
+        for g in jobs {
+            let work = &mut self.work[g];
             let p = self
                 .arch
                 .actor
-                .predict(&self.groups[g].actor, &x, &mut cache)?
-                .clone();
+                .predict(&self.groups[g].actor, &work.act_in, &mut work.act)?;
             let rng = self.ep.rng.as_mut().expect("episode rng");
             let eps = match (mode, deterministic) {
                 (ActorMode::Gaussian, false) => {
@@ -330,7 +346,7 @@ impl Trainer {
                 }
                 _ => DMatrix::zeros(d.group_act, 1),
             };
-            let a = head_action(mode, &p, &eps, deterministic);
+            let a = head_action(mode, p, &eps, deterministic);
             for (k, &id) in alive.iter().enumerate() {
                 let s = id as usize;
                 let at = if self.arch.cfg.centralised {
@@ -489,9 +505,9 @@ impl Trainer {
         let (m, b) = (d.slots, idx.len());
         let rows = d.slots * d.obs + d.slots * d.act + d.slots;
         let (act0, alive0) = (m * d.obs, m * d.obs + m * d.act);
+        ensure_shape(&mut out.x, rows, b);
+        ensure_shape(&mut out.x_next, rows, b);
         for (mat, r) in [
-            (&mut out.x, rows),
-            (&mut out.x_next, rows),
             (&mut out.acted, m),
             (&mut out.next_alive, m),
             (&mut out.r, m),
@@ -501,12 +517,15 @@ impl Trainer {
             mat.as_mut_slice().fill(0.0);
         }
         let scale = self.arch.cfg.reward_scale as f32;
+        let mut present = vec![false; m];
         for (c, &k) in idx.iter().enumerate() {
             let rec = &self.replay.records[k];
+            let x = &mut out.x.as_mut_slice()[c * rows..(c + 1) * rows];
+            let xn = &mut out.x_next.as_mut_slice()[c * rows..(c + 1) * rows];
+            present.fill(false);
             for (i, &id) in rec.ids.iter().enumerate() {
                 let s = id as usize;
-                let x = &mut out.x.as_mut_slice()[c * rows..(c + 1) * rows];
-                let xn = &mut out.x_next.as_mut_slice()[c * rows..(c + 1) * rows];
+                present[s] = true;
                 let (o, a) = (s * d.obs..(s + 1) * d.obs, i * d.obs..(i + 1) * d.obs);
                 x[o.clone()].copy_from_slice(&rec.obs[a.clone()]);
                 xn[o].copy_from_slice(&rec.next_obs[a]);
@@ -520,30 +539,15 @@ impl Trainer {
                 out.r[(s, c)] = rec.r[i] * scale;
                 out.done[(s, c)] = rec.done[i];
             }
-        }
-    }
-
-    /// Group `g`'s actor input from a joint input (critic layout), (actor_in, B).
-    fn actor_input(&self, g: usize, x: &DMatrix<f32>) -> DMatrix<f32> {
-        let d = &self.arch.dims;
-        if self.arch.cfg.centralised {
-            let mut a = DMatrix::zeros(d.actor_in, x.ncols());
-            a.rows_mut(0, d.slots * d.obs)
-                .copy_from(&x.rows(0, d.slots * d.obs));
-            a.rows_mut(d.slots * d.obs, d.slots)
-                .copy_from(&x.rows(d.slots * d.obs + d.slots * d.act, d.slots));
-            a
-        } else {
-            let (rows, at) = (x.nrows(), g * d.obs);
-            let mut a = DMatrix::zeros(d.obs, x.ncols());
-            for (dst, src) in a
-                .as_mut_slice()
-                .chunks_exact_mut(d.obs)
-                .zip(x.as_slice().chunks_exact(rows))
-            {
-                dst.copy_from_slice(&src[at..at + d.obs]);
+            // empty slots: zero observation, action and flag (x_next's action rows are all
+            // written by the target actors)
+            for s in (0..m).filter(|&s| !present[s]) {
+                x[s * d.obs..(s + 1) * d.obs].fill(0.0);
+                xn[s * d.obs..(s + 1) * d.obs].fill(0.0);
+                x[act0 + s * d.act..act0 + (s + 1) * d.act].fill(0.0);
+                x[alive0 + s] = 0.0;
+                xn[alive0 + s] = 0.0;
             }
-            a
         }
     }
 
@@ -560,49 +564,39 @@ impl Trainer {
         let mut b = std::mem::take(&mut self.batch_buf);
         self.batch_into(&idx, &mut b);
         let bsz = idx.len();
-        // all noise first, in group order, so the parallel part draws nothing
-        let normal = |rows: usize, rng: &mut ChaCha8Rng| {
-            DMatrix::from_fn(rows, bsz, |_, _| standard_normal(rng) as f32)
-        };
-        let gaussian = cfg.actor == ActorMode::Gaussian;
-        let eps_next: Vec<DMatrix<f32>> = (0..d.groups)
-            .map(|_| {
-                if gaussian {
-                    normal(d.group_act, &mut self.rng)
-                } else {
-                    DMatrix::zeros(d.group_act, bsz)
-                }
-            })
-            .collect();
-        let eps_act: Vec<DMatrix<f32>> = (0..d.groups)
-            .map(|_| {
-                if gaussian {
-                    normal(d.group_act, &mut self.rng)
-                } else {
-                    DMatrix::zeros(d.group_act, bsz)
-                }
-            })
-            .collect();
+        // one noise stream per group and update, seeded from the learner's stream in group
+        // order: the groups draw their noise in parallel, and the bits do not depend on the
+        // thread count
+        self.work.resize_with(d.groups, GroupCaches::default);
+        for w in &mut self.work {
+            w.rng = Some(ChaCha8Rng::seed_from_u64(self.rng.random()));
+        }
         // --- update: target actions --- a' = μ'_g(o'), zero for slots absent next (groups in
         // parallel: each reads its own target actor and writes its own cache)
-        let act0 = d.slots * d.obs;
-        self.work.resize_with(d.groups, GroupCaches::default);
-        let inputs: Vec<DMatrix<f32>> = (0..d.groups)
-            .map(|g| self.actor_input(g, &b.x_next))
-            .collect();
         let arch = &self.arch;
+        let x_next = &b.x_next;
         let next_actions: Vec<DMatrix<f32>> = self
             .groups
             .par_iter()
             .zip(self.work.par_iter_mut())
-            .zip(inputs.par_iter().zip(eps_next.par_iter()))
-            .map(|((grp, work), (xin, eps))| {
-                let p = arch
-                    .actor
-                    .predict(&grp.actor_target, xin, &mut work.target_actor)?;
-                Ok(head_action(cfg.actor, p, eps, !gaussian))
+            .enumerate()
+            .map(|(g, (grp, work))| {
+                let eps = update_noise(arch, bsz, work)?;
+                actor_input_into(arch, g, x_next, &mut work.target_in);
+                let p = arch.actor.predict(
+                    &grp.actor_target,
+                    &work.target_in,
+                    &mut work.target_actor,
+                )?;
+                Ok(head_action(
+                    cfg.actor,
+                    p,
+                    &eps,
+                    cfg.actor != ActorMode::Gaussian,
+                ))
             })
             .collect::<Result<_>>()?;
+        let act0 = d.slots * d.obs;
         for (g, a) in next_actions.iter().enumerate() {
             for (j, s) in self.arch.group_slots(g).enumerate() {
                 for c in 0..bsz {
@@ -657,14 +651,13 @@ impl Trainer {
                     b.acted.rows(g, 1).into_owned(),
                 )
             };
-            let actor_in = self.actor_input(g, &b.x);
             jobs.push(GroupJob {
+                joint: &b.x,
                 x,
                 xn,
                 r,
                 done,
                 mask,
-                actor_in,
             });
         }
         let arch = &self.arch;
@@ -675,10 +668,9 @@ impl Trainer {
             .zip(self.opt_critic.par_iter_mut())
             .zip(self.work.par_iter_mut())
             .zip(jobs.par_iter())
-            .zip(eps_act.par_iter())
             .enumerate()
-            .map(|(g, (((((grp, oa), oc), work), job), eps))| {
-                let st = update_group(arch, g, grp, oa, oc, work, job, eps)?;
+            .map(|(g, ((((grp, oa), oc), work), job))| {
+                let st = update_group(arch, g, grp, oa, oc, work, job)?;
                 // --- update: targets --- (a group's targets are read only by its own next
                 // update, so each group moves its own here, in parallel)
                 polyak(&mut grp.actor_target, &grp.actor, cfg.tau);
@@ -722,12 +714,54 @@ impl Trainer {
 
 /// One group's share of a batch (the joint inputs are shared unless the critics are local).
 struct GroupJob<'a> {
+    /// the joint input with the replayed actions (the actors read their inputs from it)
+    joint: &'a DMatrix<f32>,
+    /// the group's critic inputs, now and next
     x: Cow<'a, DMatrix<f32>>,
     xn: Cow<'a, DMatrix<f32>>,
     r: DMatrix<f32>,
     done: DMatrix<f32>,
     mask: DMatrix<f32>,
-    actor_in: DMatrix<f32>,
+}
+
+/// Group `g`'s actor input from a joint input `x` (critic layout) into `out`, (actor_in, B):
+/// its own observation (MADDPG), or every observation and the alive flags (C-MADDPG).
+fn actor_input_into(arch: &Arch, g: usize, x: &DMatrix<f32>, out: &mut DMatrix<f32>) {
+    let d = &arch.dims;
+    let rows = x.nrows();
+    ensure_shape(out, d.actor_in, x.ncols());
+    let cols = out
+        .as_mut_slice()
+        .chunks_exact_mut(d.actor_in)
+        .zip(x.as_slice().chunks_exact(rows));
+    if arch.cfg.centralised {
+        let (obs, alive0) = (d.slots * d.obs, d.slots * d.obs + d.slots * d.act);
+        for (dst, src) in cols {
+            dst[..obs].copy_from_slice(&src[..obs]);
+            dst[obs..].copy_from_slice(&src[alive0..alive0 + d.slots]);
+        }
+    } else {
+        let at = g * d.obs;
+        for (dst, src) in cols {
+            dst.copy_from_slice(&src[at..at + d.obs]);
+        }
+    }
+}
+
+/// The next draw of a group's update noise: standard normal (group_act, B) in the gaussian
+/// mode, zeros in the tanh mode (deterministic targets, no sampling in the actor loss).
+fn update_noise(arch: &Arch, bsz: usize, work: &mut GroupCaches) -> Result<DMatrix<f32>> {
+    let rows = arch.dims.group_act;
+    if arch.cfg.actor != ActorMode::Gaussian {
+        return Ok(DMatrix::zeros(rows, bsz));
+    }
+    let rng = work.rng.as_mut().ok_or_else(|| AlgoError::Config {
+        key: "maddpg".into(),
+        message: "update noise drawn before the update seeded it".into(),
+    })?;
+    Ok(DMatrix::from_fn(rows, bsz, |_, _| {
+        standard_normal(rng) as f32
+    }))
 }
 
 fn clip(store: &mut ParamStore<f32>, cfg: &MaddpgConfig) -> Result<()> {
@@ -753,7 +787,6 @@ fn update_group(
     opt_critic: &mut Adam<f32>,
     work: &mut GroupCaches,
     job: &GroupJob,
-    eps: &DMatrix<f32>,
 ) -> Result<(CriticStats, ActorStats)> {
     let cfg = &arch.cfg;
     // --- update: critic --- y = r + γ(1 − done)·Q'(o', a')
@@ -779,14 +812,16 @@ fn update_group(
     opt_critic.step(&mut grp.critic)?;
     // --- update: actor --- −Q(o, a_1..μ_g(o)..a_N) + reg
     grp.actor.zero_grad();
+    let eps = update_noise(arch, job.joint.ncols(), work)?;
+    actor_input_into(arch, g, job.joint, &mut work.actor_in);
     let st = actor_loss(
         arch,
         &mut grp.actor,
         &grp.critic,
-        &job.actor_in,
+        &work.actor_in,
         &job.x,
         arch.action_rows(g),
-        eps,
+        &eps,
         &job.mask,
         &mut work.actor,
     )?;

@@ -341,7 +341,8 @@ pub fn ac_loss<T: Scalar>(
         dq[(0, c)] = es * inv_b;
         dq[(1, c)] = er * inv_b;
     }
-    arch.critic.backward(&mut live.critic, c_q, &dq)?;
+    arch.critic
+        .backward_params(&mut live.critic, c_q, None, &dq)?;
     st.critic = lc.as_f64();
     st.value = row(&q, 0).iter().map(|x| x.as_f64()).sum::<f64>() / n_cols as f64;
 
@@ -476,7 +477,8 @@ pub fn pg_loss<T: Scalar>(
         dv[(0, c)] = es * inv_b;
         dv[(1, c)] = er * inv_b;
     }
-    arch.critic.backward(&mut live.critic, c_v, &dv)?;
+    arch.critic
+        .backward_params(&mut live.critic, c_v, None, &dv)?;
     st.critic = lc.as_f64();
     st.value = row(&v, 0).iter().map(|x| x.as_f64()).sum::<f64>() / n_cols as f64;
 

@@ -86,7 +86,7 @@ fn policy_backward<T: Scalar>(
     dmean: &DMatrix<T>,
     dlog_std_col: &[T],
 ) -> Result<()> {
-    mlp.backward(store, &mut p.cache, dmean)?;
+    mlp.backward_params(store, &mut p.cache, None, dmean)?;
     let g = store.grad_mut(log_std);
     for (k, (&d, &open)) in dlog_std_col.iter().zip(&p.open).enumerate() {
         if open {
@@ -198,7 +198,7 @@ pub fn value_loss<T: Scalar>(
         dv[(0, j)] = T::of_f64(2.0 / denom) * e;
     }
     if grad {
-        mlp.backward(store, &mut cache, &dv)?;
+        mlp.backward_params(store, &mut cache, None, &dv)?;
     }
     Ok((loss / denom, v.iter().map(|x| x.as_f64()).sum()))
 }
