@@ -137,6 +137,36 @@ fn bench_physics_reports_both_rates() {
 }
 
 #[test]
+fn bench_train_runs_only_the_methods_asked_for() {
+    let out = smal(
+        &common::root(),
+        &[
+            "bench",
+            "train",
+            "--env",
+            "waterworld",
+            "--algo",
+            "maddpg",
+            "--seconds",
+            "0.3",
+            "--json",
+        ],
+    );
+    let (stdout, stderr) = text(&out);
+    assert!(out.status.success(), "{stderr}");
+    let v: serde_json::Value = serde_json::from_str(stdout.lines().last().unwrap()).unwrap();
+    let runs = v["runs"].as_array().unwrap();
+    assert_eq!(runs.len(), 1, "{stdout}");
+    assert_eq!(runs[0]["algo"], "maddpg");
+    assert!(runs[0]["env_steps_per_s"].as_f64().unwrap() > 0.0);
+    assert!(runs[0]["machine_gemm_gflops"].as_f64().unwrap() > 0.0);
+    let out = smal(&common::root(), &["bench", "train", "--algo", "ppo"]);
+    let (_, stderr) = text(&out);
+    assert!(!out.status.success());
+    assert!(stderr.contains("ppo"), "{stderr}");
+}
+
+#[test]
 fn rollout_records_and_replays_and_names_the_agent_of_a_bad_row() {
     let dir = tempfile::tempdir().unwrap();
     let csv = dir.path().join("r.csv");

@@ -143,14 +143,24 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
             // one update every 10 env steps; about 150 env-steps/s on this machine)
             let waterworld = names.iter().any(|n| n == "waterworld");
             if waterworld && wants("maddpg") {
+                // this shared machine's speed varies by up to 1.5× over an hour; the bare
+                // product rate measured just before says which phase a figure came from
+                let machine = crate::nn::bench::run(&crate::nn::bench::BenchOptions {
+                    seconds: 1.0,
+                    ..crate::nn::bench::BenchOptions::default()
+                })?;
                 let rate = crate::algos::maddpg::bench_train("waterworld", *seconds, 128, 10)?;
                 super::outln!(
-                    "  {:<14} maddpg    {rate:>10.0}  (batch 128 every 10 steps)",
-                    "waterworld"
+                    "  {:<14} maddpg    {rate:>10.0}  (batch 128 every 10 steps; {:.1}× the \
+                     ~150 of a PyTorch framework; bare products here now {:.0} GFLOP/s per \
+                     thread)",
+                    "waterworld",
+                    rate / 150.0,
+                    machine.peak_gflops
                 );
                 rows.push(serde_json::json!({
                     "env": "waterworld", "algo": "maddpg", "batch": 128, "update_every": 10,
-                    "env_steps_per_s": rate
+                    "env_steps_per_s": rate, "machine_gemm_gflops": machine.peak_gflops
                 }));
             }
             // IC3Net at its default schedule: one update per 8000 env steps of whole episodes

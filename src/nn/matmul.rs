@@ -1,8 +1,8 @@
 //! Every matrix product of the networks: `c ← α op(a) op(b) + β c`, with `op` the identity or
 //! the transpose, computed in place into an existing buffer.
 //!
-//! The products run on faer's sequential `matmul` (the `gemm` kernels, chosen at run time for
-//! the CPU: AVX2/FMA on x86-64). Two properties decide the backend:
+//! The products run on faer's sequential `matmul` (kernels chosen at run time for the CPU:
+//! AVX-512 or AVX2/FMA on x86-64). Two properties decide the backend:
 //! - **no allocation per call**: its packing buffers live in thread-local storage, allocated once
 //!   per thread, so a layer's forward and backward allocate nothing in steady state
 //!   (`tests/nn_alloc.rs`); nalgebra's own backend (matrixmultiply) allocates its packing buffer
@@ -51,12 +51,13 @@ fn product<T: Scalar>(c: &mut DMatrix<T>, alpha: T, a: MatRef<'_, T>, b: MatRef<
 
 /// Executes `vzeroupper` after a product on x86-64 CPUs with AVX2.
 ///
-/// faer's x86 kernels are hand-written assembly that returns with the upper halves of the
-/// vector registers dirty, which the calling convention forbids. Until something clears them,
-/// every legacy-SSE instruction (all scalar float code compiled for baseline x86-64, libm's
-/// `expf`, MuJoCo) carries a false dependency on those halves: measured here, a 512-element
-/// Gaussian head took 77 µs after a product instead of 3.5 µs, and a MADDPG update spent ~30%
-/// of its time on such stalls. The instruction changes no value.
+/// faer's x86 kernels are generated assembly that returns with the upper halves of the vector
+/// registers dirty (compiled code always clears them at a function boundary). Until something
+/// clears them, every legacy-SSE instruction (scalar float code compiled for baseline x86-64,
+/// C libraries such as MuJoCo) carries a false dependency on those halves. Measured here: a
+/// 512-element Gaussian head took 77 µs after a product (3.5 µs in a build for AVX2, whose
+/// VEX encoding does not pay the penalty), and MADDPG on one thread trained at ~570 env
+/// steps/s without this call and ~800 with it. The instruction changes no value.
 #[inline]
 fn clear_upper_simd_state() {
     #[cfg(target_arch = "x86_64")]
