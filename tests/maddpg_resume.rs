@@ -5,6 +5,9 @@ use smal::algos::maddpg::config::{ActorMode, MaddpgConfig};
 use smal::algos::maddpg::{train_in_dir, RunSpec, Trainer};
 use smal::algos::run::Quiet;
 
+mod common;
+use common::{on_threads, strip_sps};
+
 fn spec(cfg: &MaddpgConfig, steps: u64) -> RunSpec {
     RunSpec {
         env: "signal".into(),
@@ -21,14 +24,6 @@ fn spec(cfg: &MaddpgConfig, steps: u64) -> RunSpec {
             ..cfg.clone()
         },
     }
-}
-
-// every column but the wall-clock speed
-fn strip_sps(text: &str) -> String {
-    text.lines()
-        .map(|l| l.rsplit_once(',').map_or(l, |(a, _)| a).to_string())
-        .collect::<Vec<_>>()
-        .join("\n")
 }
 
 fn params(tr: &Trainer) -> Vec<(String, Vec<u32>)> {
@@ -95,17 +90,12 @@ fn resumed_cmaddpg_tanh_run_equals_straight_run() {
 fn a_maddpg_run_is_the_same_on_1_and_3_threads() {
     // the groups update in parallel, each with its own noise stream seeded in group order
     let run = |threads: usize| {
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build()
-            .unwrap();
-        let tmp = tempfile::tempdir().unwrap();
         let s = spec(&MaddpgConfig::default(), 300);
-        let tr = pool
-            .install(|| train_in_dir(tmp.path(), Some((&s, "")), None, &mut Quiet))
-            .unwrap();
-        let up = std::fs::read_to_string(tmp.path().join("updates.csv")).unwrap();
-        (strip_sps(&up), params(&tr))
+        on_threads(threads, |dir| {
+            let tr = train_in_dir(dir, Some((&s, "")), None, &mut Quiet).unwrap();
+            let up = std::fs::read_to_string(dir.join("updates.csv")).unwrap();
+            (strip_sps(&up), params(&tr))
+        })
     };
     let (u1, p1) = run(1);
     let (u3, p3) = run(3);

@@ -8,7 +8,7 @@ use smal::algos::smal::train::stores;
 use smal::algos::smal::{RunSpec, SmalConfig};
 
 mod common;
-use common::strip_sps;
+use common::{on_threads, strip_sps};
 
 fn spec(learner: Learner, steps: u64) -> RunSpec {
     RunSpec {
@@ -86,17 +86,15 @@ fn resumed_pg_run_equals_straight_run() {
 fn a_run_is_the_same_on_1_and_3_threads() {
     for learner in [Learner::Ac, Learner::Pg] {
         let run = |threads: usize| {
-            let pool = rayon::ThreadPoolBuilder::new()
-                .num_threads(threads)
-                .build()
-                .unwrap();
-            let tmp = tempfile::tempdir().unwrap();
             let mut s = spec(learner, 300);
             s.smal.shards = 3;
-            let tr = pool
-                .install(|| train_in_dir(tmp.path(), Some((&s, "")), None, &mut Quiet))
-                .unwrap();
-            let up = std::fs::read_to_string(tmp.path().join("updates.csv")).unwrap();
+            let (tr, up) = on_threads(threads, |dir| {
+                let tr = train_in_dir(dir, Some((&s, "")), None, &mut Quiet).unwrap();
+                (
+                    tr,
+                    std::fs::read_to_string(dir.join("updates.csv")).unwrap(),
+                )
+            });
             let bits: Vec<u32> = stores(&tr)
                 .iter()
                 .flat_map(|st| {

@@ -58,3 +58,14 @@ pub fn strip_sps(text: &str) -> String {
         .collect::<Vec<_>>()
         .join("\n")
 }
+
+/// Runs `f` in a fresh temporary directory on a rayon pool of `threads` threads (for the
+/// "same bits on any thread count" tests).
+pub fn on_threads<R: Send>(threads: usize, f: impl FnOnce(&Path) -> R + Send) -> R {
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .unwrap();
+    let tmp = tempfile::tempdir().unwrap();
+    pool.install(|| f(tmp.path()))
+}
