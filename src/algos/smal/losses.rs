@@ -291,6 +291,73 @@ pub fn critic_input<T: Scalar>(
     }
 }
 
+/// The graph term of either learner: re-infers the edges v with the stored gate noise (live
+/// φ, ψ), evaluates the frozen policy at the messages received over v, and backpropagates
+/// through the messages into φ and ψ, with the sparsity penalty (λ/K) Σ_k J2_k.
+///
+/// `objective(out, j2_term, frozen critic, its cache)` turns the frozen policy's output
+/// (head, cols) into the learner's graph loss, `j2_term` = (λ/K) Σ J2 included, and its
+/// gradient w.r.t. that output. Does nothing unless the batch trains a learned graph.
+fn graph_term<T: Scalar>(
+    arch: &Arch,
+    live: &mut Stores<T>,
+    frozen: &mut Stores<T>,
+    b: &Batch<T>,
+    caches: &mut LossCaches<T>,
+    st: &mut LossStats,
+    objective: impl FnOnce(
+        &DMatrix<T>,
+        T,
+        &mut crate::nn::params::ParamStore<T>,
+        &mut MlpCache<T>,
+    ) -> Result<(T, DMatrix<T>)>,
+) -> Result<()> {
+    let (d, cfg) = (&arch.dims, &arch.cfg);
+    if !(b.train_graph && cfg.graph == GraphKind::Learned) {
+        return Ok(());
+    }
+    let k = b.denoms().1;
+    let inv_k = T::one() / T::of_f64(k as f64);
+    let lam = T::of_f64(cfg.lambda);
+    let mut ef = arch.infer_edges(
+        &live.graph,
+        &b.layout,
+        &b.h_src,
+        &b.g_src,
+        Some(&b.gate_noise),
+    )?;
+    let j2 = arch.j2(&b.layout, &ef);
+    let mbar_g = received(arch, b, &b.m, &ef.v);
+    let xg = arch.pi_input(&b.layout, &b.obs, &b.h, &mbar_g);
+    let c_pg = &mut caches.graph_pi;
+    let outg = arch.pi.forward(&frozen.agent, &xg, c_pg)?.clone();
+    let (lg, dout) = objective(
+        &outg,
+        lam * j2 * inv_k,
+        &mut frozen.critic,
+        &mut caches.graph_critic,
+    )?;
+    let dxg = arch.pi.backward(&mut frozen.agent, c_pg, &dout)?;
+    let dmbar = rows_of(dxg, d.obs + d.h, d.m);
+    let dv = if cfg.share_messages {
+        messages_backward(
+            cfg.message_norm,
+            cfg.mode,
+            &b.layout,
+            &b.m,
+            &ef.v,
+            &dmbar,
+            None,
+        )
+    } else {
+        b.layout.n.iter().map(|&n| DMatrix::zeros(n, n)).collect()
+    };
+    arch.infer_edges_backward(&mut live.graph, &b.layout, &mut ef, &dv, lam * inv_k)?;
+    st.graph = lg.as_f64();
+    st.j2 = j2.as_f64() / k as f64;
+    Ok(())
+}
+
 /// The off-policy actor-critic loss; accumulates gradients into `live` (not zeroed here).
 ///
 /// - critic: `½ mean[(Q̂ − y_s)² + (Q_raw − y_r)²]`, `y_s = R̂ + γ(1−d)(Q̂'(s', a') − α log π(a'))`,
@@ -393,51 +460,27 @@ pub fn ac_loss<T: Scalar>(
         / n_cols as f64;
 
     // --- graph (φ and ψ) ---
-    if b.train_graph && cfg.graph == GraphKind::Learned {
-        let k = n_steps;
-        let inv_k = T::one() / T::of_f64(k as f64);
-        let lam = T::of_f64(cfg.lambda);
-        let mut ef = arch.infer_edges(
-            &live.graph,
-            &b.layout,
-            &b.h_src,
-            &b.g_src,
-            Some(&b.gate_noise),
-        )?;
-        let j2 = arch.j2(&b.layout, &ef);
-        let mbar_g = received(arch, b, &b.m, &ef.v);
-        let xg = arch.pi_input(&b.layout, &b.obs, &b.h, &mbar_g);
-        let c_pg = &mut caches.graph_pi;
-        let outg = arch.pi.forward(&frozen.agent, &xg, c_pg)?.clone();
-        let headg = PolicyHead::sample(&outg, &b.eps_graph, false);
-        let qg_in = critic_input(&b.obs, &b.h, &b.mbar, Some(&headg.a));
-        let c_qg = &mut caches.graph_critic;
-        let qg = arch.critic.forward(&frozen.critic, &qg_in, c_qg)?.clone();
-        let lg = -(row(&qg, 1).iter().fold(T::zero(), |s, &x| s + x)) * inv_k + lam * j2 * inv_k;
-        let mut dqg = DMatrix::zeros(2, cols);
-        dqg.row_mut(1).fill(-inv_k);
-        let dxq = arch.critic.backward(&mut frozen.critic, c_qg, &dqg)?;
-        let da = rows_of(dxq, d.obs + d.h + d.m, d.act);
-        let dout = headg.backward_rsample(Some(&da), None);
-        let dxg = arch.pi.backward(&mut frozen.agent, c_pg, &dout)?;
-        let dmbar = rows_of(dxg, d.obs + d.h, d.m);
-        let dv = if cfg.share_messages {
-            messages_backward(
-                cfg.message_norm,
-                cfg.mode,
-                &b.layout,
-                &b.m,
-                &ef.v,
-                &dmbar,
-                None,
-            )
-        } else {
-            b.layout.n.iter().map(|&n| DMatrix::zeros(n, n)).collect()
-        };
-        arch.infer_edges_backward(&mut live.graph, &b.layout, &mut ef, &dv, lam * inv_k)?;
-        st.graph = lg.as_f64();
-        st.j2 = j2.as_f64() / k as f64;
-    }
+    // −(1/K) Σ Q_frozen(·, π_frozen(m̄(v))) through the frozen critic's action input
+    graph_term(
+        arch,
+        live,
+        frozen,
+        b,
+        caches,
+        &mut st,
+        |outg, j2_term, critic, c_qg| {
+            let inv_k = T::one() / T::of_f64(n_steps as f64);
+            let headg = PolicyHead::sample(outg, &b.eps_graph, false);
+            let qg_in = critic_input(&b.obs, &b.h, &b.mbar, Some(&headg.a));
+            let qg = arch.critic.forward(critic, &qg_in, c_qg)?.clone();
+            let lg = -(row(&qg, 1).iter().fold(T::zero(), |s, &x| s + x)) * inv_k + j2_term;
+            let mut dqg = DMatrix::zeros(2, cols);
+            dqg.row_mut(1).fill(-inv_k);
+            let dxq = arch.critic.backward(critic, c_qg, &dqg)?;
+            let da = rows_of(dxq, d.obs + d.h + d.m, d.act);
+            Ok((lg, headg.backward_rsample(Some(&da), None)))
+        },
+    )?;
     st.total = st.critic + st.actor + st.graph;
     Ok(st)
 }
@@ -538,49 +581,26 @@ pub fn pg_loss<T: Scalar>(
     st.entropy = row(&ent, 0).iter().map(|x| x.as_f64()).sum::<f64>() / n_cols as f64;
 
     // --- graph (φ and ψ) ---
-    if b.train_graph && cfg.graph == GraphKind::Learned {
-        let k = n_steps;
-        let inv_k = T::one() / T::of_f64(k as f64);
-        let lam = T::of_f64(cfg.lambda);
-        let mut ef = arch.infer_edges(
-            &live.graph,
-            &b.layout,
-            &b.h_src,
-            &b.g_src,
-            Some(&b.gate_noise),
-        )?;
-        let j2 = arch.j2(&b.layout, &ef);
-        let mbar_g = received(arch, b, &b.m, &ef.v);
-        let xg = arch.pi_input(&b.layout, &b.obs, &b.h, &mbar_g);
-        let c_pg = &mut caches.graph_pi;
-        let outg = arch.pi.forward(&frozen.agent, &xg, c_pg)?.clone();
-        let headg = PolicyHead::score(&outg, &b.u);
-        let mut lg = lam * j2 * inv_k;
-        let mut dl = DMatrix::zeros(1, cols);
-        for c in 0..cols {
-            lg -= headg.logp[(0, c)] * b.adv_team[(0, c)] * inv_k;
-            dl[(0, c)] = -b.adv_team[(0, c)] * inv_k;
-        }
-        let dout = headg.backward_score(&dl, None);
-        let dxg = arch.pi.backward(&mut frozen.agent, c_pg, &dout)?;
-        let dmbar = rows_of(dxg, d.obs + d.h, d.m);
-        let dvv = if cfg.share_messages {
-            messages_backward(
-                cfg.message_norm,
-                cfg.mode,
-                &b.layout,
-                &b.m,
-                &ef.v,
-                &dmbar,
-                None,
-            )
-        } else {
-            b.layout.n.iter().map(|&n| DMatrix::zeros(n, n)).collect()
-        };
-        arch.infer_edges_backward(&mut live.graph, &b.layout, &mut ef, &dvv, lam * inv_k)?;
-        st.graph = lg.as_f64();
-        st.j2 = j2.as_f64() / k as f64;
-    }
+    // −(1/K) Σ log π_frozen(u | m̄(v)) · A_team
+    graph_term(
+        arch,
+        live,
+        frozen,
+        b,
+        caches,
+        &mut st,
+        |outg, j2_term, _, _| {
+            let inv_k = T::one() / T::of_f64(n_steps as f64);
+            let headg = PolicyHead::score(outg, &b.u);
+            let mut lg = j2_term;
+            let mut dl = DMatrix::zeros(1, cols);
+            for c in 0..cols {
+                lg -= headg.logp[(0, c)] * b.adv_team[(0, c)] * inv_k;
+                dl[(0, c)] = -b.adv_team[(0, c)] * inv_k;
+            }
+            Ok((lg, headg.backward_score(&dl, None)))
+        },
+    )?;
     st.total = st.critic + st.actor + st.graph;
     Ok(st)
 }
