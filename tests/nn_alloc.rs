@@ -79,6 +79,17 @@ fn mlp_steady_state_and_adam_allocate_nothing() {
         adam.step(&mut store).unwrap();
     }
     assert_eq!(allocs() - before, 0);
+    // the fused step (MADDPG's) too, given its scales
+    let mut target = store.clone();
+    let scales = vec![0.5f32; store.len()];
+    adam.step_fused(&mut store, &scales, &mut target, 0.01)
+        .unwrap();
+    let before = allocs();
+    for _ in 0..5 {
+        adam.step_fused(&mut store, &scales, &mut target, 0.01)
+            .unwrap();
+    }
+    assert_eq!(allocs() - before, 0, "step_fused");
     // a thin batch (the rollout's one column per agent), after its own first call, is steady too
     for cols in [4, 1] {
         let x2 = x.columns(0, cols).into_owned();

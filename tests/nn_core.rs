@@ -5,7 +5,7 @@ use nalgebra::DMatrix;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use smal::nn::checkpoint::{self, CheckpointMeta, RngState};
-use smal::nn::optim::{clip_grad_norm, clip_grad_norm_per_tensor};
+use smal::nn::optim::{clip_grad_norm, clip_grad_norm_per_tensor, clip_scales};
 use smal::nn::{init, Activation, Adam, Mlp, MlpCache, NnError, ParamStore, RmsProp};
 
 fn close(a: f64, b: f64, tol: f64) {
@@ -655,6 +655,84 @@ fn backward_params_gives_the_parameter_gradients_of_backward() {
         .is_err());
     assert!(mlp
         .backward_params(&mut b, &mut cb, Some(&x), &DMatrix::zeros(2, 7))
+        .is_err());
+}
+
+#[test]
+fn fused_step_equals_clip_step_polyak_and_zero_one_after_the_other() {
+    let mut rng = ChaCha8Rng::seed_from_u64(6);
+    let mut store = ParamStore::<f32>::new();
+    let mlp = Mlp::new(
+        &mut store,
+        "q",
+        &[9, 16, 1],
+        Activation::Relu,
+        Activation::Identity,
+        &mut rng,
+    )
+    .unwrap();
+    let bits = |s: &ParamStore<f32>| -> Vec<u32> {
+        s.ids()
+            .flat_map(|id| {
+                let (v, g) = (s.value(id), s.grad(id));
+                v.iter()
+                    .chain(g.iter())
+                    .map(|x| x.to_bits())
+                    .collect::<Vec<_>>()
+            })
+            .collect()
+    };
+    for per_tensor in [false, true] {
+        let (mut a, mut b) = (store.clone(), store.clone());
+        let mut target_a: ParamStore<f32> = store.clone();
+        for id in store.ids() {
+            target_a.value_mut(id).add_scalar_mut(0.25);
+        }
+        let mut target_b = target_a.clone();
+        let (mut adam_a, mut adam_b) = (Adam::<f32>::new(1e-2), Adam::<f32>::new(1e-2));
+        for step in 0..4 {
+            // large gradients, so clipping at 0.5 is active
+            let x: DMatrix<f32> = init::uniform(9, 5, -3.0, 3.0, &mut rng);
+            let dout: DMatrix<f32> = init::uniform(1, 5, -40.0, 40.0, &mut rng);
+            for s in [&mut a, &mut b] {
+                let mut c = MlpCache::default();
+                mlp.forward(s, &x, &mut c).unwrap();
+                mlp.backward(s, &mut c, &dout).unwrap();
+            }
+            // one after the other
+            let norm = if per_tensor {
+                clip_grad_norm_per_tensor(&mut a, 0.5).unwrap()
+            } else {
+                clip_grad_norm(&mut a, 0.5).unwrap()
+            };
+            assert!(norm > 0.5, "step {step}: clipping inactive ({norm})");
+            adam_a.step(&mut a).unwrap();
+            for id in a.ids() {
+                let p = a.value(id).clone();
+                let t = target_a.value_mut(id);
+                for (t, &p) in t.iter_mut().zip(p.iter()) {
+                    *t = 0.99 * *t + 0.01 * p;
+                }
+            }
+            a.zero_grad();
+            // fused
+            let scales = clip_scales(&b, 0.5, per_tensor).unwrap();
+            adam_b
+                .step_fused(&mut b, &scales, &mut target_b, 0.01)
+                .unwrap();
+            assert_eq!(bits(&a), bits(&b), "per_tensor {per_tensor}, step {step}");
+            assert_eq!(bits(&target_a), bits(&target_b), "targets, step {step}");
+        }
+    }
+    // mismatched scales or targets are errors
+    let mut adam = Adam::<f32>::new(1e-3);
+    let mut other = ParamStore::<f32>::new();
+    assert!(adam
+        .step_fused(&mut store.clone(), &[1.0], &mut store.clone(), 0.01)
+        .is_err());
+    let ones = vec![1.0; store.len()];
+    assert!(adam
+        .step_fused(&mut store.clone(), &ones, &mut other, 0.01)
         .is_err());
 }
 

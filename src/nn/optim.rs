@@ -93,16 +93,7 @@ impl<T: Scalar> Adam<T> {
 
     /// One update of every tensor in `store` from its accumulated gradient.
     pub fn step(&mut self, store: &mut ParamStore<T>) -> Result<()> {
-        ensure_state(&mut self.m, store)?;
-        ensure_state(&mut self.v, store)?;
-        self.t += 1;
-        let t = i32::try_from(self.t).unwrap_or(i32::MAX);
-        let one = T::one();
-        let bc1 = one - self.beta1.powi(t);
-        let bc2 = one - self.beta2.powi(t);
-        let (b1, b2, eps) = (self.beta1, self.beta2, self.eps);
-        let (c1, c2) = (one - b1, one - b2);
-        let (step, inv_bc2) = (self.lr / bc1, one / bc2);
+        let k = self.begin_step(store)?;
         let (values, grads) = store.values_mut_and_grads();
         for (((p, g), m), v) in values
             .iter_mut()
@@ -116,26 +107,129 @@ impl<T: Scalar> Adam<T> {
                 .zip(g.as_slice())
                 .zip(m.as_mut_slice())
                 .zip(v.as_mut_slice());
-            // p -= lr·m̂ / (√v̂ + ε) with m̂ = m / bc1, v̂ = v / bc2: one square root and one
-            // division per element, the bias corrections folded into two constants. Moments
-            // below TINY (gradients below TINY_GRAD) are flushed to zero, as a CPU's
-            // flush-to-zero mode would: a parameter whose gradient stops (an input that is
-            // mostly 0) otherwise decays through the subnormal range, where x86 arithmetic
-            // is ~100× slower, for thousands of steps (v shrinks by β2 per step). The change
-            // to the step is below lr·1e-10.
-            let (tiny, tiny_g, zero) = (T::of_f64(TINY), T::of_f64(TINY_GRAD), T::zero());
             vectorized(move || {
                 for (((p, &g), m), v) in it {
-                    let g = if g.abs() < tiny_g { zero } else { g };
-                    let mn = b1 * *m + c1 * g;
-                    let vn = b2 * *v + c2 * (g * g);
-                    *m = if mn.abs() < tiny { zero } else { mn };
-                    *v = if vn < tiny { zero } else { vn };
-                    *p -= step * *m / ((*v * inv_bc2).sqrt() + eps);
+                    k.apply(p, g, m, v);
                 }
             });
         }
         Ok(())
+    }
+
+    /// [`Adam::step`] with two neighbours folded into its pass over memory (MADDPG runs all
+    /// three on every network): each tensor's gradient is first multiplied by its
+    /// `grad_scales` entry (clipping factors from [`clip_scales`]; 1 leaves it as is), and
+    /// `target ← (1 − τ)·target + τ·p` averages the new values into a polyak copy with the
+    /// same layout. The gradients are left zero. Same bits as scaling, stepping, averaging and
+    /// zeroing one after the other.
+    pub fn step_fused(
+        &mut self,
+        store: &mut ParamStore<T>,
+        grad_scales: &[T],
+        target: &mut ParamStore<T>,
+        tau: f64,
+    ) -> Result<()> {
+        if grad_scales.len() != store.len() || target.len() != store.len() {
+            return Err(NnError::InvalidArgument {
+                what: "Adam::step_fused".to_string(),
+                message: format!(
+                    "{} tensors, {} gradient scales and {} target tensors",
+                    store.len(),
+                    grad_scales.len(),
+                    target.len()
+                ),
+            });
+        }
+        for id in store.ids() {
+            check_shape(
+                target.name(id),
+                store.value(id).shape(),
+                target.value(id).shape(),
+            )?;
+        }
+        let k = self.begin_step(store)?;
+        let (tau, keep) = (T::of_f64(tau), T::one() - T::of_f64(tau));
+        let (values, grads) = store.values_and_grads_mut();
+        let (targets, _) = target.values_mut_and_grads();
+        for (((((p, g), m), v), t), &scale) in values
+            .iter_mut()
+            .zip(grads.iter_mut())
+            .zip(&mut self.m)
+            .zip(&mut self.v)
+            .zip(targets.iter_mut())
+            .zip(grad_scales)
+        {
+            let it = p
+                .as_mut_slice()
+                .iter_mut()
+                .zip(g.as_mut_slice())
+                .zip(m.as_mut_slice())
+                .zip(v.as_mut_slice())
+                .zip(t.as_mut_slice());
+            vectorized(move || {
+                for ((((p, g), m), v), t) in it {
+                    k.apply(p, *g * scale, m, v);
+                    *g = T::zero();
+                    *t = keep * *t + tau * *p;
+                }
+            });
+        }
+        Ok(())
+    }
+
+    // counts the step and shapes the moments; the step's constants
+    fn begin_step(&mut self, store: &ParamStore<T>) -> Result<AdamStep<T>> {
+        ensure_state(&mut self.m, store)?;
+        ensure_state(&mut self.v, store)?;
+        self.t += 1;
+        let t = i32::try_from(self.t).unwrap_or(i32::MAX);
+        let one = T::one();
+        let bc1 = one - self.beta1.powi(t);
+        let bc2 = one - self.beta2.powi(t);
+        Ok(AdamStep {
+            b1: self.beta1,
+            b2: self.beta2,
+            c1: one - self.beta1,
+            c2: one - self.beta2,
+            eps: self.eps,
+            step: self.lr / bc1,
+            inv_bc2: one / bc2,
+            tiny: T::of_f64(TINY),
+            tiny_g: T::of_f64(TINY_GRAD),
+        })
+    }
+}
+
+/// The constants of one Adam step (bias corrections folded in).
+#[derive(Clone, Copy)]
+struct AdamStep<T> {
+    b1: T,
+    b2: T,
+    c1: T,
+    c2: T,
+    eps: T,
+    step: T,
+    inv_bc2: T,
+    tiny: T,
+    tiny_g: T,
+}
+
+impl<T: Scalar> AdamStep<T> {
+    /// p -= lr·m̂ / (√v̂ + ε) with m̂ = m / bc1, v̂ = v / bc2: one square root and one division
+    /// per element. Moments below TINY (gradients below TINY_GRAD) are flushed to zero, as a
+    /// CPU's flush-to-zero mode would: a parameter whose gradient stops (an input that is
+    /// mostly 0) otherwise decays through the subnormal range, where x86 arithmetic is ~100×
+    /// slower, for thousands of steps (v shrinks by β2 per step). The change to the step is
+    /// below lr·1e-10.
+    #[inline(always)]
+    fn apply(self, p: &mut T, g: T, m: &mut T, v: &mut T) {
+        let zero = T::zero();
+        let g = if g.abs() < self.tiny_g { zero } else { g };
+        let mn = self.b1 * *m + self.c1 * g;
+        let vn = self.b2 * *v + self.c2 * (g * g);
+        *m = if mn.abs() < self.tiny { zero } else { mn };
+        *v = if vn < self.tiny { zero } else { vn };
+        *p -= self.step * *m / ((*v * self.inv_bc2).sqrt() + self.eps);
     }
 }
 
@@ -259,6 +353,34 @@ impl<T: Scalar> OptimizerState<T> for RmsProp<T> {
     fn set_step_count(&mut self, t: u64) {
         self.t = t;
     }
+}
+
+/// The factor of each gradient tensor that clipping by `max_norm` applies, without applying
+/// it: the global norm's factor for every tensor (`per_tensor = false`, as [`clip_grad_norm`])
+/// or each tensor's own (as [`clip_grad_norm_per_tensor`]); 1 where no clipping is needed.
+/// For [`Adam::step_fused`].
+pub fn clip_scales<T: Scalar>(
+    store: &ParamStore<T>,
+    max_norm: f64,
+    per_tensor: bool,
+) -> Result<Vec<T>> {
+    check_positive("clip_scales: max_norm", max_norm)?;
+    let factor = |norm: T| {
+        let f = T::of_f64(max_norm) / (norm + T::of_f64(1e-6));
+        if f < T::one() {
+            f
+        } else {
+            T::one()
+        }
+    };
+    Ok(if per_tensor {
+        store
+            .ids()
+            .map(|id| factor(store.grad(id).norm()))
+            .collect()
+    } else {
+        vec![factor(store.grad_norm()); store.len()]
+    })
 }
 
 /// Scales all gradients together so their global norm is at most `max_norm`; returns the norm before.

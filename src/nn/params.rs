@@ -106,6 +106,11 @@ impl<T: Scalar> ParamStore<T> {
         (&mut self.values, &self.grads)
     }
 
+    /// All values and all gradients, both mutable (optimisers that also clear the gradients).
+    pub fn values_and_grads_mut(&mut self) -> (&mut [DMatrix<T>], &mut [DMatrix<T>]) {
+        (&mut self.values, &mut self.grads)
+    }
+
     /// All gradients, mutable, for clipping.
     pub fn grads_mut(&mut self) -> &mut [DMatrix<T>] {
         &mut self.grads

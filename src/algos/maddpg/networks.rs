@@ -182,22 +182,6 @@ pub fn build<T: Scalar, R: Rng>(
     ))
 }
 
-/// `target ← (1 − τ)·target + τ·source`, tensor by tensor (same names and shapes).
-pub fn polyak<T: Scalar>(target: &mut ParamStore<T>, source: &ParamStore<T>, tau: f64) {
-    let tau = T::of_f64(tau);
-    let keep = T::one() - tau;
-    let ids: Vec<_> = source.ids().collect();
-    for id in ids {
-        let src = source.value(id).as_slice();
-        let dst = target.value_mut(id).as_mut_slice();
-        crate::nn::simd::vectorized(move || {
-            for (t, &s) in dst.iter_mut().zip(src) {
-                *t = keep * *t + tau * s;
-            }
-        });
-    }
-}
-
 /// A zero matrix of `rows` × `cols` (helper for the batch builders).
 pub fn zeros<T: Scalar>(rows: usize, cols: usize) -> DMatrix<T> {
     DMatrix::zeros(rows, cols)

@@ -21,7 +21,7 @@ use super::config::{ActorMode, Clip, MaddpgConfig};
 use super::losses::{
     actor_loss, critic_loss, critic_target, head_action, ActorCaches, ActorStats, CriticStats,
 };
-use super::networks::{build, polyak, Arch, Group};
+use super::networks::{build, Arch, Group};
 use super::Result;
 use crate::algos::replay::{Replay, StepRecord};
 use crate::algos::run::mean_std;
@@ -33,7 +33,7 @@ use crate::envs::vec::copy_seed;
 use crate::envs::{registry, AgentId, MultiAgentEnv};
 use crate::nn::init::standard_normal;
 use crate::nn::mlp::MlpCache;
-use crate::nn::optim::{clip_grad_norm, clip_grad_norm_per_tensor, Adam};
+use crate::nn::optim::{clip_scales, Adam};
 use crate::nn::params::ParamStore;
 use crate::nn::scalar::ensure_shape;
 
@@ -670,12 +670,7 @@ impl Trainer {
             .zip(jobs.par_iter())
             .enumerate()
             .map(|(g, ((((grp, oa), oc), work), job))| {
-                let st = update_group(arch, g, grp, oa, oc, work, job)?;
-                // --- update: targets --- (a group's targets are read only by its own next
-                // update, so each group moves its own here, in parallel)
-                polyak(&mut grp.actor_target, &grp.actor, cfg.tau);
-                polyak(&mut grp.critic_target, &grp.critic, cfg.tau);
-                Ok(st)
+                update_group(arch, g, grp, oa, oc, work, job)
             })
             .collect::<Result<_>>()?;
         drop(jobs);
@@ -764,20 +759,27 @@ fn update_noise(arch: &Arch, bsz: usize, work: &mut GroupCaches) -> Result<DMatr
     }))
 }
 
-fn clip(store: &mut ParamStore<f32>, cfg: &MaddpgConfig) -> Result<()> {
-    match cfg.clip {
-        Clip::Global => {
-            clip_grad_norm(store, cfg.max_grad_norm)?;
-        }
-        Clip::PerTensor => {
-            clip_grad_norm_per_tensor(store, cfg.max_grad_norm)?;
-        }
-        Clip::None => {}
-    }
+/// One network's optimiser step: its gradients clipped as configured, Adam, and the polyak
+/// move of its target, in one pass ([`Adam::step_fused`]); leaves the gradients zero for the
+/// next loss. (A group's targets are read only by its own next update, so each moves its own
+/// as soon as its network has stepped.)
+fn step(
+    opt: &mut Adam<f32>,
+    store: &mut ParamStore<f32>,
+    target: &mut ParamStore<f32>,
+    cfg: &MaddpgConfig,
+) -> Result<()> {
+    let scales = match cfg.clip {
+        Clip::Global => clip_scales(store, cfg.max_grad_norm, false)?,
+        Clip::PerTensor => clip_scales(store, cfg.max_grad_norm, true)?,
+        Clip::None => vec![1.0; store.len()],
+    };
+    opt.step_fused(store, &scales, target, cfg.tau)?;
     Ok(())
 }
 
-/// The critic step, then the actor step on the updated critic (the official order).
+/// The critic step, then the actor step on the updated critic (the official order); each
+/// network's step also moves its target (`--- update: targets ---`).
 #[allow(clippy::too_many_arguments)]
 fn update_group(
     arch: &Arch,
@@ -799,7 +801,7 @@ fn update_group(
         cfg.gamma,
         &mut work.target_critic,
     )?;
-    grp.critic.zero_grad();
+    // the gradients are zero here: fresh stores start so, and every step leaves them so
     let cs = critic_loss(
         &arch.critic,
         &mut grp.critic,
@@ -808,10 +810,8 @@ fn update_group(
         &job.mask,
         &mut work.critic,
     )?;
-    clip(&mut grp.critic, cfg)?;
-    opt_critic.step(&mut grp.critic)?;
+    step(opt_critic, &mut grp.critic, &mut grp.critic_target, cfg)?;
     // --- update: actor --- −Q(o, a_1..μ_g(o)..a_N) + reg
-    grp.actor.zero_grad();
     let eps = update_noise(arch, job.joint.ncols(), work)?;
     actor_input_into(arch, g, job.joint, &mut work.actor_in);
     let st = actor_loss(
@@ -825,8 +825,7 @@ fn update_group(
         &job.mask,
         &mut work.actor,
     )?;
-    clip(&mut grp.actor, cfg)?;
-    opt_actor.step(&mut grp.actor)?;
+    step(opt_actor, &mut grp.actor, &mut grp.actor_target, cfg)?;
     Ok((cs, st))
 }
 
