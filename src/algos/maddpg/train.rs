@@ -774,6 +774,7 @@ fn step(
         Clip::PerTensor => clip_scales(store, cfg.max_grad_norm, true)?,
         Clip::None => vec![1.0; store.len()],
     };
+    // --- update: targets --- τ-average of the stepped network, in the same pass
     opt.step_fused(store, &scales, target, cfg.tau)?;
     Ok(())
 }
