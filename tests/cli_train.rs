@@ -1,20 +1,8 @@
 //! `smal train` on a tiny budget, `smal eval` on its run directory, `--resume`, and a bad
 //! config key named in the error.
 
-use std::process::Command;
-
-fn smal(cwd: &std::path::Path, args: &[&str]) -> (bool, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_smal"))
-        .args(args)
-        .current_dir(cwd)
-        .output()
-        .unwrap();
-    (
-        out.status.success(),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
-}
+mod common;
+use common::smal;
 
 #[test]
 fn train_then_eval_then_resume() {

@@ -48,6 +48,42 @@ pub trait Resumable: Algorithm + Sized {
     fn set_budget(&mut self, steps: u64);
 }
 
+/// Defines an algorithm's typed `train_in_dir` and implements [`Resumable`] for its trainer:
+/// fresh from `<trainer>::new(spec.clone())`, restored by `$restore(path)`, the budget in
+/// `spec.steps`. Used in each algorithm's module: `resumable_trainer!(Trainer, RunSpec,
+/// checkpoint::restore, "MADDPG / C-MADDPG");`.
+macro_rules! resumable_trainer {
+    ($trainer:ty, $spec:ty, $restore:path, $name:literal) => {
+        #[doc = concat!(
+                    "Trains in `dir`: [`crate::algos::run::train_in_dir`] for the ",
+                    $name,
+                    " trainer."
+                )]
+        pub fn train_in_dir(
+            dir: &std::path::Path,
+            spec: Option<(&$spec, &str)>,
+            resume: Option<Option<u64>>,
+            progress: &mut dyn crate::algos::run::Progress,
+        ) -> crate::algos::smal::Result<$trainer> {
+            crate::algos::run::train_in_dir(dir, spec, resume, progress)
+        }
+
+        impl crate::algos::run::Resumable for $trainer {
+            type Spec = $spec;
+            fn fresh(spec: &$spec) -> crate::algos::smal::Result<Self> {
+                <$trainer>::new(spec.clone())
+            }
+            fn restore(path: &std::path::Path) -> crate::algos::smal::Result<Self> {
+                $restore(path)
+            }
+            fn set_budget(&mut self, steps: u64) {
+                self.spec.steps = steps;
+            }
+        }
+    };
+}
+pub(crate) use resumable_trainer;
+
 /// Trains in `dir`. Fresh (`resume = None`): builds the trainer from `spec`, then writes its
 /// `config_toml` as `config.toml` and new metrics files. Resume (`Some(steps)`): restores the
 /// newest resumable checkpoint in `dir`, cuts the metrics files back to its step and trains to

@@ -19,36 +19,11 @@ pub mod losses;
 pub mod networks;
 pub mod train;
 
-use std::path::Path;
-
 pub use crate::algos::smal::AlgoError;
 pub use config::TrpoConfig;
 pub use train::{bench_train, evaluate, RunSpec, Trainer};
 
-use crate::algos::run::{self, Progress};
-
 /// Result type of PS-TRPO (the learners' shared error).
 pub type Result<T> = std::result::Result<T, AlgoError>;
 
-/// Trains in `dir`: [`crate::algos::run::train_in_dir`] for the PS-TRPO trainer.
-pub fn train_in_dir(
-    dir: &Path,
-    spec: Option<(&RunSpec, &str)>,
-    resume: Option<Option<u64>>,
-    progress: &mut dyn Progress,
-) -> Result<Trainer> {
-    run::train_in_dir(dir, spec, resume, progress)
-}
-
-impl run::Resumable for Trainer {
-    type Spec = RunSpec;
-    fn fresh(spec: &RunSpec) -> Result<Self> {
-        Trainer::new(spec.clone())
-    }
-    fn restore(path: &Path) -> Result<Self> {
-        checkpoint::restore(path)
-    }
-    fn set_budget(&mut self, steps: u64) {
-        self.spec.steps = steps;
-    }
-}
+crate::algos::run::resumable_trainer!(Trainer, RunSpec, checkpoint::restore, "PS-TRPO");
