@@ -51,14 +51,10 @@ pub trait Resumable: Algorithm + Sized {
 /// Defines an algorithm's typed `train_in_dir` and implements [`Resumable`] for its trainer:
 /// fresh from `<trainer>::new(spec.clone())`, restored by `$restore(path)`, the budget in
 /// `spec.steps`. Used in each algorithm's module: `resumable_trainer!(Trainer, RunSpec,
-/// checkpoint::restore, "MADDPG / C-MADDPG");`.
+/// checkpoint::restore);`.
 macro_rules! resumable_trainer {
-    ($trainer:ty, $spec:ty, $restore:path, $name:literal) => {
-        #[doc = concat!(
-                    "Trains in `dir`: [`crate::algos::run::train_in_dir`] for the ",
-                    $name,
-                    " trainer."
-                )]
+    ($trainer:ty, $spec:ty, $restore:path) => {
+        /// Trains in `dir`: [`crate::algos::run::train_in_dir`] for this module's trainer.
         pub fn train_in_dir(
             dir: &std::path::Path,
             spec: Option<(&$spec, &str)>,

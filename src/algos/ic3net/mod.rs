@@ -28,4 +28,4 @@ pub use train::{bench_train, evaluate, RunSpec, Trainer};
 /// Result type of IC3Net (the learners' shared error).
 pub type Result<T> = std::result::Result<T, AlgoError>;
 
-crate::algos::run::resumable_trainer!(Trainer, RunSpec, checkpoint::restore, "IC3Net");
+crate::algos::run::resumable_trainer!(Trainer, RunSpec, checkpoint::restore);

@@ -27,4 +27,4 @@ pub use train::{bench_train, evaluate, RunSpec, Trainer};
 /// Result type of MADDPG (the learners' shared error).
 pub type Result<T> = std::result::Result<T, AlgoError>;
 
-crate::algos::run::resumable_trainer!(Trainer, RunSpec, checkpoint::restore, "MADDPG / C-MADDPG");
+crate::algos::run::resumable_trainer!(Trainer, RunSpec, checkpoint::restore);

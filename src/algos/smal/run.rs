@@ -7,4 +7,4 @@ use super::checkpoint;
 use super::train::{RunSpec, Trainer};
 pub use crate::algos::run::{episode_header, last_resumable, update_header, Progress, Quiet};
 
-crate::algos::run::resumable_trainer!(Trainer, RunSpec, checkpoint::restore, "SMAL");
+crate::algos::run::resumable_trainer!(Trainer, RunSpec, checkpoint::restore);

@@ -26,4 +26,4 @@ pub use train::{bench_train, evaluate, RunSpec, Trainer};
 /// Result type of PS-TRPO (the learners' shared error).
 pub type Result<T> = std::result::Result<T, AlgoError>;
 
-crate::algos::run::resumable_trainer!(Trainer, RunSpec, checkpoint::restore, "PS-TRPO");
+crate::algos::run::resumable_trainer!(Trainer, RunSpec, checkpoint::restore);
