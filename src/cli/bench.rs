@@ -41,17 +41,18 @@ pub enum BenchWhat {
         #[arg(long)]
         json: bool,
     },
-    /// SMAL training env-steps/s, updates included, at the default schedule (one update of
-    /// batch 250 every 25 env steps); on Waterworld also MADDPG and IC3Net.
+    /// Training env-steps/s, updates included, of every registered algorithm at its benchmark
+    /// schedule (SMAL: both learners; MADDPG: batch 128 every 10 steps; IC3Net: one update per
+    /// 8000 steps; PS-TRPO: 12 000 agent-steps per iteration).
     Train {
         /// envs to run (default: waterworld, multiwalker, multiant)
         #[arg(long = "env")]
         envs: Vec<String>,
-        /// seconds per env
+        /// seconds per env and schedule
         #[arg(long, default_value_t = 10.0)]
         seconds: f64,
         /// methods to run (smal, maddpg, ic3net, trpo; default: all)
-        #[arg(long = "algo", value_parser = ["smal", "maddpg", "ic3net", "trpo"])]
+        #[arg(long = "algo", value_parser = super::train::algo_name)]
         algos: Vec<String>,
         /// also print a one-line JSON summary
         #[arg(long)]
@@ -112,7 +113,6 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
             algos,
             json,
         } => {
-            let wants = |a: &str| algos.is_empty() || algos.iter().any(|x| x == a);
             let names: Vec<String> = if names.is_empty() {
                 crate::envs::registry::ALL_ENVS
                     .iter()
@@ -122,70 +122,28 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
                 names.clone()
             };
             let mut rows = Vec::new();
-            use crate::algos::smal::config::Learner;
             super::outln!("train: env steps/s including updates");
-            if wants("smal") {
-                super::outln!(
-                    "  SMAL ac: batch 250 every 25 steps; pg, the default: rollouts of 1000 \
-                     steps, 4 epochs"
-                );
-            }
-            for name in names.iter().filter(|_| wants("smal")) {
-                for (label, learner) in [("ac", Learner::Ac), ("pg", Learner::Pg)] {
-                    let rate = crate::algos::smal::bench_train(name, learner, *seconds)?;
-                    super::outln!("  {name:<14} smal/{label}  {rate:>10.0}");
-                    rows.push(serde_json::json!({
-                        "env": name, "algo": format!("smal/{label}"), "env_steps_per_s": rate
-                    }));
+            for kind in crate::algos::registry::ALL {
+                if !(algos.is_empty() || algos.iter().any(|a| a == kind.name())) {
+                    continue;
                 }
-            }
-            // MADDPG at the schedule a PyTorch framework uses by default (BenchMARL: batch 128,
-            // one update every 10 env steps; about 150 env-steps/s on this machine)
-            let waterworld = names.iter().any(|n| n == "waterworld");
-            if waterworld && wants("maddpg") {
-                // this shared machine's speed varies by up to 1.5× over an hour; the bare
-                // product rate measured just before says which phase a figure came from
-                let machine = crate::nn::bench::run(&crate::nn::bench::BenchOptions {
-                    seconds: 1.0,
-                    ..crate::nn::bench::BenchOptions::default()
-                })?;
-                let rate = crate::algos::maddpg::bench_train("waterworld", *seconds, 128, 10)?;
-                super::outln!(
-                    "  {:<14} maddpg    {rate:>10.0}  (batch 128 every 10 steps; {:.1}× the \
-                     ~150 of a PyTorch framework; bare products here now {:.0} GFLOP/s per \
-                     thread)",
-                    "waterworld",
-                    rate / 150.0,
-                    machine.peak_gflops
-                );
-                rows.push(serde_json::json!({
-                    "env": "waterworld", "algo": "maddpg", "batch": 128, "update_every": 10,
-                    "env_steps_per_s": rate, "machine_gemm_gflops": machine.peak_gflops
-                }));
-            }
-            // IC3Net at its default schedule: one update per 8000 env steps of whole episodes
-            if waterworld && wants("ic3net") {
-                let rate = crate::algos::ic3net::bench_train("waterworld", *seconds)?;
-                super::outln!(
-                    "  {:<14} ic3net    {rate:>10.0}  (one update per 8000 steps)",
-                    "waterworld"
-                );
-                rows.push(serde_json::json!({
-                    "env": "waterworld", "algo": "ic3net", "batch_steps": 8000,
-                    "env_steps_per_s": rate
-                }));
-            }
-            // PS-TRPO at its default iteration (12 000 agent-steps, then one TRPO update)
-            if waterworld && wants("trpo") {
-                let rate = crate::algos::trpo::bench_train("waterworld", *seconds)?;
-                super::outln!(
-                    "  {:<14} trpo      {rate:>10.0}  (12 000 agent-steps per iteration)",
-                    "waterworld"
-                );
-                rows.push(serde_json::json!({
-                    "env": "waterworld", "algo": "trpo", "batch": 12_000,
-                    "env_steps_per_s": rate
-                }));
+                for name in &names {
+                    for fig in kind.bench(name, *seconds)? {
+                        super::outln!(
+                            "  {name:<14} {:<10} {:>10.0}  ({})",
+                            fig.algo,
+                            fig.env_steps_per_s,
+                            fig.note
+                        );
+                        let mut row = serde_json::json!({
+                            "env": name, "algo": fig.algo, "env_steps_per_s": fig.env_steps_per_s
+                        });
+                        if let (Some(r), Some(d)) = (row.as_object_mut(), fig.detail.as_object()) {
+                            r.extend(d.clone());
+                        }
+                        rows.push(row);
+                    }
+                }
             }
             if *json {
                 super::outln!("{}", serde_json::json!({ "bench": "train", "runs": rows }));

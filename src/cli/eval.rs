@@ -4,10 +4,8 @@
 //! graph), and a per-episode CSV.
 
 use super::outln;
-use crate::algos::ic3net;
-use crate::algos::maddpg;
-use crate::algos::smal::{checkpoint, evaluate};
-use crate::algos::trpo;
+use crate::algos::core::evaluate;
+use crate::algos::registry;
 use anyhow::Context;
 use std::path::PathBuf;
 
@@ -37,36 +35,9 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
     } else {
         args.run.clone()
     };
-    let algo = crate::algos::run::algo_of(&ckpt)?;
-    let (ev, step) = if algo == "smal" {
-        let mut tr =
-            checkpoint::restore(&ckpt).with_context(|| format!("load {}", ckpt.display()))?;
-        (
-            evaluate(&mut tr, args.episodes, args.seed)?,
-            tr.counters.step,
-        )
-    } else if algo == "trpo" {
-        let mut tr =
-            trpo::checkpoint::restore(&ckpt).with_context(|| format!("load {}", ckpt.display()))?;
-        (
-            trpo::evaluate(&mut tr, args.episodes, args.seed)?,
-            tr.counters.step,
-        )
-    } else if algo == "ic3net" {
-        let mut tr = ic3net::checkpoint::restore(&ckpt)
-            .with_context(|| format!("load {}", ckpt.display()))?;
-        (
-            ic3net::evaluate(&mut tr, args.episodes, args.seed)?,
-            tr.counters.step,
-        )
-    } else {
-        let mut tr = maddpg::checkpoint::restore(&ckpt)
-            .with_context(|| format!("load {}", ckpt.display()))?;
-        (
-            maddpg::evaluate(&mut tr, args.episodes, args.seed)?,
-            tr.counters.step,
-        )
-    };
+    let mut tr = registry::restore(&ckpt).with_context(|| format!("load {}", ckpt.display()))?;
+    let (algo, step) = (tr.name(), tr.counters().step);
+    let ev = evaluate(tr.as_mut(), args.episodes, args.seed)?;
     let out = args.out.clone().unwrap_or_else(|| {
         ckpt.parent()
             .unwrap_or(std::path::Path::new("."))

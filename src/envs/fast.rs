@@ -88,6 +88,7 @@ impl Fast {
             max_steps: cfg.episode_len,
             reward_terms: vec!["task".into()],
             state_dim: 1,
+            fixed_agents: true,
         };
         Ok(Self {
             task,

@@ -168,6 +168,7 @@ impl Generic {
             max_steps: sidecar.max_steps,
             reward_terms: REWARD_TERMS.iter().map(|s| s.to_string()).collect(),
             state_dim: model.nq() + model.nv(),
+            fixed_agents: true,
         };
         Ok(Generic {
             spec,

@@ -98,6 +98,9 @@ pub struct EnvSpec {
     pub reward_terms: Vec<String>,
     /// size of the centralised state ([`MultiAgentEnv::state`])
     pub state_dim: usize,
+    /// every episode starts with all `max_agents` agents and none leaves or joins before the
+    /// episode ends for all of them (what C-MADDPG and centralised TRPO need)
+    pub fixed_agents: bool,
 }
 
 /// The result of `reset` or `step`, owned and reused by the env.

@@ -15,7 +15,7 @@ use serde::{Deserialize, Serialize};
 
 use super::train::{Counters, RunSpec, Trainer};
 use super::Result;
-use crate::algos::smal::AlgoError;
+use crate::algos::core::AlgoError;
 use crate::nn::checkpoint as ck;
 
 /// What the metadata key holds.
@@ -39,13 +39,13 @@ pub fn to_bytes(tr: &Trainer, resumable: bool) -> Result<Vec<u8>> {
         counters: tr.counters.clone(),
         resumable,
     };
-    let meta = crate::algos::run::checkpoint_meta(&meta, tr.counters.step, None)?;
+    let meta = crate::algos::core::run::checkpoint_meta(&meta, tr.counters.step, None)?;
     Ok(ck::to_bytes(&tr.params, Some(&tr.opt), &meta)?)
 }
 
 /// Reads only the IC3Net metadata of a checkpoint.
 pub fn read_meta(path: &Path) -> Result<Ic3netMeta> {
-    let m: Ic3netMeta = crate::algos::run::read_algo_meta(path, "an IC3Net")?;
+    let m: Ic3netMeta = crate::algos::core::run::read_algo_meta(path, "an IC3Net")?;
     if m.algo != "ic3net" {
         return Err(AlgoError::Checkpoint {
             path: path.to_path_buf(),

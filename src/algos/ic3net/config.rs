@@ -6,7 +6,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::super::smal::AlgoError;
+use crate::algos::core::AlgoError;
 
 /// Which set of defaults the other keys start from.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -96,7 +96,7 @@ impl Ic3netConfig {
     /// override them. Unknown keys and wrong types are errors that name the key.
     pub fn from_table(table: &toml::Table) -> Result<Self, AlgoError> {
         let cfg =
-            crate::algos::config::from_table(table, "ic3net", Preset::Default, Self::of_preset)?;
+            crate::algos::core::config::from_table(table, "ic3net", Preset::Default, Self::of_preset)?;
         cfg.validate()?;
         Ok(cfg)
     }
@@ -109,14 +109,14 @@ impl Ic3netConfig {
                 message: message.to_string(),
             })
         };
-        crate::algos::config::at_least_one(&[
+        crate::algos::core::config::at_least_one(&[
             ("hidden", self.hidden),
             ("batch_steps", self.batch_steps),
             ("detach_gap", self.detach_gap),
             ("checkpoint_every", self.checkpoint_every),
             ("log_every", self.log_every),
         ])?;
-        crate::algos::config::in_unit_interval(&[("gamma", self.gamma)])?;
+        crate::algos::core::config::in_unit_interval(&[("gamma", self.gamma)])?;
         if !(0.0..1.0).contains(&self.rms_alpha) {
             return bad("rms_alpha", "must be in [0, 1)");
         }

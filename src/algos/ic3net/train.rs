@@ -15,17 +15,13 @@ use nalgebra::DMatrix;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
-use serde::{Deserialize, Serialize};
 
 use super::config::Ic3netConfig;
 use super::losses::{sequence_loss, LossCoefs, SeqStats, SeqStep};
 use super::networks::{build, Net, StepCache, StepInput};
 use super::Result;
-use crate::algos::run::mean_std;
-use crate::algos::run::Algorithm;
-use crate::algos::smal::losses::LossStats;
-use crate::algos::smal::train::{EpisodeRow, EvalSummary, NullObserver, Observer, UpdateRow};
-use crate::algos::smal::AlgoError;
+use crate::algos::core::{EpisodeRow, Metrics, NullObserver, Observer, UpdateRow};
+use crate::algos::core::AlgoError;
 use crate::envs::vec::copy_seed;
 use crate::envs::{registry, AgentId, MultiAgentEnv};
 use crate::nn::activation::sigmoid;
@@ -33,33 +29,23 @@ use crate::nn::init::standard_normal;
 use crate::nn::optim::RmsProp;
 use crate::nn::params::ParamStore;
 
-/// What a run is: env, its config, seed, budget and the IC3Net config.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct RunSpec {
-    /// env name (or model path)
-    pub env: String,
-    /// the env's TOML table as text ("" for defaults)
-    pub env_toml: String,
-    /// the run's seed
-    pub seed: u64,
-    /// total env steps
-    pub steps: u64,
-    /// the hyper-parameters
-    pub ic3net: Ic3netConfig,
-}
+/// What an IC3Net run is: env, its config, seed, budget and the IC3Net config.
+pub type RunSpec = crate::algos::core::RunSpec<Ic3netConfig>;
 
 /// Counters that a checkpoint restores.
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
-pub struct Counters {
-    /// env steps taken
-    pub step: u64,
-    /// episodes started
-    pub episode: u64,
-    /// updates done
-    pub updates: u64,
-    /// next step at which a checkpoint is due
-    pub next_ckpt: u64,
-}
+pub type Counters = crate::algos::core::Counters;
+
+/// The columns of IC3Net's `updates.csv` between `step` and `sps`: the weighted value loss
+/// and the policy loss per env step, entropy and value per agent-step, and the mean number of
+/// ordered talking pairs per step (`links`).
+pub const UPDATE_COLUMNS: [&str; 6] = [
+    "total_loss",
+    "value_loss",
+    "policy_loss",
+    "entropy",
+    "value",
+    "links",
+];
 
 /// One collected episode: its recorded steps (returns filled) and its metrics row.
 struct Collected {
@@ -94,14 +80,14 @@ pub struct Trainer {
 impl Trainer {
     /// Builds the env and a fresh network; the init is drawn from the run's seed.
     pub fn new(spec: RunSpec) -> Result<Self> {
-        spec.ic3net.validate()?;
+        spec.algo.validate()?;
         let env_cfg = (!spec.env_toml.trim().is_empty()).then_some(spec.env_toml.as_str());
         let env = registry::make(&spec.env, env_cfg)?;
         let es = env.spec().clone();
         let mut init_rng = ChaCha8Rng::seed_from_u64(copy_seed(spec.seed, u64::MAX));
         let (net, params) =
-            build::<f32, _>(es.obs_dim, es.act_dim, spec.ic3net.hidden, &mut init_rng)?;
-        let c = &spec.ic3net;
+            build::<f32, _>(es.obs_dim, es.act_dim, spec.algo.hidden, &mut init_rng)?;
+        let c = &spec.algo;
         let mut opt = RmsProp::with(c.lr, c.rms_alpha, c.rms_eps);
         // state allocated up front, so a checkpoint always holds it
         opt.v = params
@@ -151,7 +137,7 @@ impl Trainer {
         obs: &mut dyn Observer,
     ) -> Result<Collected> {
         let (m, od, ad, hd) = (self.slots, self.net.obs, self.net.act, self.net.hidden);
-        let cfg = self.spec.ic3net.clone();
+        let cfg = self.spec.algo.clone();
         let k = self.counters.episode;
         self.env.reset(copy_seed(seed, k))?;
         self.counters.episode += 1;
@@ -323,11 +309,17 @@ impl Trainer {
         Ok(Collected { seq, row, cut })
     }
 
+    /// One deterministic episode (Gaussian mean, gate `sigmoid(ℓ) > 0.5`) of the env stream
+    /// `copy_seed(seed, counters.episode)`, recording nothing for training.
+    pub(super) fn eval_row(&mut self, seed: u64) -> Result<EpisodeRow> {
+        Ok(self.episode(seed, u64::MAX, true, &mut NullObserver)?.row)
+    }
+
     /// One iteration: collects a batch, updates once, logs, and checkpoints when due. Returns
     /// whether the state after it is a resume point (a full batch whose last episode the budget
     /// did not cut).
     pub fn train_batch(&mut self, obs: &mut dyn Observer) -> Result<bool> {
-        let cfg = self.spec.ic3net.clone();
+        let cfg = self.spec.algo.clone();
         let total = self.spec.steps;
         // --- rollout --- whole episodes until batch_steps env steps (the budget may cut one)
         let mut batch = Vec::new();
@@ -352,10 +344,10 @@ impl Trainer {
         self.at_resume_point = resumable;
         // --- checkpoint --- at an update boundary
         let step = self.counters.step;
-        if resumable && step >= self.counters.next_ckpt && obs.wants_checkpoints() {
-            while self.counters.next_ckpt <= step {
-                self.counters.next_ckpt += cfg.checkpoint_every as u64;
-            }
+        if resumable
+            && obs.wants_checkpoints()
+            && self.counters.checkpoint_due(cfg.checkpoint_every as u64)
+        {
             let bytes = super::checkpoint::to_bytes(self, true)?;
             obs.checkpoint(step, bytes, true)?;
             self.last_ckpt = Some(step);
@@ -382,7 +374,7 @@ impl Trainer {
 
     /// One RMSprop step on the batch's episodes (`n` env steps in all).
     fn update(&mut self, batch: &[Vec<SeqStep<f32>>], n: usize) -> Result<UpdateRow> {
-        let cfg = &self.spec.ic3net;
+        let cfg = &self.spec.algo;
         let coefs = LossCoefs {
             value_coef: cfg.value_coef,
             entropy_coef: cfg.entropy_coef,
@@ -422,94 +414,22 @@ impl Trainer {
             sum.steps += st.steps;
         }
         let (ns, na) = (n.max(1) as f64, sum.agent_steps.max(1) as f64);
-        let loss = LossStats {
-            total: sum.total,
-            critic: cfg.value_coef * sum.value_sq_sum / ns,
-            actor: sum.policy_sum / ns,
-            graph: 0.0,
-            j2: 0.0,
-            entropy: sum.entropy_sum / na,
-            value: sum.value_sum / na,
-        };
-        let sps = crate::algos::run::steps_per_second(&mut self.last_time, self.counters.step);
+        let metrics = Metrics::from([
+            ("total_loss", sum.total),
+            ("value_loss", cfg.value_coef * sum.value_sq_sum / ns),
+            ("policy_loss", sum.policy_sum / ns),
+            ("entropy", sum.entropy_sum / na),
+            ("value", sum.value_sum / na),
+            ("links", sum.links_sum / ns),
+        ]);
+        let sps = crate::algos::core::run::steps_per_second(&mut self.last_time, self.counters.step);
         let row = UpdateRow {
             update: self.counters.updates,
             step: self.counters.step,
-            loss,
-            edges: sum.links_sum / ns,
-            graph_step: false,
+            metrics,
             sps,
         };
         self.counters.updates += 1;
         Ok(row)
     }
-}
-
-impl Algorithm for Trainer {
-    fn reward_terms(&self) -> Vec<String> {
-        self.env.spec().reward_terms.clone()
-    }
-    fn log_every(&self) -> u64 {
-        self.spec.ic3net.log_every as u64
-    }
-    fn step(&self) -> u64 {
-        self.counters.step
-    }
-    fn train(&mut self, obs: &mut dyn Observer) -> Result<()> {
-        self.run(obs)
-    }
-}
-
-/// Runs `episodes` episodes with the deterministic policy (Gaussian mean, gate
-/// `sigmoid(ℓ) > 0.5`), episode k seeded from `copy_seed(seed, k)`. The trainer's counters
-/// are left as they were. `edges` are the mean ordered talking pairs per step.
-pub fn evaluate(tr: &mut Trainer, episodes: usize, seed: u64) -> Result<EvalSummary> {
-    let saved = tr.counters.clone();
-    let (mut returns, mut lengths, mut edges) = (Vec::new(), Vec::new(), Vec::new());
-    for k in 0..episodes {
-        tr.counters.episode = k as u64;
-        let ep = tr.episode(seed, u64::MAX, true, &mut NullObserver)?;
-        returns.push(ep.row.team_return);
-        lengths.push(ep.row.length);
-        edges.push(ep.row.edges);
-    }
-    tr.counters = saved;
-    let (return_mean, return_std) = mean_std(&returns);
-    let (edges_mean, edges_std) = mean_std(&edges);
-    Ok(EvalSummary {
-        edges,
-        returns,
-        lengths,
-        return_mean,
-        return_std,
-        edges_mean,
-        edges_std,
-    })
-}
-
-/// Trains IC3Net (default config) on `env_name` for about `seconds` of wall time after one
-/// warm-up batch, and returns env steps per second including updates (one update per
-/// `batch_steps` = 8000 env steps). For `smal bench train`.
-pub fn bench_train(env_name: &str, seconds: f64) -> Result<f64> {
-    let ic3net = Ic3netConfig {
-        checkpoint_every: usize::MAX / 2,
-        ..Default::default()
-    };
-    let batch = ic3net.batch_steps as u64;
-    let spec = RunSpec {
-        env: env_name.to_string(),
-        env_toml: String::new(),
-        seed: 0,
-        steps: batch,
-        ic3net,
-    };
-    let mut tr = Trainer::new(spec)?;
-    tr.run(&mut NullObserver)?;
-    let first = tr.counters.step;
-    crate::algos::run::timed_steps_per_second(seconds, first, |_| {
-        // whole batches: the timed unit is one rollout plus its update
-        tr.spec.steps = tr.counters.step + batch;
-        tr.train_batch(&mut NullObserver)?;
-        Ok(tr.counters.step)
-    })
 }

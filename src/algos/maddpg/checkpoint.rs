@@ -22,7 +22,7 @@ use serde::{Deserialize, Serialize};
 use super::train::{Counters, RunSpec, Trainer};
 use super::Result;
 use crate::algos::replay::{Replay, StepRecord};
-use crate::algos::smal::AlgoError;
+use crate::algos::core::AlgoError;
 use crate::nn::checkpoint::{self as ck, RngState};
 use crate::nn::optim::Adam;
 use crate::nn::params::ParamStore;
@@ -109,7 +109,7 @@ fn combined(tr: &Trainer, lens: Option<&BTreeMap<String, usize>>) -> Result<Para
             &tr.opt_critic[k],
         )?;
     }
-    if tr.spec.maddpg.checkpoint_replay {
+    if tr.spec.algo.checkpoint_replay {
         for (name, f) in FIELDS {
             let mut row: Vec<f32> = match lens {
                 Some(l) => vec![0.0; l[name]],
@@ -128,7 +128,7 @@ fn combined(tr: &Trainer, lens: Option<&BTreeMap<String, usize>>) -> Result<Para
 
 /// Serialises the trainer's full state (see the module docs).
 pub fn to_bytes(tr: &Trainer, resumable: bool) -> Result<Vec<u8>> {
-    let has_replay = tr.spec.maddpg.checkpoint_replay;
+    let has_replay = tr.spec.algo.checkpoint_replay;
     let store = combined(tr, None)?;
     let mut lens = BTreeMap::new();
     if has_replay {
@@ -154,7 +154,7 @@ pub fn to_bytes(tr: &Trainer, resumable: bool) -> Result<Vec<u8>> {
         replay_first_seq: tr.replay.first_seq,
         replay_lens: lens,
     };
-    let meta = crate::algos::run::checkpoint_meta(
+    let meta = crate::algos::core::run::checkpoint_meta(
         &meta,
         tr.counters.step,
         Some(RngState::capture(&tr.rng)),
@@ -164,7 +164,7 @@ pub fn to_bytes(tr: &Trainer, resumable: bool) -> Result<Vec<u8>> {
 
 /// Reads only the MADDPG metadata of a checkpoint.
 pub fn read_meta(path: &Path) -> Result<MaddpgMeta> {
-    crate::algos::run::read_algo_meta(path, "a MADDPG")
+    crate::algos::core::run::read_algo_meta(path, "a MADDPG")
 }
 
 fn restore_adam(

@@ -6,7 +6,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::super::smal::AlgoError;
+use crate::algos::core::AlgoError;
 
 /// Which set of defaults the other keys start from.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -168,7 +168,7 @@ impl MaddpgConfig {
     /// Parses a `[maddpg]` table: the `preset` key picks the defaults, the other keys override
     /// them. Unknown keys and wrong types are errors that name the key.
     pub fn from_table(table: &toml::Table) -> Result<Self, AlgoError> {
-        let cfg = crate::algos::config::from_table(table, "maddpg", Preset::A2, Self::of_preset)?;
+        let cfg = crate::algos::core::config::from_table(table, "maddpg", Preset::A2, Self::of_preset)?;
         cfg.validate()?;
         Ok(cfg)
     }
@@ -181,7 +181,7 @@ impl MaddpgConfig {
                 message: message.to_string(),
             })
         };
-        crate::algos::config::at_least_one(&[
+        crate::algos::core::config::at_least_one(&[
             ("hidden", self.hidden),
             ("buffer", self.buffer),
             ("batch", self.batch),
@@ -190,8 +190,8 @@ impl MaddpgConfig {
             ("log_every", self.log_every),
             ("noise_anneal_steps", self.noise_anneal_steps),
         ])?;
-        crate::algos::config::in_unit_interval(&[("gamma", self.gamma)])?;
-        crate::algos::config::in_unit_interval(&[("tau", self.tau)])?;
+        crate::algos::core::config::in_unit_interval(&[("gamma", self.gamma)])?;
+        crate::algos::core::config::in_unit_interval(&[("tau", self.tau)])?;
         let positive = |v: f64| v > 0.0 && v.is_finite();
         if self.clip != Clip::None && !positive(self.max_grad_norm) {
             return bad("max_grad_norm", "must be > 0 when clipping");

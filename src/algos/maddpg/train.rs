@@ -15,7 +15,6 @@ use nalgebra::DMatrix;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
-use serde::{Deserialize, Serialize};
 
 use super::config::{ActorMode, Clip, MaddpgConfig};
 use super::losses::{
@@ -24,11 +23,8 @@ use super::losses::{
 use super::networks::{build, Arch, Group};
 use super::Result;
 use crate::algos::replay::{Replay, StepRecord};
-use crate::algos::run::mean_std;
-use crate::algos::run::Algorithm;
-use crate::algos::smal::losses::LossStats;
-use crate::algos::smal::train::{EpisodeRow, EvalSummary, NullObserver, Observer, UpdateRow};
-use crate::algos::smal::AlgoError;
+use crate::algos::core::{EpisodeRow, Metrics, Observer, UpdateRow};
+use crate::algos::core::AlgoError;
 use crate::envs::vec::copy_seed;
 use crate::envs::{registry, AgentId, MultiAgentEnv};
 use crate::nn::init::standard_normal;
@@ -37,25 +33,14 @@ use crate::nn::optim::{clip_scales, Adam};
 use crate::nn::params::ParamStore;
 use crate::nn::scalar::ensure_shape;
 
-/// What a run is: env, its config, seed, budget and the MADDPG config.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct RunSpec {
-    /// env name (or model path)
-    pub env: String,
-    /// the env's TOML table as text ("" for defaults)
-    pub env_toml: String,
-    /// the run's seed
-    pub seed: u64,
-    /// total env steps
-    pub steps: u64,
-    /// the hyper-parameters (`centralised` picks C-MADDPG)
-    pub maddpg: MaddpgConfig,
-}
+/// What a MADDPG run is: env, its config, seed, budget and the MADDPG config
+/// (`centralised` picks C-MADDPG).
+pub type RunSpec = crate::algos::core::RunSpec<MaddpgConfig>;
 
 impl RunSpec {
     /// `maddpg` or `cmaddpg`.
     pub fn algo_name(&self) -> &'static str {
-        if self.maddpg.centralised {
+        if self.algo.centralised {
             "cmaddpg"
         } else {
             "maddpg"
@@ -64,17 +49,10 @@ impl RunSpec {
 }
 
 /// Counters that a checkpoint restores.
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
-pub struct Counters {
-    /// env steps taken
-    pub step: u64,
-    /// episodes started
-    pub episode: u64,
-    /// updates done
-    pub updates: u64,
-    /// next step at which a checkpoint is due
-    pub next_ckpt: u64,
-}
+pub type Counters = crate::algos::core::Counters;
+
+/// The columns of MADDPG's `updates.csv` between `step` and `sps` (means over groups).
+pub const UPDATE_COLUMNS: [&str; 4] = ["critic_loss", "actor_loss", "entropy", "value"];
 
 /// The state of the running episode.
 #[derive(Clone, Debug, Default)]
@@ -134,50 +112,6 @@ struct GroupCaches {
     act: MlpCache<f32>,
 }
 
-/// Whether an env (by name and config) keeps a fixed set of agents for its whole episode, as
-/// C-MADDPG needs; `Err` names what lets agents leave or join. Envs not known here are checked
-/// at run time instead (the first change of the alive set stops the run).
-pub fn check_fixed_agents(env: &str, env_toml: &str) -> Result<()> {
-    let cfg = (!env_toml.trim().is_empty()).then_some(env_toml);
-    let fail = |message: String| {
-        Err(AlgoError::Config {
-            key: "cmaddpg".into(),
-            message,
-        })
-    };
-    match env {
-        "multiwalker" => {
-            let c = match cfg {
-                Some(t) => crate::envs::multiwalker::MultiWalkerConfig::from_toml(t)?,
-                None => Default::default(),
-            };
-            if !c.terminate_on_fall {
-                return fail(
-                    "C-MADDPG needs a fixed set of agents, but on multiwalker a walker that \
-                     falls leaves the episode (terminate_on_fall = false); set \
-                     terminate_on_fall = true in [env], or use maddpg"
-                        .into(),
-                );
-            }
-        }
-        "waterworld" => {
-            let c = match cfg {
-                Some(t) => crate::envs::waterworld::WaterworldConfig::from_toml(t)?,
-                None => Default::default(),
-            };
-            if !c.schedule.is_empty() {
-                return fail(
-                    "C-MADDPG needs a fixed set of agents, but this waterworld config has a \
-                     schedule that changes the pursuers; remove [[schedule]], or use maddpg"
-                        .into(),
-                );
-            }
-        }
-        _ => {}
-    }
-    Ok(())
-}
-
 fn row_mat(v: &[f32]) -> DMatrix<f32> {
     DMatrix::from_row_slice(1, v.len(), v)
 }
@@ -202,22 +136,30 @@ pub struct Batch {
 impl Trainer {
     /// Builds the env and fresh networks; the networks' init is drawn from the run's seed.
     pub fn new(spec: RunSpec) -> Result<Self> {
-        spec.maddpg.validate()?;
-        if spec.maddpg.centralised {
-            check_fixed_agents(&spec.env, &spec.env_toml)?;
-        }
+        spec.algo.validate()?;
         let env_cfg = (!spec.env_toml.trim().is_empty()).then_some(spec.env_toml.as_str());
         let env = registry::make(&spec.env, env_cfg)?;
         let es = env.spec().clone();
+        if spec.algo.centralised && !es.fixed_agents {
+            return Err(AlgoError::config(
+                "cmaddpg",
+                format!(
+                    "C-MADDPG needs a fixed set of agents, but on {} with this config agents \
+                     leave or join during an episode (multiwalker: set terminate_on_fall = \
+                     true; waterworld: remove [[schedule]]); or use maddpg",
+                    spec.env
+                ),
+            ));
+        }
         let mut init_rng = ChaCha8Rng::seed_from_u64(copy_seed(spec.seed, u64::MAX));
         let (arch, groups) = build::<f32, _>(
-            &spec.maddpg,
+            &spec.algo,
             es.obs_dim,
             es.act_dim,
             es.max_agents,
             &mut init_rng,
         )?;
-        let c = &spec.maddpg;
+        let c = &spec.algo;
         let g = groups.len();
         Ok(Self {
             env,
@@ -266,7 +208,7 @@ impl Trainer {
     }
 
     /// Resets the env for episode `counters.episode` with its own seed stream.
-    fn start_episode(&mut self, seed: u64) -> Result<()> {
+    pub(super) fn start_episode(&mut self, seed: u64) -> Result<()> {
         let step = self.env.reset(copy_seed(seed, self.counters.episode))?;
         let alive = step.alive.clone();
         self.check_ids(&alive)?;
@@ -372,7 +314,7 @@ impl Trainer {
     }
 
     /// One env step of the running episode; returns the record and whether the episode ended.
-    fn env_step(&mut self, deterministic: bool) -> Result<(StepRecord, bool)> {
+    pub(super) fn env_step(&mut self, deterministic: bool) -> Result<(StepRecord, bool)> {
         let d = self.arch.dims.clone();
         let last = self.env.last();
         let acted = last.alive.clone();
@@ -433,7 +375,7 @@ impl Trainer {
         Ok((rec, step.done()))
     }
 
-    fn finish_episode(&mut self) -> EpisodeRow {
+    pub(super) fn finish_episode(&mut self) -> EpisodeRow {
         self.ep.running = false;
         let agents = self.ep.agents_seen.len().max(1) as f64;
         EpisodeRow {
@@ -474,10 +416,9 @@ impl Trainer {
                 let row = self.finish_episode();
                 obs.episode(&row)?;
                 // --- checkpoint ---
-                if step >= self.counters.next_ckpt && obs.wants_checkpoints() {
-                    while self.counters.next_ckpt <= step {
-                        self.counters.next_ckpt += cfg.checkpoint_every as u64;
-                    }
+                if obs.wants_checkpoints()
+                    && self.counters.checkpoint_due(cfg.checkpoint_every as u64)
+                {
                     let bytes = super::checkpoint::to_bytes(self, true)?;
                     obs.checkpoint(step, bytes, true)?;
                 }
@@ -682,24 +623,17 @@ impl Trainer {
         let n = stats.len().max(1) as f64;
         let mean =
             |f: &dyn Fn(&(CriticStats, ActorStats)) -> f64| stats.iter().map(f).sum::<f64>() / n;
-        let critic = mean(&|s| s.0.loss);
-        let actor = mean(&|s| s.1.loss);
-        let loss = LossStats {
-            total: critic + actor,
-            critic,
-            actor,
-            graph: 0.0,
-            j2: 0.0,
-            entropy: mean(&|s| s.1.entropy),
-            value: mean(&|s| s.0.q),
-        };
-        let sps = crate::algos::run::steps_per_second(&mut self.last_time, self.counters.step);
+        let metrics = Metrics::from([
+            ("critic_loss", mean(&|s| s.0.loss)),
+            ("actor_loss", mean(&|s| s.1.loss)),
+            ("entropy", mean(&|s| s.1.entropy)),
+            ("value", mean(&|s| s.0.q)),
+        ]);
+        let sps = crate::algos::core::run::steps_per_second(&mut self.last_time, self.counters.step);
         let row = UpdateRow {
             update: self.counters.updates,
             step: self.counters.step,
-            loss,
-            edges: 0.0,
-            graph_step: false,
+            metrics,
             sps,
         };
         self.counters.updates += 1;
@@ -828,80 +762,4 @@ fn update_group(
     )?;
     step(opt_actor, &mut grp.actor, &mut grp.actor_target, cfg)?;
     Ok((cs, st))
-}
-
-impl Algorithm for Trainer {
-    fn reward_terms(&self) -> Vec<String> {
-        self.env.spec().reward_terms.clone()
-    }
-    fn log_every(&self) -> u64 {
-        self.spec.maddpg.log_every as u64
-    }
-    fn step(&self) -> u64 {
-        self.counters.step
-    }
-    fn train(&mut self, obs: &mut dyn Observer) -> Result<()> {
-        self.run(obs)
-    }
-}
-
-/// Runs `episodes` episodes with the deterministic policy (Gaussian mean, or tanh without
-/// noise), episode k seeded from `copy_seed(seed, k)`. The trainer's counters are left as they
-/// were. `edges` are 0 (no graph).
-pub fn evaluate(tr: &mut Trainer, episodes: usize, seed: u64) -> Result<EvalSummary> {
-    let saved = tr.counters.clone();
-    let (mut returns, mut lengths) = (Vec::new(), Vec::new());
-    for k in 0..episodes {
-        tr.counters.episode = k as u64;
-        tr.start_episode(seed)?;
-        loop {
-            let (_, done) = tr.env_step(true)?;
-            if done {
-                break;
-            }
-        }
-        let row = tr.finish_episode();
-        returns.push(row.team_return);
-        lengths.push(row.length);
-    }
-    tr.counters = saved;
-    let (return_mean, return_std) = mean_std(&returns);
-    Ok(EvalSummary {
-        edges: vec![0.0; returns.len()],
-        returns,
-        lengths,
-        return_mean,
-        return_std,
-        edges_mean: 0.0,
-        edges_std: 0.0,
-    })
-}
-
-/// Trains MADDPG (default config, with the given `batch` and `update_every`) on `env_name` for
-/// about `seconds` of wall time after a warm-up of 1000 env steps, and returns env steps per
-/// second including updates. For `smal bench train` (BenchMARL's schedule: batch 128, one
-/// update every 10 env steps).
-pub fn bench_train(env_name: &str, seconds: f64, batch: usize, update_every: usize) -> Result<f64> {
-    let maddpg = MaddpgConfig {
-        warmup: 1000,
-        batch,
-        update_every,
-        checkpoint_every: usize::MAX / 2,
-        ..Default::default()
-    };
-    let spec = RunSpec {
-        env: env_name.to_string(),
-        env_toml: String::new(),
-        seed: 0,
-        steps: 1000,
-        maddpg,
-    };
-    let mut tr = Trainer::new(spec)?;
-    tr.run(&mut NullObserver)?;
-    let first = tr.counters.step;
-    crate::algos::run::timed_steps_per_second(seconds, first, |target| {
-        tr.spec.steps = target;
-        tr.run(&mut NullObserver)?;
-        Ok(tr.counters.step)
-    })
 }

@@ -1,20 +1,111 @@
-//! SMAL's [`Trainer`] as an [`Algorithm`] of the shared run-directory machinery.
+//! SMAL's entry in [`crate::algos::registry`]: its trainer as an [`Algorithm`] and a
+//! [`Trainable`] (config, fresh start, resume, benchmark).
 
-use super::train::{Observer, Trainer};
+use std::path::Path;
+
+use super::config::{Learner, SmalConfig};
+use super::train::{RunSpec, Trainer, UPDATE_COLUMNS};
 use super::Result;
-use crate::algos::run::Algorithm;
+use crate::algos::core::algorithm::common;
+use crate::algos::core::{Algorithm, Counters, EpisodeRow, NullObserver, Observer};
+use crate::algos::registry::{BenchFigure, Entry, Trainable};
+
+/// The registry entry.
+pub static ENTRY: Entry<Trainer> = Entry::new(
+    "smal",
+    "Structural Multi-Agent Learning",
+    "smal",
+    true,
+);
 
 impl Algorithm for Trainer {
+    fn name(&self) -> &'static str {
+        "smal"
+    }
     fn reward_terms(&self) -> Vec<String> {
         self.env.spec().reward_terms.clone()
     }
-    fn log_every(&self) -> u64 {
-        self.spec.smal.log_every as u64
+    fn update_columns(&self) -> Vec<&'static str> {
+        UPDATE_COLUMNS.to_vec()
     }
-    fn step(&self) -> u64 {
-        self.counters.step
+    fn log_every(&self) -> u64 {
+        self.spec.algo.log_every as u64
+    }
+    fn counters(&self) -> Counters {
+        common(&self.counters)
+    }
+    fn set_budget(&mut self, steps: u64) {
+        self.spec.steps = steps;
     }
     fn train(&mut self, obs: &mut dyn Observer) -> Result<()> {
         self.run(obs)
+    }
+    /// Mean action, deterministic gate.
+    fn eval_episode(&mut self, seed: u64, k: u64) -> Result<EpisodeRow> {
+        let saved = self.counters.clone();
+        self.counters.episode = k;
+        self.start_episode(seed, true)?;
+        while !self.env_step(true)?.1 {}
+        let row = self.finish_episode();
+        self.counters = saved;
+        Ok(row)
+    }
+}
+
+impl Trainable for Trainer {
+    type Config = SmalConfig;
+
+    fn config(_name: &str, table: &toml::Table) -> Result<SmalConfig> {
+        let cfg: SmalConfig = toml::Value::Table(table.clone())
+            .try_into()
+            .map_err(|e: toml::de::Error| {
+                crate::algos::core::AlgoError::config("smal", e.message().trim())
+            })?;
+        cfg.validate()?;
+        Ok(cfg)
+    }
+    fn fresh(spec: RunSpec) -> Result<Self> {
+        Trainer::new(spec)
+    }
+    fn restore(path: &Path) -> Result<Self> {
+        super::checkpoint::restore(path)
+    }
+    /// Both learners at the default config (`ac`: one update of batch 250 every 25 env
+    /// steps; `pg`: rollouts of 1000 steps, 4 epochs), after a warm-up of 1000 env steps.
+    fn bench(env: &str, seconds: f64) -> Result<Vec<BenchFigure>> {
+        let mut out = Vec::new();
+        for (label, learner, note) in [
+            ("ac", Learner::Ac, "batch 250 every 25 steps"),
+            ("pg", Learner::Pg, "rollouts of 1000 steps, 4 epochs"),
+        ] {
+            let smal = SmalConfig {
+                learner,
+                warmup: 1000,
+                checkpoint_every: usize::MAX / 2,
+                ..Default::default()
+            };
+            let mut tr = Trainer::new(RunSpec {
+                env: env.to_string(),
+                env_toml: String::new(),
+                seed: 0,
+                steps: 1000,
+                algo: smal,
+            })?;
+            tr.run(&mut NullObserver)?;
+            let first = tr.counters.step;
+            let rate =
+                crate::algos::core::run::timed_steps_per_second(seconds, first, |target| {
+                    tr.spec.steps = target;
+                    tr.run(&mut NullObserver)?;
+                    Ok(tr.counters.step)
+                })?;
+            out.push(BenchFigure {
+                algo: format!("smal/{label}"),
+                note: note.into(),
+                detail: serde_json::json!({}),
+                env_steps_per_s: rate,
+            });
+        }
+        Ok(out)
     }
 }

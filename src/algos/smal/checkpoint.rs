@@ -131,7 +131,7 @@ fn combined(
 
 /// Serialises the trainer's full state (see the module docs).
 pub fn to_bytes(tr: &Trainer, resumable: bool) -> Result<Vec<u8>> {
-    let has_replay = tr.spec.smal.checkpoint_replay;
+    let has_replay = tr.spec.algo.checkpoint_replay;
     let store = combined(tr, has_replay.then_some((&tr.replay, None)))?;
     let mut lens = BTreeMap::new();
     if has_replay {
@@ -151,7 +151,7 @@ pub fn to_bytes(tr: &Trainer, resumable: bool) -> Result<Vec<u8>> {
         replay_first_seq: tr.replay.first_seq,
         replay_lens: lens,
     };
-    let meta = crate::algos::run::checkpoint_meta(
+    let meta = crate::algos::core::run::checkpoint_meta(
         &meta,
         tr.counters.step,
         Some(RngState::capture(&tr.rng)),
@@ -161,7 +161,7 @@ pub fn to_bytes(tr: &Trainer, resumable: bool) -> Result<Vec<u8>> {
 
 /// Reads only the SMAL metadata of a checkpoint.
 pub fn read_meta(path: &Path) -> Result<SmalMeta> {
-    crate::algos::run::read_algo_meta(path, "a SMAL")
+    crate::algos::core::run::read_algo_meta(path, "a SMAL")
 }
 
 fn copy_group(dst: &mut ParamStore<f32>, prefix: &str, src: &ParamStore<f32>) {

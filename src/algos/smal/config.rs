@@ -249,7 +249,7 @@ impl SmalConfig {
                 message: message.to_string(),
             })
         };
-        crate::algos::config::at_least_one(&[
+        crate::algos::core::config::at_least_one(&[
             ("h_dim", self.h_dim),
             ("m_dim", self.m_dim),
             ("g_dim", self.g_dim),
@@ -274,8 +274,8 @@ impl SmalConfig {
         if self.bptt > 1 {
             return bad("bptt", "only 0 and 1 are implemented");
         }
-        crate::algos::config::in_unit_interval(&[("gamma", self.gamma)])?;
-        crate::algos::config::in_unit_interval(&[("tau", self.tau)])?;
+        crate::algos::core::config::in_unit_interval(&[("gamma", self.gamma)])?;
+        crate::algos::core::config::in_unit_interval(&[("tau", self.tau)])?;
         if self.lambda < 0.0 || self.alpha < 0.0 || self.epsilon < 0.0 {
             return bad("lambda/alpha/epsilon", "must be ≥ 0");
         }

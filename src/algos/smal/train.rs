@@ -19,10 +19,10 @@ use serde::{Deserialize, Serialize};
 use super::config::{GraphKind, Learner, SmalConfig};
 use super::losses::{critic_input, loss_with, Batch, LossCaches, LossStats};
 use super::networks::{build, messages, shared_rewards, Arch, Layout, PolicyHead, Stores};
-use super::{AlgoError, Result};
+use super::Result;
+use crate::algos::core::{EpisodeRow, Metrics, Observer, UpdateRow};
 use crate::algos::replay::{Replay, StepRecord};
 use crate::algos::returns::gae;
-use crate::algos::run::mean_std;
 use crate::envs::vec::copy_seed;
 use crate::envs::{registry, AgentId, MultiAgentEnv};
 use crate::nn::dist::HardConcrete;
@@ -31,112 +31,36 @@ use crate::nn::mlp::MlpCache;
 use crate::nn::optim::{clip_grad_norm, Adam};
 use crate::nn::params::ParamStore;
 
-/// What a run is: env, its config, seed, budget and the SMAL config.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct RunSpec {
-    /// env name (or model path)
-    pub env: String,
-    /// the env's TOML table as text ("" for defaults)
-    pub env_toml: String,
-    /// the run's seed
-    pub seed: u64,
-    /// total env steps
-    pub steps: u64,
-    /// the SMAL hyper-parameters
-    pub smal: SmalConfig,
-}
+/// What a SMAL run is: env, its config, seed, budget and the SMAL config.
+pub type RunSpec = crate::algos::core::RunSpec<SmalConfig>;
 
-/// One finished episode.
-#[derive(Clone, Debug, PartialEq)]
-pub struct EpisodeRow {
-    /// episode index from 0
-    pub episode: u64,
-    /// env steps taken in the run when it ended
-    pub step: u64,
-    /// its length in env steps
-    pub length: usize,
-    /// Σ over agents and steps of the raw rewards
-    pub team_return: f64,
-    /// team return / number of distinct agents that took part
-    pub agent_return: f64,
-    /// Σ over agents and steps of each reward term (the env's `reward_terms` order)
-    pub terms: Vec<f64>,
-    /// mean over steps of the number of non-zero edges
-    pub edges: f64,
-}
-
-/// One update.
-#[derive(Clone, Debug, PartialEq)]
-pub struct UpdateRow {
-    /// update index from 0
-    pub update: u64,
-    /// env steps taken when it ran
-    pub step: u64,
-    /// the loss scalars
-    pub loss: LossStats,
-    /// mean non-zero edges of the batch's acted graphs
-    pub edges: f64,
-    /// whether φ and ψ were stepped
-    pub graph_step: bool,
-    /// env steps per second of wall time since the last update row (not deterministic)
-    pub sps: f64,
-}
-
-/// Where the training loop sends what it produces.
-pub trait Observer {
-    /// An episode ended.
-    fn episode(&mut self, row: &EpisodeRow) -> Result<()>;
-    /// An update ran.
-    fn update(&mut self, row: &UpdateRow) -> Result<()>;
-    /// A checkpoint is due: `bytes` is the file (see [`super::checkpoint`]); `resumable` is
-    /// true at episode boundaries.
-    fn checkpoint(&mut self, step: u64, bytes: Vec<u8>, resumable: bool) -> Result<()>;
-    /// Called after every env step (for progress display).
-    fn progress(&mut self, _step: u64, _total: u64) {}
-    /// Whether checkpoints should be built at all (false skips their serialisation).
-    fn wants_checkpoints(&self) -> bool {
-        true
-    }
-}
-
-/// An observer that drops everything (benchmarks).
-pub struct NullObserver;
-
-impl Observer for NullObserver {
-    fn episode(&mut self, _: &EpisodeRow) -> Result<()> {
-        Ok(())
-    }
-    fn update(&mut self, _: &UpdateRow) -> Result<()> {
-        Ok(())
-    }
-    fn checkpoint(&mut self, _: u64, _: Vec<u8>, _: bool) -> Result<()> {
-        Ok(())
-    }
-    fn wants_checkpoints(&self) -> bool {
-        false
-    }
-}
-
-/// Counters and flags that a checkpoint restores.
+/// SMAL's own counters, beside the common ones.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
-pub struct Counters {
-    /// env steps taken
-    pub step: u64,
-    /// episodes started
-    pub episode: u64,
-    /// updates done
-    pub updates: u64,
+pub struct GraphCounters {
     /// graph (φ, ψ) steps done
     pub graph_updates: u64,
     /// a graph step is due at the next update
     pub graph_due: bool,
-    /// next step at which a checkpoint is due
-    pub next_ckpt: u64,
     /// exponentially smoothed team return (for the ε stop)
     pub smoothed: Option<f64>,
     /// the ε convergence stop fired
     pub converged: bool,
 }
+
+/// Counters that a checkpoint restores.
+pub type Counters = crate::algos::core::Counters<GraphCounters>;
+
+/// The columns of SMAL's `updates.csv` between `step` and `sps`.
+pub const UPDATE_COLUMNS: [&str; 8] = [
+    "critic_loss",
+    "actor_loss",
+    "graph_loss",
+    "j2",
+    "entropy",
+    "value",
+    "edges",
+    "graph_step",
+];
 
 /// The state of the running episode.
 #[derive(Clone, Debug, Default)]
@@ -205,19 +129,19 @@ fn to_mat(data: &[f32], rows: usize, cols: usize) -> DMatrix<f32> {
 impl Trainer {
     /// Builds the env and fresh networks; the networks' init is drawn from the run's seed.
     pub fn new(spec: RunSpec) -> Result<Self> {
-        spec.smal.validate()?;
+        spec.algo.validate()?;
         let env_cfg = (!spec.env_toml.trim().is_empty()).then_some(spec.env_toml.as_str());
         let env = registry::make(&spec.env, env_cfg)?;
         let es = env.spec().clone();
         let mut init_rng = ChaCha8Rng::seed_from_u64(copy_seed(spec.seed, u64::MAX));
         let (arch, stores) = build::<f32, _>(
-            &spec.smal,
+            &spec.algo,
             es.obs_dim,
             es.act_dim,
             es.max_agents,
             &mut init_rng,
         )?;
-        let c = &spec.smal;
+        let c = &spec.algo;
         let capacity = match c.learner {
             Learner::Ac => c.buffer,
             Learner::Pg => usize::MAX,
@@ -295,7 +219,7 @@ impl Trainer {
     }
 
     /// Resets the env for episode `counters.episode` with its own seed stream.
-    fn start_episode(&mut self, seed: u64, deterministic: bool) -> Result<()> {
+    pub(super) fn start_episode(&mut self, seed: u64, deterministic: bool) -> Result<()> {
         let step = self.env.reset(copy_seed(seed, self.counters.episode))?;
         let ids = step.alive.clone();
         let d = self.arch.dims.clone();
@@ -322,7 +246,7 @@ impl Trainer {
     }
 
     /// One env step of the running episode; returns the record and whether the episode ended.
-    fn env_step(&mut self, deterministic: bool) -> Result<(StepRecord, bool)> {
+    pub(super) fn env_step(&mut self, deterministic: bool) -> Result<(StepRecord, bool)> {
         let d = self.arch.dims.clone();
         let cfg = self.arch.cfg.clone();
         let n = self.ep.ids.len();
@@ -449,7 +373,7 @@ impl Trainer {
         Ok((rec, step.done()))
     }
 
-    fn finish_episode(&mut self) -> EpisodeRow {
+    pub(super) fn finish_episode(&mut self) -> EpisodeRow {
         self.ep.running = false;
         let agents = self.ep.agents_seen.len().max(1) as f64;
         EpisodeRow {
@@ -469,7 +393,7 @@ impl Trainer {
         let total = self.spec.steps;
         let cfg = self.arch.cfg.clone();
         self.last_time = Some((Instant::now(), self.counters.step));
-        while self.counters.step < total && !self.counters.converged {
+        while self.counters.step < total && !self.counters.extra.converged {
             if !self.ep.running {
                 self.start_episode(self.spec.seed, false)?;
             }
@@ -483,7 +407,7 @@ impl Trainer {
             if step.is_multiple_of(cfg.graph_schedule.train_every as u64)
                 && cfg.graph == GraphKind::Learned
             {
-                self.counters.graph_due = true;
+                self.counters.extra.graph_due = true;
             }
             // --- update ---
             match cfg.learner {
@@ -505,21 +429,20 @@ impl Trainer {
             if done {
                 let row = self.finish_episode();
                 if cfg.epsilon > 0.0 {
-                    let prev = self.counters.smoothed;
+                    let prev = self.counters.extra.smoothed;
                     let s = prev.map_or(row.team_return, |p| 0.9 * p + 0.1 * row.team_return);
-                    self.counters.smoothed = Some(s);
+                    self.counters.extra.smoothed = Some(s);
                     if prev.is_some_and(|p| (s - p).abs() < cfg.epsilon)
                         && step >= cfg.warmup as u64
                     {
-                        self.counters.converged = true;
+                        self.counters.extra.converged = true;
                     }
                 }
                 obs.episode(&row)?;
                 // --- checkpoint ---
-                if step >= self.counters.next_ckpt && obs.wants_checkpoints() {
-                    while self.counters.next_ckpt <= step {
-                        self.counters.next_ckpt += cfg.checkpoint_every as u64;
-                    }
+                if obs.wants_checkpoints()
+                    && self.counters.checkpoint_due(cfg.checkpoint_every as u64)
+                {
                     let bytes = super::checkpoint::to_bytes(self, true)?;
                     obs.checkpoint(step, bytes, true)?;
                 }
@@ -739,13 +662,21 @@ impl Trainer {
                 .map(|v| self.arch.edge_count(v) as f64)
                 .sum::<f64>()
                 / b.v.len().max(1) as f64;
-        let sps = crate::algos::run::steps_per_second(&mut self.last_time, self.counters.step);
+        let sps = crate::algos::core::run::steps_per_second(&mut self.last_time, self.counters.step);
+        let metrics = Metrics::from([
+            ("critic_loss", loss.critic),
+            ("actor_loss", loss.actor),
+            ("graph_loss", loss.graph),
+            ("j2", loss.j2),
+            ("entropy", loss.entropy),
+            ("value", loss.value),
+            ("edges", edges),
+            ("graph_step", f64::from(u8::from(b.train_graph))),
+        ]);
         let row = UpdateRow {
             update: self.counters.updates,
             step: self.counters.step,
-            loss,
-            edges,
-            graph_step: b.train_graph,
+            metrics,
             sps,
         };
         self.counters.updates += 1;
@@ -753,10 +684,10 @@ impl Trainer {
     }
 
     fn take_graph_due(&mut self) -> bool {
-        let due = self.counters.graph_due;
+        let due = self.counters.extra.graph_due;
         if due {
-            self.counters.graph_due = false;
-            self.counters.graph_updates += 1;
+            self.counters.extra.graph_due = false;
+            self.counters.extra.graph_updates += 1;
             self.graph_version += 1;
         }
         due
@@ -765,7 +696,7 @@ impl Trainer {
     /// One off-policy update (ac).
     fn update_ac(&mut self) -> Result<UpdateRow> {
         let seqs = self.replay.sample(self.arch.cfg.batch, &mut self.rng);
-        let train_graph = self.counters.graph_due;
+        let train_graph = self.counters.extra.graph_due;
         let b = self.batch(&seqs, train_graph)?;
         let shards = b.shards(self.arch.cfg.shards);
         if train_graph {
@@ -787,7 +718,7 @@ impl Trainer {
     fn update_pg(&mut self) -> Result<UpdateRow> {
         let cfg = self.arch.cfg.clone();
         let seqs: Vec<u64> = (self.replay.first_seq..self.replay.next_seq()).collect();
-        let train_graph = self.counters.graph_due;
+        let train_graph = self.counters.extra.graph_due;
         let mut b = self.batch(&seqs, train_graph)?;
         if train_graph {
             self.take_graph_due();
@@ -889,86 +820,6 @@ fn x_col(m: &DMatrix<f32>, c: usize, at: usize, len: usize) -> Vec<f32> {
     m.column(c).rows(at, len).iter().copied().collect()
 }
 
-/// Mean ± std of deterministic evaluation episodes.
-#[derive(Clone, Debug, PartialEq, Serialize)]
-pub struct EvalSummary {
-    /// team return per episode
-    pub returns: Vec<f64>,
-    /// mean non-zero edges per episode
-    pub edges: Vec<f64>,
-    /// episode lengths
-    pub lengths: Vec<usize>,
-    /// mean of `returns`
-    pub return_mean: f64,
-    /// standard deviation of `returns`
-    pub return_std: f64,
-    /// mean of `edges`
-    pub edges_mean: f64,
-    /// standard deviation of `edges`
-    pub edges_std: f64,
-}
-
-/// Runs `episodes` episodes with the deterministic policy (mean action, deterministic gate),
-/// episode k seeded from `copy_seed(seed, k)`. The trainer's counters are left as they were.
-pub fn evaluate(tr: &mut Trainer, episodes: usize, seed: u64) -> Result<EvalSummary> {
-    let saved = tr.counters.clone();
-    let (mut returns, mut edges, mut lengths) = (Vec::new(), Vec::new(), Vec::new());
-    for k in 0..episodes {
-        tr.counters.episode = k as u64;
-        tr.start_episode(seed, true)?;
-        loop {
-            let (_, done) = tr.env_step(true)?;
-            if done {
-                break;
-            }
-        }
-        let row = tr.finish_episode();
-        returns.push(row.team_return);
-        edges.push(row.edges);
-        lengths.push(row.length);
-    }
-    tr.counters = saved;
-    let (return_mean, return_std) = mean_std(&returns);
-    let (edges_mean, edges_std) = mean_std(&edges);
-    Ok(EvalSummary {
-        returns,
-        edges,
-        lengths,
-        return_mean,
-        return_std,
-        edges_mean,
-        edges_std,
-    })
-}
-
-/// Trains SMAL with the default config and the given learner on `env_name` for about `seconds`
-/// of wall time after a warm-up, and returns env steps per second including updates (`ac`: one
-/// update of batch 250 every 25 env steps; `pg`: rollouts of 1000 steps, 4 epochs). For
-/// `smal bench train`.
-pub fn bench_train(env_name: &str, learner: super::config::Learner, seconds: f64) -> Result<f64> {
-    let smal = SmalConfig {
-        learner,
-        warmup: 1000,
-        checkpoint_every: usize::MAX / 2,
-        ..Default::default()
-    };
-    let spec = RunSpec {
-        env: env_name.to_string(),
-        env_toml: String::new(),
-        seed: 0,
-        steps: 1000,
-        smal,
-    };
-    let mut tr = Trainer::new(spec)?;
-    tr.run(&mut NullObserver)?;
-    let first = tr.counters.step;
-    crate::algos::run::timed_steps_per_second(seconds, first, |target| {
-        tr.spec.steps = target;
-        tr.run(&mut NullObserver)?;
-        Ok(tr.counters.step)
-    })
-}
-
 /// The parameter stores of a trainer in f32 (for tests and tools).
 pub fn stores(tr: &Trainer) -> [&ParamStore<f32>; 4] {
     [
@@ -977,13 +828,4 @@ pub fn stores(tr: &Trainer) -> [&ParamStore<f32>; 4] {
         &tr.stores.critic,
         &tr.stores.target,
     ]
-}
-
-impl From<std::io::Error> for AlgoError {
-    fn from(source: std::io::Error) -> Self {
-        AlgoError::Io {
-            path: std::path::PathBuf::new(),
-            source,
-        }
-    }
 }

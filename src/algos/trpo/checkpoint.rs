@@ -20,7 +20,7 @@ use serde::{Deserialize, Serialize};
 use super::networks::ObsNorm;
 use super::train::{Counters, RunSpec, Trainer};
 use super::Result;
-use crate::algos::smal::AlgoError;
+use crate::algos::core::AlgoError;
 use crate::nn::checkpoint::{self as ck, RngState};
 use crate::nn::params::ParamStore;
 
@@ -105,7 +105,7 @@ pub fn to_bytes(tr: &Trainer, resumable: bool) -> Result<Vec<u8>> {
             })
             .collect(),
     };
-    let meta = crate::algos::run::checkpoint_meta(
+    let meta = crate::algos::core::run::checkpoint_meta(
         &meta,
         tr.counters.step,
         Some(RngState::capture(&tr.rng)),
@@ -115,7 +115,7 @@ pub fn to_bytes(tr: &Trainer, resumable: bool) -> Result<Vec<u8>> {
 
 /// Reads only the TRPO metadata of a checkpoint.
 pub fn read_meta(path: &Path) -> Result<TrpoMeta> {
-    crate::algos::run::read_algo_meta(path, "a TRPO")
+    crate::algos::core::run::read_algo_meta(path, "a TRPO")
 }
 
 /// Rebuilds a trainer from a checkpoint: env, networks, baselines, normalisers, optimisers,

@@ -6,7 +6,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::super::smal::AlgoError;
+use crate::algos::core::AlgoError;
 
 /// Which set of defaults the other keys start from.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -193,7 +193,7 @@ impl TrpoConfig {
     /// Parses a `[trpo]` table: the `preset` key picks the defaults, the other keys override
     /// them. Unknown keys and wrong types are errors that name the key.
     pub fn from_table(table: &toml::Table) -> Result<Self, AlgoError> {
-        let cfg = crate::algos::config::from_table(table, "trpo", Preset::Gupta, Self::of_preset)?;
+        let cfg = crate::algos::core::config::from_table(table, "trpo", Preset::Gupta, Self::of_preset)?;
         cfg.validate()?;
         Ok(cfg)
     }
@@ -206,7 +206,7 @@ impl TrpoConfig {
                 message: message.to_string(),
             })
         };
-        crate::algos::config::at_least_one(&[
+        crate::algos::core::config::at_least_one(&[
             ("hidden", self.hidden),
             ("batch", self.batch),
             ("max_path", self.max_path),
@@ -218,7 +218,7 @@ impl TrpoConfig {
             ("checkpoint_every", self.checkpoint_every),
             ("log_every", self.log_every),
         ])?;
-        crate::algos::config::in_unit_interval(&[("gamma", self.gamma), ("lambda", self.lambda)])?;
+        crate::algos::core::config::in_unit_interval(&[("gamma", self.gamma), ("lambda", self.lambda)])?;
         if !(self.backtrack_ratio > 0.0 && self.backtrack_ratio < 1.0) {
             return bad("backtrack_ratio", "must be in (0, 1)");
         }

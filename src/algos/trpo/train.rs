@@ -33,11 +33,8 @@ use super::losses::{entropy, kl, log_prob, policy_forward, surrogate, value_loss
 use super::networks::{build, Arch, Group};
 use super::Result;
 use crate::algos::returns::gae;
-use crate::algos::run::mean_std;
-use crate::algos::run::Algorithm;
-use crate::algos::smal::losses::LossStats;
-use crate::algos::smal::train::{EpisodeRow, EvalSummary, NullObserver, Observer, UpdateRow};
-use crate::algos::smal::AlgoError;
+use crate::algos::core::{EpisodeRow, Metrics, Observer, UpdateRow};
+use crate::algos::core::AlgoError;
 use crate::envs::vec::copy_seed;
 use crate::envs::{registry, AgentId, MultiAgentEnv};
 use crate::nn::flat::{
@@ -49,35 +46,32 @@ use crate::nn::params::ParamStore;
 /// Samples per shard of the parallel loss, gradient and Fisher-vector computations.
 pub const SHARD: usize = 1024;
 
-/// What a run is: env, its config, seed, budget and the TRPO config.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct RunSpec {
-    /// env name (or model path)
-    pub env: String,
-    /// the env's TOML table as text ("" for defaults)
-    pub env_toml: String,
-    /// the run's seed
-    pub seed: u64,
-    /// total env steps
-    pub steps: u64,
-    /// the hyper-parameters
-    pub trpo: TrpoConfig,
-}
+/// What a PS-TRPO run is: env, its config, seed, budget and the TRPO config.
+pub type RunSpec = crate::algos::core::RunSpec<TrpoConfig>;
 
-/// Counters that a checkpoint restores.
+/// PS-TRPO's own counter, beside the common ones.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
-pub struct Counters {
-    /// env steps taken
-    pub step: u64,
+pub struct AgentSteps {
     /// agent-steps taken (Σ over env steps of the agents that acted)
     pub agent_steps: u64,
-    /// episodes started
-    pub episode: u64,
-    /// iterations (TRPO updates) done
-    pub updates: u64,
-    /// next step at which a checkpoint is due
-    pub next_ckpt: u64,
 }
+
+/// Counters that a checkpoint restores (`updates` counts iterations).
+pub type Counters = crate::algos::core::Counters<AgentSteps>;
+
+/// The columns of PS-TRPO's `updates.csv` between `step` and `sps` (means over groups):
+/// the baseline's regression error, the surrogate's improvement, the step's KL, line-search
+/// backtracks, whether every group's step was accepted (1 or 0), policy entropy and the
+/// baseline's mean value.
+pub const UPDATE_COLUMNS: [&str; 7] = [
+    "baseline_mse",
+    "improvement",
+    "kl",
+    "backtracks",
+    "accepted",
+    "entropy",
+    "value",
+];
 
 /// How a path ended.
 #[derive(Clone, Debug, PartialEq)]
@@ -492,15 +486,31 @@ fn row(v: &[f64]) -> DMatrix<f32> {
 }
 
 impl Trainer {
+    /// Drops the running episode (its open paths too): evaluation episodes leave nothing
+    /// behind.
+    pub(super) fn clear_episode(&mut self) {
+        self.ep = Episode::default();
+    }
+
     /// Builds the env and fresh networks; the networks' init is drawn from the run's seed.
     pub fn new(spec: RunSpec) -> Result<Self> {
-        spec.trpo.validate()?;
+        spec.algo.validate()?;
         let env_cfg = (!spec.env_toml.trim().is_empty()).then_some(spec.env_toml.as_str());
         let env = registry::make(&spec.env, env_cfg)?;
         let es = env.spec().clone();
+        if spec.algo.sharing == Sharing::Centralised && !es.fixed_agents {
+            return Err(AlgoError::config(
+                "sharing",
+                format!(
+                    "centralised TRPO needs a fixed set of agents, but on {} with this config \
+                     agents leave or join during an episode; use sharing = \"shared\"",
+                    spec.env
+                ),
+            ));
+        }
         let mut init_rng = ChaCha8Rng::seed_from_u64(copy_seed(spec.seed, u64::MAX));
         let (arch, groups) = build(
-            &spec.trpo,
+            &spec.algo,
             es.obs_dim,
             es.act_dim,
             es.max_agents,
@@ -513,7 +523,7 @@ impl Trainer {
             groups,
             rng: ChaCha8Rng::seed_from_u64(copy_seed(spec.seed, u64::MAX - 1)),
             counters: Counters {
-                next_ckpt: spec.trpo.checkpoint_every as u64,
+                next_ckpt: spec.algo.checkpoint_every as u64,
                 ..Default::default()
             },
             clean: true,
@@ -547,7 +557,7 @@ impl Trainer {
     }
 
     /// Resets the env for episode `counters.episode` (seed stream `copy_seed(seed, episode)`).
-    fn start_episode(&mut self, seed: u64) -> Result<()> {
+    pub(super) fn start_episode(&mut self, seed: u64) -> Result<()> {
         let step = self.env.reset(copy_seed(seed, self.counters.episode))?;
         let alive = step.alive.clone();
         self.check_ids(&alive)?;
@@ -700,7 +710,7 @@ impl Trainer {
 
     /// One env step of the running episode; `record` appends to the open paths. Returns the
     /// number of agents that acted and whether the episode ended (env end or `max_path`).
-    fn env_step(&mut self, deterministic: bool, record: bool) -> Result<(usize, bool)> {
+    pub(super) fn env_step(&mut self, deterministic: bool, record: bool) -> Result<(usize, bool)> {
         let d = self.arch.dims.clone();
         let cfg = self.arch.cfg.clone();
         let last = self.env.last();
@@ -808,7 +818,7 @@ impl Trainer {
         self.ep.running = false;
     }
 
-    fn finish_episode(&mut self) -> EpisodeRow {
+    pub(super) fn finish_episode(&mut self) -> EpisodeRow {
         self.ep.running = false;
         let agents = self.ep.agents_seen.len().max(1) as f64;
         EpisodeRow {
@@ -846,7 +856,7 @@ impl Trainer {
             }
             let (n, ended) = self.env_step(false, true)?;
             self.counters.step += 1;
-            self.counters.agent_steps += n as u64;
+            self.counters.extra.agent_steps += n as u64;
             agent_steps += n;
             obs.progress(self.counters.step, total);
             if ended {
@@ -872,10 +882,10 @@ impl Trainer {
         }
         // --- checkpoint ---
         let step = self.counters.step;
-        if complete && step >= self.counters.next_ckpt && obs.wants_checkpoints() {
-            while self.counters.next_ckpt <= step {
-                self.counters.next_ckpt += cfg.checkpoint_every as u64;
-            }
+        if complete
+            && obs.wants_checkpoints()
+            && self.counters.checkpoint_due(cfg.checkpoint_every as u64)
+        {
             let bytes = super::checkpoint::to_bytes(self, true)?;
             obs.checkpoint(step, bytes, true)?;
         }
@@ -1022,98 +1032,24 @@ impl Trainer {
     fn update_row(&mut self, stats: &[StepStats]) -> UpdateRow {
         let n = stats.len().max(1) as f64;
         let mean = |f: &dyn Fn(&StepStats) -> f64| stats.iter().map(f).sum::<f64>() / n;
-        let (critic, actor) = (mean(&|s| s.baseline_mse), mean(&|s| s.improvement));
-        let loss = LossStats {
-            total: critic - actor,
-            critic,
-            actor,
-            graph: mean(&|s| s.kl),
-            j2: mean(&|s| s.backtracks as f64),
-            entropy: mean(&|s| s.entropy),
-            value: mean(&|s| s.value),
-        };
-        let sps = crate::algos::run::steps_per_second(&mut self.last_time, self.counters.step);
+        let accepted = stats.iter().all(|s| s.accepted);
+        let metrics = Metrics::from([
+            ("baseline_mse", mean(&|s| s.baseline_mse)),
+            ("improvement", mean(&|s| s.improvement)),
+            ("kl", mean(&|s| s.kl)),
+            ("backtracks", mean(&|s| s.backtracks as f64)),
+            ("accepted", f64::from(u8::from(accepted))),
+            ("entropy", mean(&|s| s.entropy)),
+            ("value", mean(&|s| s.value)),
+        ]);
+        let sps = crate::algos::core::run::steps_per_second(&mut self.last_time, self.counters.step);
         let row = UpdateRow {
             update: self.counters.updates,
             step: self.counters.step,
-            loss,
-            edges: 0.0,
-            graph_step: stats.iter().all(|s| s.accepted),
+            metrics,
             sps,
         };
         self.counters.updates += 1;
         row
     }
-}
-
-impl Algorithm for Trainer {
-    fn reward_terms(&self) -> Vec<String> {
-        self.env.spec().reward_terms.clone()
-    }
-    fn log_every(&self) -> u64 {
-        self.spec.trpo.log_every as u64
-    }
-    fn step(&self) -> u64 {
-        self.counters.step
-    }
-    fn train(&mut self, obs: &mut dyn Observer) -> Result<()> {
-        self.run(obs)
-    }
-}
-
-/// Runs `episodes` episodes with the deterministic policy (the Gaussian mean), episode k
-/// seeded from `copy_seed(seed, k)` and cut at `max_path`. The trainer's counters are left as
-/// they were; nothing is recorded for training. `edges` are 0 (no graph).
-pub fn evaluate(tr: &mut Trainer, episodes: usize, seed: u64) -> Result<EvalSummary> {
-    let saved = tr.counters.clone();
-    let (mut returns, mut lengths) = (Vec::new(), Vec::new());
-    for k in 0..episodes {
-        tr.counters.episode = k as u64;
-        tr.start_episode(seed)?;
-        loop {
-            let (_, done) = tr.env_step(true, false)?;
-            if done {
-                break;
-            }
-        }
-        let row = tr.finish_episode();
-        returns.push(row.team_return);
-        lengths.push(row.length);
-    }
-    tr.counters = saved;
-    tr.ep = Episode::default();
-    let (return_mean, return_std) = mean_std(&returns);
-    Ok(EvalSummary {
-        edges: vec![0.0; returns.len()],
-        returns,
-        lengths,
-        return_mean,
-        return_std,
-        edges_mean: 0.0,
-        edges_std: 0.0,
-    })
-}
-
-/// Trains PS-TRPO (default config: 12 000 agent-steps per iteration) on `env_name` for about
-/// `seconds` of wall time in whole iterations and returns env steps per second including the
-/// updates. For `smal bench train`.
-pub fn bench_train(env_name: &str, seconds: f64) -> Result<f64> {
-    let trpo = TrpoConfig {
-        checkpoint_every: usize::MAX / 2,
-        ..Default::default()
-    };
-    let spec = RunSpec {
-        env: env_name.to_string(),
-        env_toml: String::new(),
-        seed: 0,
-        steps: u64::MAX / 2,
-        trpo,
-    };
-    let mut tr = Trainer::new(spec)?;
-    crate::algos::run::timed_steps_per_second(seconds, 0, |target| {
-        while tr.counters.step < target {
-            tr.iteration(&mut NullObserver)?;
-        }
-        Ok(tr.counters.step)
-    })
 }

@@ -158,6 +158,7 @@ impl MultiAnt {
             max_steps: config.max_steps,
             reward_terms: REWARD_TERMS.iter().map(|s| s.to_string()).collect(),
             state_dim: model.nq() + model.nv(),
+            fixed_agents: true,
         };
         Ok(MultiAnt {
             config,

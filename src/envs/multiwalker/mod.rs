@@ -291,6 +291,8 @@ impl MultiWalker {
             max_steps: config.max_cycles,
             reward_terms: REWARD_TERMS.iter().map(|s| s.to_string()).collect(),
             state_dim: OWN_DIM * n + 3,
+            // a fallen walker leaves unless a fall ends the whole episode
+            fixed_agents: config.terminate_on_fall,
         };
         let mut groups = [0u8; sys::mjNGROUP as usize];
         groups[GROUP_TERRAIN] = 1;

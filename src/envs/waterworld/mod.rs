@@ -140,6 +140,8 @@ impl Waterworld {
             state_dim: 4 * max_agents
                 + 4 * (config.n_evaders + config.n_poisons)
                 + 2 * config.n_obstacles,
+            // a schedule makes pursuers leave and join
+            fixed_agents: config.schedule.is_empty(),
         };
         let cap = max_agents;
         let step = Step {

@@ -4,7 +4,7 @@
 use serde::de::DeserializeOwned;
 use serde::Serialize;
 
-use super::smal::AlgoError;
+use super::AlgoError;
 
 fn bad(key: &str, message: impl Into<String>) -> AlgoError {
     AlgoError::Config {

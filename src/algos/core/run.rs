@@ -2,14 +2,14 @@
 //! `updates.csv` and `ckpt_<step>.safetensors` (atomic; only the newest resumable one is
 //! kept, it carries the replay buffer), plain log lines and resume.
 //!
-//! An algorithm's trainer implements [`Algorithm`]; [`drive`] runs it into a directory. A
-//! checkpoint's metadata (the single `"config"` key of `nn::checkpoint`) holds a top-level
-//! `"resumable"` flag and, for every algorithm but SMAL, an `"algo"` name; [`algo_of`] reads it.
+//! Any [`Algorithm`] runs into a directory through [`drive`] ([`crate::algos::registry`] starts
+//! and resumes runs with it). A checkpoint's metadata (the single `"config"` key of
+//! `nn::checkpoint`) holds a top-level `"resumable"` flag and an `"algo"` name (absent in
+//! SMAL's, which is the default); [`algo_of`] reads it.
 
 use std::path::{Path, PathBuf};
 
-use super::smal::train::{EpisodeRow, Observer, UpdateRow};
-use super::smal::{AlgoError, Result};
+use super::{AlgoError, Algorithm, EpisodeRow, Observer, Result, UpdateRow};
 use crate::record::metrics::{fmt_f64, CsvWriter};
 use crate::record::{self, RecordError};
 
@@ -20,100 +20,6 @@ impl From<RecordError> for AlgoError {
             RecordError::Format { path, message } => AlgoError::Checkpoint { path, message },
         }
     }
-}
-
-/// A trainer that [`drive`] can run in a run directory.
-pub trait Algorithm {
-    /// The env's reward-term names (columns `reward/<term>` of `episodes.csv`).
-    fn reward_terms(&self) -> Vec<String>;
-    /// A plain log line every this many env steps.
-    fn log_every(&self) -> u64;
-    /// Env steps taken so far.
-    fn step(&self) -> u64;
-    /// Trains to the run's budget, sending rows and checkpoints to `obs` (a final checkpoint
-    /// is always written).
-    fn train(&mut self, obs: &mut dyn Observer) -> Result<()>;
-}
-
-/// A trainer that starts from its run spec or from a checkpoint: what [`train_in_dir`] needs.
-pub trait Resumable: Algorithm + Sized {
-    /// What a fresh run is built from (env, config, seed, budget).
-    type Spec: Clone;
-    /// A fresh trainer; a bad config or an env the algorithm cannot run is an error here,
-    /// before any file is written.
-    fn fresh(spec: &Self::Spec) -> Result<Self>;
-    /// The trainer a checkpoint holds.
-    fn restore(path: &Path) -> Result<Self>;
-    /// Sets the total env-step budget (a resume may extend it).
-    fn set_budget(&mut self, steps: u64);
-}
-
-/// Defines an algorithm's typed `train_in_dir` and implements [`Resumable`] for its trainer:
-/// fresh from `<trainer>::new(spec.clone())`, restored by `$restore(path)`, the budget in
-/// `spec.steps`. Used in each algorithm's module: `resumable_trainer!(Trainer, RunSpec,
-/// checkpoint::restore);`.
-macro_rules! resumable_trainer {
-    ($trainer:ty, $spec:ty, $restore:path) => {
-        /// Trains in `dir`: [`crate::algos::run::train_in_dir`] for this module's trainer.
-        pub fn train_in_dir(
-            dir: &std::path::Path,
-            spec: Option<(&$spec, &str)>,
-            resume: Option<Option<u64>>,
-            progress: &mut dyn crate::algos::run::Progress,
-        ) -> crate::algos::smal::Result<$trainer> {
-            crate::algos::run::train_in_dir(dir, spec, resume, progress)
-        }
-
-        impl crate::algos::run::Resumable for $trainer {
-            type Spec = $spec;
-            fn fresh(spec: &$spec) -> crate::algos::smal::Result<Self> {
-                <$trainer>::new(spec.clone())
-            }
-            fn restore(path: &std::path::Path) -> crate::algos::smal::Result<Self> {
-                $restore(path)
-            }
-            fn set_budget(&mut self, steps: u64) {
-                self.spec.steps = steps;
-            }
-        }
-    };
-}
-pub(crate) use resumable_trainer;
-
-/// Trains in `dir`. Fresh (`resume = None`): builds the trainer from `spec`, then writes its
-/// `config_toml` as `config.toml` and new metrics files. Resume (`Some(steps)`): restores the
-/// newest resumable checkpoint in `dir`, cuts the metrics files back to its step and trains to
-/// `steps` total (or the stored budget).
-pub fn train_in_dir<T: Resumable>(
-    dir: &Path,
-    spec: Option<(&T::Spec, &str)>,
-    resume: Option<Option<u64>>,
-    progress: &mut dyn Progress,
-) -> Result<T> {
-    let mut tr = match (resume, spec) {
-        (Some(steps), _) => {
-            let path = last_resumable(dir)?;
-            progress.line(&format!("resuming from {}", path.display()));
-            let mut tr = T::restore(&path)?;
-            if let Some(s) = steps {
-                tr.set_budget(s);
-            }
-            tr
-        }
-        (None, Some((spec, config_toml))) => {
-            let tr = T::fresh(spec)?;
-            prepare_fresh(dir, config_toml)?;
-            tr
-        }
-        (None, None) => {
-            return Err(AlgoError::Config {
-                key: "run".into(),
-                message: "a fresh run needs its spec".into(),
-            })
-        }
-    };
-    drive(dir, &mut tr, resume.is_some(), progress)?;
-    Ok(tr)
 }
 
 /// An algorithm's checkpoint metadata `meta` as the single JSON entry of `nn::checkpoint`.
@@ -176,24 +82,13 @@ pub fn episode_header(terms: &[String]) -> Vec<String> {
     h
 }
 
-/// Columns of `updates.csv`; `sps` (wall-clock speed) is the only non-deterministic one.
-pub fn update_header() -> Vec<String> {
-    [
-        "update",
-        "step",
-        "critic_loss",
-        "actor_loss",
-        "graph_loss",
-        "j2",
-        "entropy",
-        "value",
-        "edges",
-        "graph_step",
-        "sps",
-    ]
-    .iter()
-    .map(|s| s.to_string())
-    .collect()
+/// Columns of `updates.csv`: `update`, `step`, the algorithm's named metrics, then `sps`
+/// (wall-clock speed, the only non-deterministic column).
+pub fn update_header(metrics: &[&str]) -> Vec<String> {
+    let mut h = vec!["update".to_string(), "step".to_string()];
+    h.extend(metrics.iter().map(|m| m.to_string()));
+    h.push("sps".into());
+    h
 }
 
 /// Progress shown to the user: called after every env step and for every log line.
@@ -285,20 +180,10 @@ impl Observer for RunFiles<'_> {
     }
 
     fn update(&mut self, r: &UpdateRow) -> Result<()> {
-        let l = &r.loss;
-        self.updates.row(&[
-            r.update.to_string(),
-            r.step.to_string(),
-            fmt_f64(l.critic),
-            fmt_f64(l.actor),
-            fmt_f64(l.graph),
-            fmt_f64(l.j2),
-            fmt_f64(l.entropy),
-            fmt_f64(l.value),
-            fmt_f64(r.edges),
-            (r.graph_step as u8).to_string(),
-            format!("{:.1}", r.sps),
-        ])?;
+        let mut row = vec![r.update.to_string(), r.step.to_string()];
+        row.extend(r.metrics.0.iter().map(|&(_, v)| fmt_f64(v)));
+        row.push(format!("{:.1}", r.sps));
+        self.updates.row(&row)?;
         self.last_sps = r.sps;
         Ok(())
     }
@@ -360,10 +245,10 @@ pub fn drive(
     progress: &mut dyn Progress,
 ) -> Result<()> {
     let terms = tr.reward_terms();
-    let (eh, uh) = (episode_header(&terms), update_header());
+    let (eh, uh) = (episode_header(&terms), update_header(&tr.update_columns()));
     let (ep_path, up_path) = (dir.join("episodes.csv"), dir.join("updates.csv"));
     let (episodes, updates) = if resumed {
-        let s = tr.step();
+        let s = tr.counters().step;
         (
             CsvWriter::resume(&ep_path, &eh, "step", s)?,
             CsvWriter::resume(&up_path, &uh, "step", s)?,

@@ -1,0 +1,38 @@
+//! [`Algorithm`]: a trainer bound to one env, as the run driver, the CLI and the conformance
+//! tests see it, whatever the algorithm.
+
+use super::{Counters, EpisodeRow, Observer, Result};
+
+/// A trainer bound to one env: trains to its budget, evaluates, reports its counters.
+pub trait Algorithm {
+    /// The registry name (`smal`, `maddpg`, `cmaddpg`, `ic3net`, `trpo`).
+    fn name(&self) -> &'static str;
+    /// The env's reward-term names (columns `reward/<term>` of `episodes.csv`).
+    fn reward_terms(&self) -> Vec<String>;
+    /// The named scalars of each update, in order (the middle columns of `updates.csv`).
+    fn update_columns(&self) -> Vec<&'static str>;
+    /// A plain log line every this many env steps.
+    fn log_every(&self) -> u64;
+    /// Env steps, episodes and updates so far (the algorithm's own counters left out).
+    fn counters(&self) -> Counters;
+    /// Sets the total env-step budget (a resume may extend it).
+    fn set_budget(&mut self, steps: u64);
+    /// Trains to the run's budget, sending rows and checkpoints to `obs` (a final checkpoint
+    /// is always written when `obs` wants checkpoints).
+    fn train(&mut self, obs: &mut dyn Observer) -> Result<()>;
+    /// Episode `k` of an evaluation with seed `seed` (env stream `copy_seed(seed, k)`), with
+    /// the deterministic policy; the training state (counters, running episode) is left as it
+    /// was.
+    fn eval_episode(&mut self, seed: u64, k: u64) -> Result<EpisodeRow>;
+}
+
+/// The four common counters of any `Counters<X>`.
+pub fn common<X>(c: &Counters<X>) -> Counters {
+    Counters {
+        step: c.step,
+        episode: c.episode,
+        updates: c.updates,
+        next_ckpt: c.next_ckpt,
+        extra: Default::default(),
+    }
+}

@@ -1,0 +1,125 @@
+//! The `maddpg` and `cmaddpg` entries in [`crate::algos::registry`]: the trainer as an
+//! [`Algorithm`] and a [`Trainable`] (config, fresh start, resume, benchmark).
+
+use std::path::Path;
+
+use super::config::MaddpgConfig;
+use super::train::{RunSpec, Trainer, UPDATE_COLUMNS};
+use super::Result;
+use crate::algos::core::algorithm::common;
+use crate::algos::core::{Algorithm, Counters, EpisodeRow, NullObserver, Observer};
+use crate::algos::registry::{BenchFigure, Entry, Trainable};
+
+/// The `maddpg` entry.
+pub static MADDPG: Entry<Trainer> = Entry::new(
+    "maddpg",
+    "MADDPG: per-agent actors, centralised critics",
+    "maddpg",
+    true,
+);
+
+/// The `cmaddpg` entry: the `[maddpg]` table with `centralised = true`.
+pub static CMADDPG: Entry<Trainer> = Entry::new(
+    "cmaddpg",
+    "centralised MADDPG: one actor and critic on all agents, team reward",
+    "maddpg",
+    false,
+);
+
+impl Algorithm for Trainer {
+    fn name(&self) -> &'static str {
+        self.spec.algo_name()
+    }
+    fn reward_terms(&self) -> Vec<String> {
+        self.env.spec().reward_terms.clone()
+    }
+    fn update_columns(&self) -> Vec<&'static str> {
+        UPDATE_COLUMNS.to_vec()
+    }
+    fn log_every(&self) -> u64 {
+        self.spec.algo.log_every as u64
+    }
+    fn counters(&self) -> Counters {
+        common(&self.counters)
+    }
+    fn set_budget(&mut self, steps: u64) {
+        self.spec.steps = steps;
+    }
+    fn train(&mut self, obs: &mut dyn Observer) -> Result<()> {
+        self.run(obs)
+    }
+    /// The Gaussian mean, or tanh without noise; `edges` 0 (no graph).
+    fn eval_episode(&mut self, seed: u64, k: u64) -> Result<EpisodeRow> {
+        let saved = self.counters.clone();
+        self.counters.episode = k;
+        self.start_episode(seed)?;
+        while !self.env_step(true)?.1 {}
+        let row = self.finish_episode();
+        self.counters = saved;
+        Ok(row)
+    }
+}
+
+impl Trainable for Trainer {
+    type Config = MaddpgConfig;
+
+    /// `cmaddpg` sets `centralised = true`; `maddpg` leaves it as the table has it.
+    fn config(name: &str, table: &toml::Table) -> Result<MaddpgConfig> {
+        let mut cfg = MaddpgConfig::from_table(table)?;
+        if name == "cmaddpg" {
+            cfg.centralised = true;
+        }
+        cfg.validate()?;
+        Ok(cfg)
+    }
+    fn fresh(spec: RunSpec) -> Result<Self> {
+        Trainer::new(spec)
+    }
+    fn restore(path: &Path) -> Result<Self> {
+        super::checkpoint::restore(path)
+    }
+    /// The schedule a PyTorch framework uses by default (BenchMARL: batch 128, one update
+    /// every 10 env steps; about 150 env-steps/s on this machine kind on Waterworld), after a
+    /// warm-up of 1000 env steps. The bare product rate measured just before is part of the
+    /// figure: this shared machine's speed varies by up to 1.5× over an hour.
+    fn bench(env: &str, seconds: f64) -> Result<Vec<BenchFigure>> {
+        let machine = crate::nn::bench::run(&crate::nn::bench::BenchOptions {
+            seconds: 1.0,
+            ..crate::nn::bench::BenchOptions::default()
+        })?;
+        let maddpg = MaddpgConfig {
+            warmup: 1000,
+            batch: 128,
+            update_every: 10,
+            checkpoint_every: usize::MAX / 2,
+            ..Default::default()
+        };
+        let mut tr = Trainer::new(RunSpec {
+            env: env.to_string(),
+            env_toml: String::new(),
+            seed: 0,
+            steps: 1000,
+            algo: maddpg,
+        })?;
+        tr.run(&mut NullObserver)?;
+        let first = tr.counters.step;
+        let rate = crate::algos::core::run::timed_steps_per_second(seconds, first, |target| {
+            tr.spec.steps = target;
+            tr.run(&mut NullObserver)?;
+            Ok(tr.counters.step)
+        })?;
+        Ok(vec![BenchFigure {
+            algo: "maddpg".into(),
+            note: format!(
+                "batch 128 every 10 steps; {:.1}× the ~150 of a PyTorch framework on \
+                 waterworld; bare products here now {:.0} GFLOP/s per thread",
+                rate / 150.0,
+                machine.peak_gflops
+            ),
+            detail: serde_json::json!({
+                "batch": 128, "update_every": 10, "machine_gemm_gflops": machine.peak_gflops
+            }),
+            env_steps_per_s: rate,
+        }])
+    }
+}

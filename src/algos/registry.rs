@@ -1,0 +1,197 @@
+//! The algorithm registry, beside the env registry: every algorithm `smal train`, `smal eval`
+//! and `smal bench train` can run, found by name. An entry parses its config table (presets
+//! included), starts a fresh run, restores one from a checkpoint and benchmarks its schedule;
+//! the CLI holds no per-algorithm branch.
+//!
+//! An algorithm joins by implementing [`Trainable`] for its trainer (in its `algo.rs`) and
+//! adding one [`Entry`] to [`ALL`].
+
+use std::path::Path;
+
+use serde::de::DeserializeOwned;
+use serde::Serialize;
+
+use super::core::run::{self, Progress};
+use super::core::{AlgoError, Algorithm, Result, RunSpec};
+
+/// One benchmark figure of a training schedule.
+#[derive(Clone, Debug, Serialize)]
+pub struct BenchFigure {
+    /// the method as printed (`smal/pg`, `maddpg`, …)
+    pub algo: String,
+    /// the schedule in words (printed after the rate)
+    pub note: String,
+    /// the schedule's settings and any extra measurements (joined into the JSON row)
+    pub detail: serde_json::Value,
+    /// env steps per second, updates included
+    pub env_steps_per_s: f64,
+}
+
+/// What an algorithm's trainer implements to join the registry.
+pub trait Trainable: Algorithm + Sized + 'static {
+    /// Its hyper-parameters.
+    type Config: Clone + Serialize + DeserializeOwned;
+    /// Parses its config table for the registry name `name` (presets resolved, values
+    /// checked); unknown keys are errors that name the key.
+    fn config(name: &str, table: &toml::Table) -> Result<Self::Config>;
+    /// A fresh trainer; a bad config or an env the algorithm cannot run is an error here,
+    /// before any file is written.
+    fn fresh(spec: RunSpec<Self::Config>) -> Result<Self>;
+    /// The trainer a checkpoint holds.
+    fn restore(path: &Path) -> Result<Self>;
+    /// Training speed on `env` at the algorithm's benchmark schedule(s), about `seconds` each.
+    fn bench(env: &str, seconds: f64) -> Result<Vec<BenchFigure>>;
+}
+
+/// A registered algorithm, as the CLI sees it.
+pub trait AlgoKind: Sync {
+    /// Its name (`--algo`, run directories, checkpoints).
+    fn name(&self) -> &'static str;
+    /// One line on what it is.
+    fn about(&self) -> &'static str;
+    /// The config table it reads (`[smal]`, `[maddpg]`, …; `[algo]` is accepted too).
+    fn table(&self) -> &'static str;
+    /// The config table `table` parsed and checked, as saved in a run's `config.toml` (every
+    /// key, presets resolved).
+    fn resolve(&self, table: &toml::Table) -> Result<toml::Table>;
+    /// A fresh trainer for `spec` (its config a table that [`AlgoKind::resolve`] accepts).
+    fn fresh(&self, spec: RunSpec<toml::Table>) -> Result<Box<dyn Algorithm>>;
+    /// The trainer in a checkpoint.
+    fn restore(&self, path: &Path) -> Result<Box<dyn Algorithm>>;
+    /// Training speed on `env` at the benchmark schedule(s).
+    fn bench(&self, env: &str, seconds: f64) -> Result<Vec<BenchFigure>>;
+}
+
+/// A registry entry for the trainer `T`.
+pub struct Entry<T> {
+    name: &'static str,
+    about: &'static str,
+    table: &'static str,
+    bench: bool,
+    trainer: std::marker::PhantomData<fn() -> T>,
+}
+
+impl<T> Entry<T> {
+    /// An entry named `name` reading the table `[table]`; `bench` false leaves it out of
+    /// `smal bench train` (C-MADDPG, whose schedule is MADDPG's).
+    pub const fn new(
+        name: &'static str,
+        about: &'static str,
+        table: &'static str,
+        bench: bool,
+    ) -> Self {
+        Self {
+            name,
+            about,
+            table,
+            bench,
+            trainer: std::marker::PhantomData,
+        }
+    }
+}
+
+fn to_table<C: Serialize>(cfg: &C, section: &str) -> Result<toml::Table> {
+    match toml::Value::try_from(cfg) {
+        Ok(toml::Value::Table(t)) => Ok(t),
+        Ok(_) => Err(AlgoError::config(section, "does not serialise to a table")),
+        Err(e) => Err(AlgoError::config(section, e.to_string())),
+    }
+}
+
+impl<T: Trainable> AlgoKind for Entry<T> {
+    fn name(&self) -> &'static str {
+        self.name
+    }
+    fn about(&self) -> &'static str {
+        self.about
+    }
+    fn table(&self) -> &'static str {
+        self.table
+    }
+    fn resolve(&self, table: &toml::Table) -> Result<toml::Table> {
+        to_table(&T::config(self.name, table)?, self.table)
+    }
+    fn fresh(&self, spec: RunSpec<toml::Table>) -> Result<Box<dyn Algorithm>> {
+        let algo = T::config(self.name, &spec.algo)?;
+        let spec = RunSpec {
+            env: spec.env,
+            env_toml: spec.env_toml,
+            seed: spec.seed,
+            steps: spec.steps,
+            algo,
+        };
+        Ok(Box::new(T::fresh(spec)?))
+    }
+    fn restore(&self, path: &Path) -> Result<Box<dyn Algorithm>> {
+        Ok(Box::new(T::restore(path)?))
+    }
+    fn bench(&self, env: &str, seconds: f64) -> Result<Vec<BenchFigure>> {
+        if self.bench {
+            T::bench(env, seconds)
+        } else {
+            Ok(Vec::new())
+        }
+    }
+}
+
+/// Every registered algorithm, in the order of the paper's Figure 4.
+pub static ALL: &[&dyn AlgoKind] = &[
+    &super::smal::algo::ENTRY,
+    &super::maddpg::algo::MADDPG,
+    &super::maddpg::algo::CMADDPG,
+    &super::ic3net::algo::ENTRY,
+    &super::trpo::algo::ENTRY,
+];
+
+/// The registered names.
+pub fn names() -> Vec<&'static str> {
+    ALL.iter().map(|a| a.name()).collect()
+}
+
+/// The algorithm named `name`; the error lists the known names.
+pub fn find(name: &str) -> Result<&'static dyn AlgoKind> {
+    ALL.iter()
+        .copied()
+        .find(|a| a.name() == name)
+        .ok_or_else(|| {
+            AlgoError::config(
+                "algo",
+                format!("unknown algorithm {name:?}; known: {}", names().join(", ")),
+            )
+        })
+}
+
+/// Starts a fresh run of `tr` in `dir`: writes `config_toml` as `config.toml` and new metrics
+/// files, then trains to the budget.
+pub fn train_fresh(
+    dir: &Path,
+    tr: &mut dyn Algorithm,
+    config_toml: &str,
+    progress: &mut dyn Progress,
+) -> Result<()> {
+    run::prepare_fresh(dir, config_toml)?;
+    run::drive(dir, tr, false, progress)
+}
+
+/// Resumes the run in `dir` from its newest resumable checkpoint, whichever algorithm wrote
+/// it: cuts the metrics files back to the checkpoint's step and trains to `steps` total (or
+/// the stored budget).
+pub fn resume(
+    dir: &Path,
+    steps: Option<u64>,
+    progress: &mut dyn Progress,
+) -> Result<Box<dyn Algorithm>> {
+    let path = run::last_resumable(dir)?;
+    progress.line(&format!("resuming from {}", path.display()));
+    let mut tr = find(&run::algo_of(&path)?)?.restore(&path)?;
+    if let Some(s) = steps {
+        tr.set_budget(s);
+    }
+    run::drive(dir, tr.as_mut(), true, progress)?;
+    Ok(tr)
+}
+
+/// The trainer in a checkpoint file, whichever algorithm wrote it.
+pub fn restore(path: &Path) -> Result<Box<dyn Algorithm>> {
+    find(&run::algo_of(path)?)?.restore(path)
+}
