@@ -95,8 +95,12 @@ impl Ic3netConfig {
     /// Parses an `[ic3net]` table: the `preset` key picks the defaults, the other keys
     /// override them. Unknown keys and wrong types are errors that name the key.
     pub fn from_table(table: &toml::Table) -> Result<Self, AlgoError> {
-        let cfg =
-            crate::algos::core::config::from_table(table, "ic3net", Preset::Default, Self::of_preset)?;
+        let cfg = crate::algos::core::config::from_table(
+            table,
+            "ic3net",
+            Preset::Default,
+            Self::of_preset,
+        )?;
         cfg.validate()?;
         Ok(cfg)
     }

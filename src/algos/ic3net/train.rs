@@ -1,4 +1,5 @@
-//! The IC3Net training loop and evaluation, read top to bottom. One env; the run is a pure
+//! The IC3Net training loop, read top to bottom: the trainer, `run`, one `train_batch`, the
+//! episode rollout and the update. One env; the run is a pure
 //! function of (env, config, seed) whatever the thread count (episodes' gradients are computed
 //! in parallel and summed in episode order), and a run resumed from a checkpoint continues bit
 //! for bit.
@@ -20,8 +21,8 @@ use super::config::Ic3netConfig;
 use super::losses::{sequence_loss, LossCoefs, SeqStats, SeqStep};
 use super::networks::{build, Net, StepCache, StepInput};
 use super::Result;
-use crate::algos::core::{EpisodeRow, Metrics, NullObserver, Observer, UpdateRow};
 use crate::algos::core::AlgoError;
+use crate::algos::core::{EpisodeRow, Metrics, NullObserver, Observer, UpdateRow};
 use crate::envs::vec::copy_seed;
 use crate::envs::{registry, AgentId, MultiAgentEnv};
 use crate::nn::activation::sigmoid;
@@ -46,14 +47,6 @@ pub const UPDATE_COLUMNS: [&str; 6] = [
     "value",
     "links",
 ];
-
-/// One collected episode: its recorded steps (returns filled) and its metrics row.
-struct Collected {
-    seq: Vec<SeqStep<f32>>,
-    row: EpisodeRow,
-    /// the budget ended it before the env did
-    cut: bool,
-}
 
 /// An IC3Net learner bound to one env.
 pub struct Trainer {
@@ -114,15 +107,61 @@ impl Trainer {
         })
     }
 
-    fn slot_of(&self, id: AgentId) -> Result<usize> {
-        let s = id as usize;
-        if s >= self.slots {
-            return Err(AlgoError::Config {
-                key: "env".into(),
-                message: format!("agent id {id} has no slot (max_agents = {})", self.slots),
-            });
+    /// Trains until `spec.steps` env steps, sending rows and checkpoints to `obs`. A final
+    /// checkpoint is always written; it is a resume point only if the last batch was full and
+    /// uncut (otherwise the newest earlier resumable one is).
+    pub fn run(&mut self, obs: &mut dyn Observer) -> Result<()> {
+        self.last_time = Some((Instant::now(), self.counters.step));
+        while self.counters.step < self.spec.steps {
+            self.train_batch(obs)?;
         }
-        Ok(s)
+        if !obs.wants_checkpoints() || self.last_ckpt == Some(self.counters.step) {
+            return Ok(());
+        }
+        let bytes = super::checkpoint::to_bytes(self, self.at_resume_point)?;
+        obs.checkpoint(self.counters.step, bytes, self.at_resume_point)?;
+        self.last_ckpt = Some(self.counters.step);
+        Ok(())
+    }
+
+    /// One iteration: collects a batch, updates once, logs, and checkpoints when due. Returns
+    /// whether the state after it is a resume point (a full batch whose last episode the budget
+    /// did not cut).
+    pub fn train_batch(&mut self, obs: &mut dyn Observer) -> Result<bool> {
+        let cfg = self.spec.algo.clone();
+        let total = self.spec.steps;
+        // --- rollout --- whole episodes until batch_steps env steps (the budget may cut one)
+        let mut batch = Vec::new();
+        let (mut n, mut cut) = (0usize, false);
+        while n < cfg.batch_steps && self.counters.step < total {
+            let ep = self.episode(self.spec.seed, total - self.counters.step, false, obs)?;
+            n += ep.seq.len();
+            cut |= ep.cut;
+            // --- log: episode ---
+            obs.episode(&ep.row)?;
+            batch.push(ep.seq);
+        }
+        if batch.is_empty() {
+            // the budget is spent: nothing to learn from
+            return Ok(self.at_resume_point);
+        }
+        // --- update ---
+        let row = self.update(&batch, n)?;
+        // --- log: update ---
+        obs.update(&row)?;
+        let resumable = !cut && n >= cfg.batch_steps;
+        self.at_resume_point = resumable;
+        // --- checkpoint --- at an update boundary
+        let step = self.counters.step;
+        if resumable
+            && obs.wants_checkpoints()
+            && self.counters.checkpoint_due(cfg.checkpoint_every as u64)
+        {
+            let bytes = super::checkpoint::to_bytes(self, true)?;
+            obs.checkpoint(step, bytes, true)?;
+            self.last_ckpt = Some(step);
+        }
+        Ok(resumable)
     }
 
     /// Runs one episode (`counters.episode`, seeded from (`seed`, episode)) for at most
@@ -309,69 +348,6 @@ impl Trainer {
         Ok(Collected { seq, row, cut })
     }
 
-    /// One deterministic episode (Gaussian mean, gate `sigmoid(ℓ) > 0.5`) of the env stream
-    /// `copy_seed(seed, counters.episode)`, recording nothing for training.
-    pub(super) fn eval_row(&mut self, seed: u64) -> Result<EpisodeRow> {
-        Ok(self.episode(seed, u64::MAX, true, &mut NullObserver)?.row)
-    }
-
-    /// One iteration: collects a batch, updates once, logs, and checkpoints when due. Returns
-    /// whether the state after it is a resume point (a full batch whose last episode the budget
-    /// did not cut).
-    pub fn train_batch(&mut self, obs: &mut dyn Observer) -> Result<bool> {
-        let cfg = self.spec.algo.clone();
-        let total = self.spec.steps;
-        // --- rollout --- whole episodes until batch_steps env steps (the budget may cut one)
-        let mut batch = Vec::new();
-        let (mut n, mut cut) = (0usize, false);
-        while n < cfg.batch_steps && self.counters.step < total {
-            let ep = self.episode(self.spec.seed, total - self.counters.step, false, obs)?;
-            n += ep.seq.len();
-            cut |= ep.cut;
-            // --- log: episode ---
-            obs.episode(&ep.row)?;
-            batch.push(ep.seq);
-        }
-        if batch.is_empty() {
-            // the budget is spent: nothing to learn from
-            return Ok(self.at_resume_point);
-        }
-        // --- update ---
-        let row = self.update(&batch, n)?;
-        // --- log: update ---
-        obs.update(&row)?;
-        let resumable = !cut && n >= cfg.batch_steps;
-        self.at_resume_point = resumable;
-        // --- checkpoint --- at an update boundary
-        let step = self.counters.step;
-        if resumable
-            && obs.wants_checkpoints()
-            && self.counters.checkpoint_due(cfg.checkpoint_every as u64)
-        {
-            let bytes = super::checkpoint::to_bytes(self, true)?;
-            obs.checkpoint(step, bytes, true)?;
-            self.last_ckpt = Some(step);
-        }
-        Ok(resumable)
-    }
-
-    /// Trains until `spec.steps` env steps, sending rows and checkpoints to `obs`. A final
-    /// checkpoint is always written; it is a resume point only if the last batch was full and
-    /// uncut (otherwise the newest earlier resumable one is).
-    pub fn run(&mut self, obs: &mut dyn Observer) -> Result<()> {
-        self.last_time = Some((Instant::now(), self.counters.step));
-        while self.counters.step < self.spec.steps {
-            self.train_batch(obs)?;
-        }
-        if !obs.wants_checkpoints() || self.last_ckpt == Some(self.counters.step) {
-            return Ok(());
-        }
-        let bytes = super::checkpoint::to_bytes(self, self.at_resume_point)?;
-        obs.checkpoint(self.counters.step, bytes, self.at_resume_point)?;
-        self.last_ckpt = Some(self.counters.step);
-        Ok(())
-    }
-
     /// One RMSprop step on the batch's episodes (`n` env steps in all).
     fn update(&mut self, batch: &[Vec<SeqStep<f32>>], n: usize) -> Result<UpdateRow> {
         let cfg = &self.spec.algo;
@@ -422,7 +398,8 @@ impl Trainer {
             ("value", sum.value_sum / na),
             ("links", sum.links_sum / ns),
         ]);
-        let sps = crate::algos::core::run::steps_per_second(&mut self.last_time, self.counters.step);
+        let sps =
+            crate::algos::core::run::steps_per_second(&mut self.last_time, self.counters.step);
         let row = UpdateRow {
             update: self.counters.updates,
             step: self.counters.step,
@@ -432,4 +409,29 @@ impl Trainer {
         self.counters.updates += 1;
         Ok(row)
     }
+
+    /// One deterministic episode (Gaussian mean, gate `sigmoid(ℓ) > 0.5`) of the env stream
+    /// `copy_seed(seed, counters.episode)`, recording nothing for training.
+    pub(super) fn eval_row(&mut self, seed: u64) -> Result<EpisodeRow> {
+        Ok(self.episode(seed, u64::MAX, true, &mut NullObserver)?.row)
+    }
+
+    fn slot_of(&self, id: AgentId) -> Result<usize> {
+        let s = id as usize;
+        if s >= self.slots {
+            return Err(AlgoError::Config {
+                key: "env".into(),
+                message: format!("agent id {id} has no slot (max_agents = {})", self.slots),
+            });
+        }
+        Ok(s)
+    }
+}
+
+/// One collected episode: its recorded steps (returns filled) and its metrics row.
+struct Collected {
+    seq: Vec<SeqStep<f32>>,
+    row: EpisodeRow,
+    /// the budget ended it before the env did
+    cut: bool,
 }

@@ -21,8 +21,8 @@ use serde::{Deserialize, Serialize};
 
 use super::train::{Counters, RunSpec, Trainer};
 use super::Result;
-use crate::algos::replay::{Replay, StepRecord};
 use crate::algos::core::AlgoError;
+use crate::algos::replay::{Replay, StepRecord};
 use crate::nn::checkpoint::{self as ck, RngState};
 use crate::nn::optim::Adam;
 use crate::nn::params::ParamStore;

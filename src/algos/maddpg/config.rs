@@ -168,7 +168,8 @@ impl MaddpgConfig {
     /// Parses a `[maddpg]` table: the `preset` key picks the defaults, the other keys override
     /// them. Unknown keys and wrong types are errors that name the key.
     pub fn from_table(table: &toml::Table) -> Result<Self, AlgoError> {
-        let cfg = crate::algos::core::config::from_table(table, "maddpg", Preset::A2, Self::of_preset)?;
+        let cfg =
+            crate::algos::core::config::from_table(table, "maddpg", Preset::A2, Self::of_preset)?;
         cfg.validate()?;
         Ok(cfg)
     }

@@ -22,9 +22,9 @@ use super::losses::{
 };
 use super::networks::{build, Arch, Group};
 use super::Result;
-use crate::algos::replay::{Replay, StepRecord};
-use crate::algos::core::{EpisodeRow, Metrics, Observer, UpdateRow};
 use crate::algos::core::AlgoError;
+use crate::algos::core::{EpisodeRow, Metrics, Observer, UpdateRow};
+use crate::algos::replay::{Replay, StepRecord};
 use crate::envs::vec::copy_seed;
 use crate::envs::{registry, AgentId, MultiAgentEnv};
 use crate::nn::init::standard_normal;
@@ -629,7 +629,8 @@ impl Trainer {
             ("entropy", mean(&|s| s.1.entropy)),
             ("value", mean(&|s| s.0.q)),
         ]);
-        let sps = crate::algos::core::run::steps_per_second(&mut self.last_time, self.counters.step);
+        let sps =
+            crate::algos::core::run::steps_per_second(&mut self.last_time, self.counters.step);
         let row = UpdateRow {
             update: self.counters.updates,
             step: self.counters.step,

@@ -11,12 +11,8 @@ use crate::algos::core::{Algorithm, Counters, EpisodeRow, NullObserver, Observer
 use crate::algos::registry::{BenchFigure, Entry, Trainable};
 
 /// The registry entry.
-pub static ENTRY: Entry<Trainer> = Entry::new(
-    "smal",
-    "Structural Multi-Agent Learning",
-    "smal",
-    true,
-);
+pub static ENTRY: Entry<Trainer> =
+    Entry::new("smal", "Structural Multi-Agent Learning", "smal", true);
 
 impl Algorithm for Trainer {
     fn name(&self) -> &'static str {
@@ -56,11 +52,12 @@ impl Trainable for Trainer {
     type Config = SmalConfig;
 
     fn config(_name: &str, table: &toml::Table) -> Result<SmalConfig> {
-        let cfg: SmalConfig = toml::Value::Table(table.clone())
-            .try_into()
-            .map_err(|e: toml::de::Error| {
-                crate::algos::core::AlgoError::config("smal", e.message().trim())
-            })?;
+        let cfg: SmalConfig =
+            toml::Value::Table(table.clone())
+                .try_into()
+                .map_err(|e: toml::de::Error| {
+                    crate::algos::core::AlgoError::config("smal", e.message().trim())
+                })?;
         cfg.validate()?;
         Ok(cfg)
     }
@@ -93,12 +90,11 @@ impl Trainable for Trainer {
             })?;
             tr.run(&mut NullObserver)?;
             let first = tr.counters.step;
-            let rate =
-                crate::algos::core::run::timed_steps_per_second(seconds, first, |target| {
-                    tr.spec.steps = target;
-                    tr.run(&mut NullObserver)?;
-                    Ok(tr.counters.step)
-                })?;
+            let rate = crate::algos::core::run::timed_steps_per_second(seconds, first, |target| {
+                tr.spec.steps = target;
+                tr.run(&mut NullObserver)?;
+                Ok(tr.counters.step)
+            })?;
             out.push(BenchFigure {
                 algo: format!("smal/{label}"),
                 note: note.into(),

@@ -662,7 +662,8 @@ impl Trainer {
                 .map(|v| self.arch.edge_count(v) as f64)
                 .sum::<f64>()
                 / b.v.len().max(1) as f64;
-        let sps = crate::algos::core::run::steps_per_second(&mut self.last_time, self.counters.step);
+        let sps =
+            crate::algos::core::run::steps_per_second(&mut self.last_time, self.counters.step);
         let metrics = Metrics::from([
             ("critic_loss", loss.critic),
             ("actor_loss", loss.actor),

@@ -193,7 +193,8 @@ impl TrpoConfig {
     /// Parses a `[trpo]` table: the `preset` key picks the defaults, the other keys override
     /// them. Unknown keys and wrong types are errors that name the key.
     pub fn from_table(table: &toml::Table) -> Result<Self, AlgoError> {
-        let cfg = crate::algos::core::config::from_table(table, "trpo", Preset::Gupta, Self::of_preset)?;
+        let cfg =
+            crate::algos::core::config::from_table(table, "trpo", Preset::Gupta, Self::of_preset)?;
         cfg.validate()?;
         Ok(cfg)
     }
@@ -218,7 +219,10 @@ impl TrpoConfig {
             ("checkpoint_every", self.checkpoint_every),
             ("log_every", self.log_every),
         ])?;
-        crate::algos::core::config::in_unit_interval(&[("gamma", self.gamma), ("lambda", self.lambda)])?;
+        crate::algos::core::config::in_unit_interval(&[
+            ("gamma", self.gamma),
+            ("lambda", self.lambda),
+        ])?;
         if !(self.backtrack_ratio > 0.0 && self.backtrack_ratio < 1.0) {
             return bad("backtrack_ratio", "must be in (0, 1)");
         }

@@ -1,4 +1,5 @@
-//! The PS-TRPO training loop and evaluation, read top to bottom. One env; the run is a pure
+//! The PS-TRPO training loop, read top to bottom: the trainer, its loop (`run`, `iteration`,
+//! `update_group`), then the episode machinery and the TRPO step's math. One env; the run is a pure
 //! function of (env, config, seed) whatever the thread count (gradients, Fisher-vector
 //! products and line-search losses are computed on fixed shards of 1024 samples in parallel
 //! and summed in shard order), and a run resumed from a checkpoint continues bit for bit.
@@ -10,13 +11,13 @@
 //! `checkpoint`. Iteration boundaries are episode boundaries, so a checkpoint needs no env
 //! state.
 //!
-//! `updates.csv` columns (the shared header of `algos::run`) hold, averaged over the groups
-//! that updated: `critic_loss` = the baseline's mean squared error on its targets before the
-//! refit; `actor_loss` = the surrogate improvement L(θ_new) − L(θ_old) (0 when the step was
-//! rejected); `graph_loss` = the measured mean KL(π_old ‖ π_new); `j2` = line-search
-//! backtracks k of the accepted step (`max_backtracks` when rejected); `entropy` = the
-//! policy's entropy; `value` = the mean baseline value; `graph_step` = 1 when every group's
-//! step was accepted; `edges` = 0.
+//! `updates.csv` columns ([`UPDATE_COLUMNS`]), averaged over the groups that updated:
+//! `baseline_mse` = the baseline's mean squared error on its targets before the refit;
+//! `improvement` = the surrogate improvement L(θ_new) − L(θ_old) (0 when the step was
+//! rejected); `kl` = the measured mean KL(π_old ‖ π_new); `backtracks` = line-search
+//! backtracks k of the accepted step (`max_backtracks` when rejected); `accepted` = 1 when
+//! every group's step was accepted; `entropy` = the policy's entropy; `value` = the mean
+//! baseline value.
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::ops::Range;
@@ -32,9 +33,9 @@ use super::config::{Baseline, Sharing, TrpoConfig};
 use super::losses::{entropy, kl, log_prob, policy_forward, surrogate, value_loss};
 use super::networks::{build, Arch, Group};
 use super::Result;
-use crate::algos::returns::gae;
-use crate::algos::core::{EpisodeRow, Metrics, Observer, UpdateRow};
 use crate::algos::core::AlgoError;
+use crate::algos::core::{EpisodeRow, Metrics, Observer, UpdateRow};
+use crate::algos::returns::gae;
 use crate::envs::vec::copy_seed;
 use crate::envs::{registry, AgentId, MultiAgentEnv};
 use crate::nn::flat::{
@@ -42,9 +43,6 @@ use crate::nn::flat::{
 };
 use crate::nn::init::standard_normal;
 use crate::nn::params::ParamStore;
-
-/// Samples per shard of the parallel loss, gradient and Fisher-vector computations.
-pub const SHARD: usize = 1024;
 
 /// What a PS-TRPO run is: env, its config, seed, budget and the TRPO config.
 pub type RunSpec = crate::algos::core::RunSpec<TrpoConfig>;
@@ -72,6 +70,614 @@ pub const UPDATE_COLUMNS: [&str; 7] = [
     "entropy",
     "value",
 ];
+
+/// A PS-TRPO learner bound to one env.
+pub struct Trainer {
+    /// the run
+    pub spec: RunSpec,
+    /// the env
+    pub env: Box<dyn MultiAgentEnv>,
+    /// network shapes
+    pub arch: Arch,
+    /// every group's policy, baseline and normaliser
+    pub groups: Vec<Group>,
+    /// the learner's RNG (value-function minibatches); episodes have their own streams
+    pub rng: ChaCha8Rng,
+    /// counters
+    pub counters: Counters,
+    /// whether the trainer sits at a complete iteration boundary (a resume point)
+    pub clean: bool,
+    /// finished paths of the running iteration, per group
+    paths: Vec<Vec<Path>>,
+    ep: Episode,
+    last_time: Option<(Instant, u64)>,
+}
+
+impl Trainer {
+    /// Builds the env and fresh networks; the networks' init is drawn from the run's seed.
+    pub fn new(spec: RunSpec) -> Result<Self> {
+        spec.algo.validate()?;
+        let env_cfg = (!spec.env_toml.trim().is_empty()).then_some(spec.env_toml.as_str());
+        let env = registry::make(&spec.env, env_cfg)?;
+        let es = env.spec().clone();
+        if spec.algo.sharing == Sharing::Centralised && !es.fixed_agents {
+            return Err(AlgoError::config(
+                "sharing",
+                format!(
+                    "centralised TRPO needs a fixed set of agents, but on {} with this config \
+                     agents leave or join during an episode; use sharing = \"shared\"",
+                    spec.env
+                ),
+            ));
+        }
+        let mut init_rng = ChaCha8Rng::seed_from_u64(copy_seed(spec.seed, u64::MAX));
+        let (arch, groups) = build(
+            &spec.algo,
+            es.obs_dim,
+            es.act_dim,
+            es.max_agents,
+            &mut init_rng,
+        )?;
+        let g = groups.len();
+        Ok(Self {
+            env,
+            arch,
+            groups,
+            rng: ChaCha8Rng::seed_from_u64(copy_seed(spec.seed, u64::MAX - 1)),
+            counters: Counters {
+                next_ckpt: spec.algo.checkpoint_every as u64,
+                ..Default::default()
+            },
+            clean: true,
+            paths: vec![Vec::new(); g],
+            ep: Episode::default(),
+            last_time: None,
+            spec,
+        })
+    }
+
+    /// Trains until `spec.steps` env steps, sending rows and checkpoints to `obs`. A final
+    /// checkpoint is always written (resumable when the last iteration was complete).
+    pub fn run(&mut self, obs: &mut dyn Observer) -> Result<()> {
+        self.last_time = Some((Instant::now(), self.counters.step));
+        while self.counters.step < self.spec.steps {
+            self.iteration(obs)?;
+        }
+        if !obs.wants_checkpoints() {
+            return Ok(());
+        }
+        let bytes = super::checkpoint::to_bytes(self, self.clean)?;
+        obs.checkpoint(self.counters.step, bytes, self.clean)?;
+        Ok(())
+    }
+
+    /// One iteration: the rollout (whole episodes until `batch` agent-steps, or until the
+    /// budget `spec.steps` cuts it), the update of every group, its row, and a checkpoint when
+    /// due. Sets [`Trainer::clean`] to whether the batch was complete.
+    pub fn iteration(&mut self, obs: &mut dyn Observer) -> Result<()> {
+        let cfg = self.arch.cfg.clone();
+        let total = self.spec.steps;
+        // --- rollout ---
+        let mut agent_steps = 0usize;
+        let complete = loop {
+            if !self.ep.running {
+                if agent_steps >= cfg.batch {
+                    break true;
+                }
+                if self.counters.step >= total {
+                    break false;
+                }
+                self.start_episode(self.spec.seed)?;
+            }
+            if self.counters.step >= total {
+                self.cut_open_paths();
+                break false;
+            }
+            let (n, ended) = self.env_step(false, true)?;
+            self.counters.step += 1;
+            self.counters.extra.agent_steps += n as u64;
+            agent_steps += n;
+            obs.progress(self.counters.step, total);
+            if ended {
+                // --- log ---
+                let row = self.finish_episode();
+                obs.episode(&row)?;
+            }
+        };
+        self.clean = complete;
+        // --- update ---
+        let mut stats = Vec::new();
+        for g in 0..self.groups.len() {
+            let paths = std::mem::take(&mut self.paths[g]);
+            if paths.is_empty() {
+                continue;
+            }
+            stats.push(self.update_group(g, &paths)?);
+        }
+        if !stats.is_empty() {
+            // --- log ---
+            let row = self.update_row(&stats);
+            obs.update(&row)?;
+        }
+        // --- checkpoint ---
+        let step = self.counters.step;
+        if complete
+            && obs.wants_checkpoints()
+            && self.counters.checkpoint_due(cfg.checkpoint_every as u64)
+        {
+            let bytes = super::checkpoint::to_bytes(self, true)?;
+            obs.checkpoint(step, bytes, true)?;
+        }
+        Ok(())
+    }
+
+    /// Steps 2–6 of an iteration for group `g` on its finished paths.
+    pub fn update_group(&mut self, g: usize, paths: &[Path]) -> Result<StepStats> {
+        let cfg = self.arch.cfg.clone();
+        let d = self.arch.dims.clone();
+        let b = GroupBatch::from_paths(paths, d.input, d.group_act);
+        let n = b.r.len();
+        let norm = |m: &DMatrix<f32>| {
+            if cfg.obs_norm {
+                self.groups[g].norm.apply(m)
+            } else {
+                m.clone()
+            }
+        };
+        let (xn, xln) = (norm(&b.x), norm(&b.x_last));
+        // --- update: advantages --- baseline values, GAE per path, standardised
+        let v = self.baseline_values(g, &b.x, &xn, &b.t)?;
+        let v_last = self.baseline_values(g, &b.x_last, &xln, &b.t_last)?;
+        let mut next_value = vec![0.0; n];
+        for (nv, nx) in next_value.iter_mut().zip(&b.next) {
+            if let Some(k) = *nx {
+                *nv = v[k];
+            }
+        }
+        for (k, &i) in b.last_of.iter().enumerate() {
+            next_value[i] = v_last[k];
+        }
+        let (adv, ret) = gae(
+            &b.r,
+            &b.done,
+            &v,
+            &next_value,
+            &b.next,
+            cfg.gamma,
+            cfg.lambda,
+        );
+        let adv_std = standardise(&adv);
+        // --- update: surrogate gradient, conjugate gradient, line search ---
+        let mut stats = {
+            let prob = StepProblem::new(
+                &self.arch,
+                &self.groups[g].policy,
+                &xn,
+                &b.u,
+                &row(&adv_std),
+            )?;
+            let p = policy_forward(
+                &self.arch.policy,
+                self.arch.log_std,
+                &self.groups[g].policy,
+                &cols(&xn, &(0..n.min(1))),
+                cfg.min_std,
+            )?;
+            let h = entropy(&p);
+            let mut s = trpo_step(&prob, &mut self.groups[g].policy)?;
+            s.entropy = h;
+            s
+        };
+        stats.value = v.iter().sum::<f64>() / n.max(1) as f64;
+        // --- update: baseline ---
+        match (&self.arch.value, cfg.baseline) {
+            (Some(vm), Baseline::Mlp) => {
+                // targets A + V (GAE), Adam epochs over shuffled minibatches
+                stats.baseline_mse = ret
+                    .iter()
+                    .zip(&v)
+                    .map(|(y, p)| (y - p).powi(2))
+                    .sum::<f64>()
+                    / n.max(1) as f64;
+                let y = row(&ret);
+                let mut idx: Vec<usize> = (0..n).collect();
+                let grp = &mut self.groups[g];
+                for _ in 0..cfg.vf_epochs {
+                    idx.shuffle(&mut self.rng);
+                    for mb in idx.chunks(cfg.vf_minibatch) {
+                        let xs = xn.select_columns(mb);
+                        let ys = y.select_columns(mb);
+                        grp.value.zero_grad();
+                        value_loss(vm, &mut grp.value, &xs, &ys, mb.len() as f64, true)?;
+                        grp.opt_value.step(&mut grp.value)?;
+                    }
+                }
+            }
+            _ => {
+                // discounted returns, bootstrapped at truncation (GAE with λ = 1)
+                let (_, disc) = gae(&b.r, &b.done, &v, &next_value, &b.next, cfg.gamma, 1.0);
+                stats.baseline_mse = disc
+                    .iter()
+                    .zip(&v)
+                    .map(|(y, p)| (y - p).powi(2))
+                    .sum::<f64>()
+                    / n.max(1) as f64;
+                self.groups[g].linear.fit(&b.x, &b.t, &disc, cfg.ridge);
+            }
+        }
+        // the normaliser moves after the update, so each batch's behaviour policy is π_old
+        if cfg.obs_norm {
+            self.groups[g].norm.update(&b.x);
+        }
+        Ok(stats)
+    }
+
+    fn update_row(&mut self, stats: &[StepStats]) -> UpdateRow {
+        let n = stats.len().max(1) as f64;
+        let mean = |f: &dyn Fn(&StepStats) -> f64| stats.iter().map(f).sum::<f64>() / n;
+        let accepted = stats.iter().all(|s| s.accepted);
+        let metrics = Metrics::from([
+            ("baseline_mse", mean(&|s| s.baseline_mse)),
+            ("improvement", mean(&|s| s.improvement)),
+            ("kl", mean(&|s| s.kl)),
+            ("backtracks", mean(&|s| s.backtracks as f64)),
+            ("accepted", f64::from(u8::from(accepted))),
+            ("entropy", mean(&|s| s.entropy)),
+            ("value", mean(&|s| s.value)),
+        ]);
+        let sps =
+            crate::algos::core::run::steps_per_second(&mut self.last_time, self.counters.step);
+        let row = UpdateRow {
+            update: self.counters.updates,
+            step: self.counters.step,
+            metrics,
+            sps,
+        };
+        self.counters.updates += 1;
+        row
+    }
+
+    /// The baseline's values at raw inputs x (input, B) with path times t (B).
+    fn baseline_values(
+        &self,
+        g: usize,
+        x: &DMatrix<f32>,
+        xn: &DMatrix<f32>,
+        t: &[usize],
+    ) -> Result<Vec<f64>> {
+        let grp = &self.groups[g];
+        Ok(match (&self.arch.value, self.arch.cfg.baseline) {
+            (Some(vm), Baseline::Mlp) => {
+                let mut cache = crate::nn::MlpCache::default();
+                vm.forward(&grp.value, xn, &mut cache)?
+                    .iter()
+                    .map(|&v| v as f64)
+                    .collect()
+            }
+            _ => grp.linear.predict(x, t),
+        })
+    }
+
+    /// Resets the env for episode `counters.episode` (seed stream `copy_seed(seed, episode)`).
+    pub(super) fn start_episode(&mut self, seed: u64) -> Result<()> {
+        let step = self.env.reset(copy_seed(seed, self.counters.episode))?;
+        let alive = step.alive.clone();
+        self.check_ids(&alive)?;
+        if self.arch.cfg.sharing == Sharing::Centralised && alive.len() != self.arch.dims.slots {
+            return Err(self.sharing_error(format!(
+                "an episode starts with {} of {} agents",
+                alive.len(),
+                self.arch.dims.slots
+            )));
+        }
+        self.ep = Episode {
+            running: true,
+            terms: vec![0.0; self.env.spec().reward_terms.len()],
+            first_alive: alive,
+            ..Default::default()
+        };
+        self.counters.episode += 1;
+        Ok(())
+    }
+
+    /// One env step of the running episode; `record` appends to the open paths. Returns the
+    /// number of agents that acted and whether the episode ended (env end or `max_path`).
+    pub(super) fn env_step(&mut self, deterministic: bool, record: bool) -> Result<(usize, bool)> {
+        let d = self.arch.dims.clone();
+        let cfg = self.arch.cfg.clone();
+        let last = self.env.last();
+        let acted = last.alive.clone();
+        let obs = last.obs.clone();
+        // --- rollout: act ---
+        let (actions, recs) = self.act(&acted, &obs, deterministic)?;
+        // --- rollout: env step ---
+        let step = self.env.step(&actions)?.clone();
+        self.check_ids(&step.alive)?;
+        self.ep.t += 1;
+        let cut = self.ep.t >= cfg.max_path;
+        let ended = step.done() || cut;
+        let centralised = cfg.sharing == Sharing::Centralised;
+        if centralised && !step.done() {
+            if let Some(k) = step.terminated.iter().position(|&t| t) {
+                return Err(
+                    self.sharing_error(format!("agent {} left at step {}", step.acted[k], step.t))
+                );
+            }
+            if step.alive != self.ep.first_alive {
+                return Err(self.sharing_error(format!(
+                    "the alive set changed to {} agents at step {}",
+                    step.alive.len(),
+                    step.t
+                )));
+            }
+        }
+        // --- rollout: store --- reward and end of every path that acted
+        if record {
+            let scale = cfg.reward_scale;
+            for (key, x, u) in recs {
+                let (reward, terminated, next_x) = if centralised {
+                    let all = step.alive.is_empty();
+                    let nx = self.inputs(&step.alive, &step.obs);
+                    (step.team_reward, all, nx.into_iter().next().map(|j| j.1))
+                } else {
+                    let c = acted.iter().position(|&a| a == key).expect("acted");
+                    let nx = step
+                        .alive
+                        .iter()
+                        .position(|&a| a == key)
+                        .map(|k| self.inputs(&[key], &step.obs[k * d.obs..(k + 1) * d.obs]));
+                    (
+                        step.reward[c],
+                        step.terminated[c],
+                        nx.and_then(|j| j.into_iter().next()).map(|j| j.1),
+                    )
+                };
+                let path = self.ep.open.entry(key).or_default();
+                path.x.extend_from_slice(&x);
+                path.u.extend_from_slice(&u);
+                path.r.push(reward * scale);
+                let end = match next_x {
+                    _ if terminated => Some(PathEnd::Terminated),
+                    // a non-finite observation (blow-up) cannot bootstrap
+                    Some(nx) if nx.iter().any(|v| !v.is_finite()) => Some(PathEnd::Terminated),
+                    Some(nx) if ended => Some(PathEnd::Truncated { x_last: nx }),
+                    Some(_) => None,
+                    None => Some(PathEnd::Terminated),
+                };
+                if let Some(e) = end {
+                    let mut p = self.ep.open.remove(&key).expect("open path");
+                    p.end = Some(e);
+                    let g = self.group_of(key);
+                    self.paths[g].push(p);
+                }
+            }
+        }
+        // --- log: episode sums ---
+        self.ep.team_return += step.team_reward;
+        for (s, t) in self.ep.terms.iter_mut().zip(&step.terms) {
+            *s += t;
+        }
+        self.ep.agents_seen.extend(acted.iter().copied());
+        Ok((acted.len(), ended))
+    }
+
+    pub(super) fn finish_episode(&mut self) -> EpisodeRow {
+        self.ep.running = false;
+        let agents = self.ep.agents_seen.len().max(1) as f64;
+        EpisodeRow {
+            episode: self.counters.episode - 1,
+            step: self.counters.step,
+            length: self.ep.t,
+            team_return: self.ep.team_return,
+            agent_return: self.ep.team_return / agents,
+            terms: self.ep.terms.clone(),
+            edges: 0.0,
+        }
+    }
+
+    /// Cuts every open path (the run's budget ends mid-episode): truncated, bootstrapped from
+    /// the current observations.
+    fn cut_open_paths(&mut self) {
+        let last = self.env.last().clone();
+        let keys: Vec<AgentId> = self.ep.open.keys().copied().collect();
+        for key in keys {
+            let mut p = self.ep.open.remove(&key).expect("open");
+            let nx = if self.arch.cfg.sharing == Sharing::Centralised {
+                self.inputs(&last.alive, &last.obs).into_iter().next()
+            } else {
+                let d = self.arch.dims.obs;
+                last.alive.iter().position(|&a| a == key).and_then(|k| {
+                    self.inputs(&[key], &last.obs[k * d..(k + 1) * d])
+                        .into_iter()
+                        .next()
+                })
+            };
+            p.end = Some(match nx {
+                Some((_, x, _)) if x.iter().all(|v| v.is_finite()) => {
+                    PathEnd::Truncated { x_last: x }
+                }
+                _ => PathEnd::Terminated,
+            });
+            let g = self.group_of(key);
+            self.paths[g].push(p);
+        }
+        self.ep.running = false;
+    }
+
+    /// Actions of the alive agents, (n_alive·act) row-major in alive order, and per input the
+    /// (raw input, sampled group action) to record.
+    #[allow(clippy::type_complexity)]
+    fn act(
+        &mut self,
+        alive: &[AgentId],
+        obs: &[f64],
+        deterministic: bool,
+    ) -> Result<(Vec<f64>, Vec<(AgentId, Vec<f32>, Vec<f32>)>)> {
+        let d = self.arch.dims.clone();
+        let cfg = self.arch.cfg.clone();
+        let mut out = vec![0.0; alive.len() * d.act];
+        let mut rec = Vec::new();
+        // one forward per group over its columns
+        let jobs = self.inputs(alive, obs);
+        let mut by_group: BTreeMap<usize, Vec<usize>> = BTreeMap::new();
+        for (j, (g, _, _)) in jobs.iter().enumerate() {
+            by_group.entry(*g).or_default().push(j);
+        }
+        for (g, js) in by_group {
+            let raw = DMatrix::from_fn(d.input, js.len(), |r, c| jobs[js[c]].1[r]);
+            let x = if cfg.obs_norm {
+                self.groups[g].norm.apply(&raw)
+            } else {
+                raw
+            };
+            let p = policy_forward(
+                &self.arch.policy,
+                self.arch.log_std,
+                &self.groups[g].policy,
+                &x,
+                cfg.min_std,
+            )?;
+            for (c, &j) in js.iter().enumerate() {
+                let (_, xin, ks) = &jobs[j];
+                let mut u = vec![0.0f32; d.group_act];
+                // the agents' own streams, in alive order (centralised: slot s → entries s·d..)
+                for &k in ks {
+                    let id = alive[k];
+                    let at = if cfg.sharing == Sharing::Centralised {
+                        id as usize * d.act
+                    } else {
+                        0
+                    };
+                    for q in 0..d.act {
+                        let (m, ls) = (p.mean[(at + q, c)], p.log_std_col[(at + q, 0)]);
+                        let eps = if deterministic {
+                            0.0
+                        } else {
+                            standard_normal(self.agent_rng(id)) as f32
+                        };
+                        let a = m + ls.exp() * eps;
+                        u[at + q] = a;
+                        out[k * d.act + q] = a as f64;
+                    }
+                }
+                let key = self.path_key(alive[ks[0]]);
+                rec.push((key, xin.clone(), u));
+            }
+        }
+        Ok((out, rec))
+    }
+
+    /// The raw network input of group `g` for the alive agents `alive` with observations
+    /// `obs` (n_alive × o); returns (group, x columns, the alive indices each column acts for).
+    fn inputs(&self, alive: &[AgentId], obs: &[f64]) -> Vec<(usize, Vec<f32>, Vec<usize>)> {
+        let d = &self.arch.dims;
+        let cfg = &self.arch.cfg;
+        match cfg.sharing {
+            Sharing::Centralised => {
+                let mut x = vec![0.0f32; d.input];
+                for (k, &id) in alive.iter().enumerate() {
+                    let s = id as usize;
+                    for q in 0..d.obs {
+                        x[s * d.obs + q] = obs[k * d.obs + q] as f32;
+                    }
+                    x[d.slots * d.obs + s] = 1.0;
+                }
+                vec![(0, x, (0..alive.len()).collect())]
+            }
+            Sharing::Shared | Sharing::Concurrent => alive
+                .iter()
+                .enumerate()
+                .map(|(k, &id)| {
+                    let mut x: Vec<f32> = obs[k * d.obs..(k + 1) * d.obs]
+                        .iter()
+                        .map(|&v| v as f32)
+                        .collect();
+                    if cfg.agent_id {
+                        x.extend((0..d.slots).map(|s| if s == id as usize { 1.0 } else { 0.0 }));
+                    }
+                    let g = if cfg.sharing == Sharing::Concurrent {
+                        id as usize
+                    } else {
+                        0
+                    };
+                    (g, x, vec![k])
+                })
+                .collect(),
+        }
+    }
+
+    /// The key of an agent's open path: its id, or 0 for the centralised team path.
+    fn path_key(&self, id: AgentId) -> AgentId {
+        if self.arch.cfg.sharing == Sharing::Centralised {
+            0
+        } else {
+            id
+        }
+    }
+
+    fn group_of(&self, key: AgentId) -> usize {
+        if self.arch.cfg.sharing == Sharing::Concurrent {
+            key as usize
+        } else {
+            0
+        }
+    }
+
+    /// The agent's noise stream in the running episode.
+    fn agent_rng(&mut self, id: AgentId) -> &mut ChaCha8Rng {
+        let (seed, ep) = (self.spec.seed, self.counters.episode - 1);
+        self.ep.rngs.entry(id).or_insert_with(|| {
+            ChaCha8Rng::seed_from_u64(copy_seed(
+                copy_seed(seed ^ 0x7F90_5EED_0000_0001, ep),
+                id as u64,
+            ))
+        })
+    }
+
+    fn check_ids(&self, ids: &[AgentId]) -> Result<()> {
+        let m = self.arch.dims.slots;
+        if let Some(id) = ids.iter().find(|&&i| i as usize >= m) {
+            return Err(AlgoError::Config {
+                key: "env".into(),
+                message: format!("agent id {id} has no slot (max_agents = {m})"),
+            });
+        }
+        Ok(())
+    }
+
+    fn sharing_error(&self, what: String) -> AlgoError {
+        AlgoError::Config {
+            key: "sharing".into(),
+            message: format!(
+                "centralised TRPO needs a fixed set of agents, but on {} {what}; use sharing = \
+                 \"shared\"",
+                self.spec.env
+            ),
+        }
+    }
+
+    /// Drops the running episode (its open paths too): evaluation episodes leave nothing
+    /// behind.
+    pub(super) fn clear_episode(&mut self) {
+        self.ep = Episode::default();
+    }
+}
+
+/// The state of the running episode.
+#[derive(Clone, Debug, Default)]
+struct Episode {
+    running: bool,
+    /// one noise stream per agent id, seeded by (run seed, episode, id)
+    rngs: BTreeMap<AgentId, ChaCha8Rng>,
+    /// open paths by agent id (centralised: key 0)
+    open: BTreeMap<AgentId, Path>,
+    t: usize,
+    team_return: f64,
+    terms: Vec<f64>,
+    agents_seen: BTreeSet<AgentId>,
+    /// the alive set at the start (centralised checks it never changes)
+    first_alive: Vec<AgentId>,
+}
 
 /// How a path ended.
 #[derive(Clone, Debug, PartialEq)]
@@ -109,43 +715,8 @@ impl Path {
     }
 }
 
-/// The state of the running episode.
-#[derive(Clone, Debug, Default)]
-struct Episode {
-    running: bool,
-    /// one noise stream per agent id, seeded by (run seed, episode, id)
-    rngs: BTreeMap<AgentId, ChaCha8Rng>,
-    /// open paths by agent id (centralised: key 0)
-    open: BTreeMap<AgentId, Path>,
-    t: usize,
-    team_return: f64,
-    terms: Vec<f64>,
-    agents_seen: BTreeSet<AgentId>,
-    /// the alive set at the start (centralised checks it never changes)
-    first_alive: Vec<AgentId>,
-}
-
-/// A PS-TRPO learner bound to one env.
-pub struct Trainer {
-    /// the run
-    pub spec: RunSpec,
-    /// the env
-    pub env: Box<dyn MultiAgentEnv>,
-    /// network shapes
-    pub arch: Arch,
-    /// every group's policy, baseline and normaliser
-    pub groups: Vec<Group>,
-    /// the learner's RNG (value-function minibatches); episodes have their own streams
-    pub rng: ChaCha8Rng,
-    /// counters
-    pub counters: Counters,
-    /// whether the trainer sits at a complete iteration boundary (a resume point)
-    pub clean: bool,
-    /// finished paths of the running iteration, per group
-    paths: Vec<Vec<Path>>,
-    ep: Episode,
-    last_time: Option<(Instant, u64)>,
-}
+/// Samples per shard of the parallel loss, gradient and Fisher-vector computations.
+pub const SHARD: usize = 1024;
 
 /// What one group's TRPO step measured.
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -229,37 +800,6 @@ impl GroupBatch {
             last_of: lo,
         }
     }
-}
-
-/// Column ranges of the fixed shards of a batch of `n` samples.
-pub fn shards(n: usize) -> Vec<Range<usize>> {
-    (0..n.div_ceil(SHARD))
-        .map(|k| k * SHARD..((k + 1) * SHARD).min(n))
-        .collect()
-}
-
-fn cols(m: &DMatrix<f32>, r: &Range<usize>) -> DMatrix<f32> {
-    m.columns(r.start, r.len()).into_owned()
-}
-
-/// The shards' columns of every matrix in `ms`, shard by shard.
-fn split(ms: &[&DMatrix<f32>], n: usize) -> Vec<Vec<DMatrix<f32>>> {
-    shards(n)
-        .iter()
-        .map(|r| ms.iter().map(|m| cols(m, r)).collect())
-        .collect()
-}
-
-fn sum_in_order(parts: Vec<f64>) -> f64 {
-    parts.into_iter().fold(0.0, |a, b| a + b)
-}
-
-fn sum_vecs_in_order(parts: Vec<DVector<f32>>, len: usize) -> DVector<f32> {
-    let mut out = DVector::zeros(len);
-    for p in parts {
-        out += p;
-    }
-    out
 }
 
 /// The inputs of one TRPO step of a policy on its batch (normalised x), in shards.
@@ -474,6 +1014,37 @@ pub fn trpo_step(prob: &StepProblem, store: &mut ParamStore<f32>) -> Result<Step
     Ok(stats)
 }
 
+/// Column ranges of the fixed shards of a batch of `n` samples.
+pub fn shards(n: usize) -> Vec<Range<usize>> {
+    (0..n.div_ceil(SHARD))
+        .map(|k| k * SHARD..((k + 1) * SHARD).min(n))
+        .collect()
+}
+
+fn cols(m: &DMatrix<f32>, r: &Range<usize>) -> DMatrix<f32> {
+    m.columns(r.start, r.len()).into_owned()
+}
+
+/// The shards' columns of every matrix in `ms`, shard by shard.
+fn split(ms: &[&DMatrix<f32>], n: usize) -> Vec<Vec<DMatrix<f32>>> {
+    shards(n)
+        .iter()
+        .map(|r| ms.iter().map(|m| cols(m, r)).collect())
+        .collect()
+}
+
+fn sum_in_order(parts: Vec<f64>) -> f64 {
+    parts.into_iter().fold(0.0, |a, b| a + b)
+}
+
+fn sum_vecs_in_order(parts: Vec<DVector<f32>>, len: usize) -> DVector<f32> {
+    let mut out = DVector::zeros(len);
+    for p in parts {
+        out += p;
+    }
+    out
+}
+
 fn standardise(a: &[f64]) -> Vec<f64> {
     let n = a.len().max(1) as f64;
     let m = a.iter().sum::<f64>() / n;
@@ -483,573 +1054,4 @@ fn standardise(a: &[f64]) -> Vec<f64> {
 
 fn row(v: &[f64]) -> DMatrix<f32> {
     DMatrix::from_iterator(1, v.len(), v.iter().map(|&x| x as f32))
-}
-
-impl Trainer {
-    /// Drops the running episode (its open paths too): evaluation episodes leave nothing
-    /// behind.
-    pub(super) fn clear_episode(&mut self) {
-        self.ep = Episode::default();
-    }
-
-    /// Builds the env and fresh networks; the networks' init is drawn from the run's seed.
-    pub fn new(spec: RunSpec) -> Result<Self> {
-        spec.algo.validate()?;
-        let env_cfg = (!spec.env_toml.trim().is_empty()).then_some(spec.env_toml.as_str());
-        let env = registry::make(&spec.env, env_cfg)?;
-        let es = env.spec().clone();
-        if spec.algo.sharing == Sharing::Centralised && !es.fixed_agents {
-            return Err(AlgoError::config(
-                "sharing",
-                format!(
-                    "centralised TRPO needs a fixed set of agents, but on {} with this config \
-                     agents leave or join during an episode; use sharing = \"shared\"",
-                    spec.env
-                ),
-            ));
-        }
-        let mut init_rng = ChaCha8Rng::seed_from_u64(copy_seed(spec.seed, u64::MAX));
-        let (arch, groups) = build(
-            &spec.algo,
-            es.obs_dim,
-            es.act_dim,
-            es.max_agents,
-            &mut init_rng,
-        )?;
-        let g = groups.len();
-        Ok(Self {
-            env,
-            arch,
-            groups,
-            rng: ChaCha8Rng::seed_from_u64(copy_seed(spec.seed, u64::MAX - 1)),
-            counters: Counters {
-                next_ckpt: spec.algo.checkpoint_every as u64,
-                ..Default::default()
-            },
-            clean: true,
-            paths: vec![Vec::new(); g],
-            ep: Episode::default(),
-            last_time: None,
-            spec,
-        })
-    }
-
-    fn sharing_error(&self, what: String) -> AlgoError {
-        AlgoError::Config {
-            key: "sharing".into(),
-            message: format!(
-                "centralised TRPO needs a fixed set of agents, but on {} {what}; use sharing = \
-                 \"shared\"",
-                self.spec.env
-            ),
-        }
-    }
-
-    fn check_ids(&self, ids: &[AgentId]) -> Result<()> {
-        let m = self.arch.dims.slots;
-        if let Some(id) = ids.iter().find(|&&i| i as usize >= m) {
-            return Err(AlgoError::Config {
-                key: "env".into(),
-                message: format!("agent id {id} has no slot (max_agents = {m})"),
-            });
-        }
-        Ok(())
-    }
-
-    /// Resets the env for episode `counters.episode` (seed stream `copy_seed(seed, episode)`).
-    pub(super) fn start_episode(&mut self, seed: u64) -> Result<()> {
-        let step = self.env.reset(copy_seed(seed, self.counters.episode))?;
-        let alive = step.alive.clone();
-        self.check_ids(&alive)?;
-        if self.arch.cfg.sharing == Sharing::Centralised && alive.len() != self.arch.dims.slots {
-            return Err(self.sharing_error(format!(
-                "an episode starts with {} of {} agents",
-                alive.len(),
-                self.arch.dims.slots
-            )));
-        }
-        self.ep = Episode {
-            running: true,
-            terms: vec![0.0; self.env.spec().reward_terms.len()],
-            first_alive: alive,
-            ..Default::default()
-        };
-        self.counters.episode += 1;
-        Ok(())
-    }
-
-    /// The agent's noise stream in the running episode.
-    fn agent_rng(&mut self, id: AgentId) -> &mut ChaCha8Rng {
-        let (seed, ep) = (self.spec.seed, self.counters.episode - 1);
-        self.ep.rngs.entry(id).or_insert_with(|| {
-            ChaCha8Rng::seed_from_u64(copy_seed(
-                copy_seed(seed ^ 0x7F90_5EED_0000_0001, ep),
-                id as u64,
-            ))
-        })
-    }
-
-    /// The raw network input of group `g` for the alive agents `alive` with observations
-    /// `obs` (n_alive × o); returns (group, x columns, the alive indices each column acts for).
-    fn inputs(&self, alive: &[AgentId], obs: &[f64]) -> Vec<(usize, Vec<f32>, Vec<usize>)> {
-        let d = &self.arch.dims;
-        let cfg = &self.arch.cfg;
-        match cfg.sharing {
-            Sharing::Centralised => {
-                let mut x = vec![0.0f32; d.input];
-                for (k, &id) in alive.iter().enumerate() {
-                    let s = id as usize;
-                    for q in 0..d.obs {
-                        x[s * d.obs + q] = obs[k * d.obs + q] as f32;
-                    }
-                    x[d.slots * d.obs + s] = 1.0;
-                }
-                vec![(0, x, (0..alive.len()).collect())]
-            }
-            Sharing::Shared | Sharing::Concurrent => alive
-                .iter()
-                .enumerate()
-                .map(|(k, &id)| {
-                    let mut x: Vec<f32> = obs[k * d.obs..(k + 1) * d.obs]
-                        .iter()
-                        .map(|&v| v as f32)
-                        .collect();
-                    if cfg.agent_id {
-                        x.extend((0..d.slots).map(|s| if s == id as usize { 1.0 } else { 0.0 }));
-                    }
-                    let g = if cfg.sharing == Sharing::Concurrent {
-                        id as usize
-                    } else {
-                        0
-                    };
-                    (g, x, vec![k])
-                })
-                .collect(),
-        }
-    }
-
-    /// The key of an agent's open path: its id, or 0 for the centralised team path.
-    fn path_key(&self, id: AgentId) -> AgentId {
-        if self.arch.cfg.sharing == Sharing::Centralised {
-            0
-        } else {
-            id
-        }
-    }
-
-    fn group_of(&self, key: AgentId) -> usize {
-        if self.arch.cfg.sharing == Sharing::Concurrent {
-            key as usize
-        } else {
-            0
-        }
-    }
-
-    /// Actions of the alive agents, (n_alive·act) row-major in alive order, and per input the
-    /// (raw input, sampled group action) to record.
-    #[allow(clippy::type_complexity)]
-    fn act(
-        &mut self,
-        alive: &[AgentId],
-        obs: &[f64],
-        deterministic: bool,
-    ) -> Result<(Vec<f64>, Vec<(AgentId, Vec<f32>, Vec<f32>)>)> {
-        let d = self.arch.dims.clone();
-        let cfg = self.arch.cfg.clone();
-        let mut out = vec![0.0; alive.len() * d.act];
-        let mut rec = Vec::new();
-        // one forward per group over its columns
-        let jobs = self.inputs(alive, obs);
-        let mut by_group: BTreeMap<usize, Vec<usize>> = BTreeMap::new();
-        for (j, (g, _, _)) in jobs.iter().enumerate() {
-            by_group.entry(*g).or_default().push(j);
-        }
-        for (g, js) in by_group {
-            let raw = DMatrix::from_fn(d.input, js.len(), |r, c| jobs[js[c]].1[r]);
-            let x = if cfg.obs_norm {
-                self.groups[g].norm.apply(&raw)
-            } else {
-                raw
-            };
-            let p = policy_forward(
-                &self.arch.policy,
-                self.arch.log_std,
-                &self.groups[g].policy,
-                &x,
-                cfg.min_std,
-            )?;
-            for (c, &j) in js.iter().enumerate() {
-                let (_, xin, ks) = &jobs[j];
-                let mut u = vec![0.0f32; d.group_act];
-                // the agents' own streams, in alive order (centralised: slot s → entries s·d..)
-                for &k in ks {
-                    let id = alive[k];
-                    let at = if cfg.sharing == Sharing::Centralised {
-                        id as usize * d.act
-                    } else {
-                        0
-                    };
-                    for q in 0..d.act {
-                        let (m, ls) = (p.mean[(at + q, c)], p.log_std_col[(at + q, 0)]);
-                        let eps = if deterministic {
-                            0.0
-                        } else {
-                            standard_normal(self.agent_rng(id)) as f32
-                        };
-                        let a = m + ls.exp() * eps;
-                        u[at + q] = a;
-                        out[k * d.act + q] = a as f64;
-                    }
-                }
-                let key = self.path_key(alive[ks[0]]);
-                rec.push((key, xin.clone(), u));
-            }
-        }
-        Ok((out, rec))
-    }
-
-    /// One env step of the running episode; `record` appends to the open paths. Returns the
-    /// number of agents that acted and whether the episode ended (env end or `max_path`).
-    pub(super) fn env_step(&mut self, deterministic: bool, record: bool) -> Result<(usize, bool)> {
-        let d = self.arch.dims.clone();
-        let cfg = self.arch.cfg.clone();
-        let last = self.env.last();
-        let acted = last.alive.clone();
-        let obs = last.obs.clone();
-        // --- rollout: act ---
-        let (actions, recs) = self.act(&acted, &obs, deterministic)?;
-        // --- rollout: env step ---
-        let step = self.env.step(&actions)?.clone();
-        self.check_ids(&step.alive)?;
-        self.ep.t += 1;
-        let cut = self.ep.t >= cfg.max_path;
-        let ended = step.done() || cut;
-        let centralised = cfg.sharing == Sharing::Centralised;
-        if centralised && !step.done() {
-            if let Some(k) = step.terminated.iter().position(|&t| t) {
-                return Err(
-                    self.sharing_error(format!("agent {} left at step {}", step.acted[k], step.t))
-                );
-            }
-            if step.alive != self.ep.first_alive {
-                return Err(self.sharing_error(format!(
-                    "the alive set changed to {} agents at step {}",
-                    step.alive.len(),
-                    step.t
-                )));
-            }
-        }
-        // --- rollout: store --- reward and end of every path that acted
-        if record {
-            let scale = cfg.reward_scale;
-            for (key, x, u) in recs {
-                let (reward, terminated, next_x) = if centralised {
-                    let all = step.alive.is_empty();
-                    let nx = self.inputs(&step.alive, &step.obs);
-                    (step.team_reward, all, nx.into_iter().next().map(|j| j.1))
-                } else {
-                    let c = acted.iter().position(|&a| a == key).expect("acted");
-                    let nx = step
-                        .alive
-                        .iter()
-                        .position(|&a| a == key)
-                        .map(|k| self.inputs(&[key], &step.obs[k * d.obs..(k + 1) * d.obs]));
-                    (
-                        step.reward[c],
-                        step.terminated[c],
-                        nx.and_then(|j| j.into_iter().next()).map(|j| j.1),
-                    )
-                };
-                let path = self.ep.open.entry(key).or_default();
-                path.x.extend_from_slice(&x);
-                path.u.extend_from_slice(&u);
-                path.r.push(reward * scale);
-                let end = match next_x {
-                    _ if terminated => Some(PathEnd::Terminated),
-                    // a non-finite observation (blow-up) cannot bootstrap
-                    Some(nx) if nx.iter().any(|v| !v.is_finite()) => Some(PathEnd::Terminated),
-                    Some(nx) if ended => Some(PathEnd::Truncated { x_last: nx }),
-                    Some(_) => None,
-                    None => Some(PathEnd::Terminated),
-                };
-                if let Some(e) = end {
-                    let mut p = self.ep.open.remove(&key).expect("open path");
-                    p.end = Some(e);
-                    let g = self.group_of(key);
-                    self.paths[g].push(p);
-                }
-            }
-        }
-        // --- log: episode sums ---
-        self.ep.team_return += step.team_reward;
-        for (s, t) in self.ep.terms.iter_mut().zip(&step.terms) {
-            *s += t;
-        }
-        self.ep.agents_seen.extend(acted.iter().copied());
-        Ok((acted.len(), ended))
-    }
-
-    /// Cuts every open path (the run's budget ends mid-episode): truncated, bootstrapped from
-    /// the current observations.
-    fn cut_open_paths(&mut self) {
-        let last = self.env.last().clone();
-        let keys: Vec<AgentId> = self.ep.open.keys().copied().collect();
-        for key in keys {
-            let mut p = self.ep.open.remove(&key).expect("open");
-            let nx = if self.arch.cfg.sharing == Sharing::Centralised {
-                self.inputs(&last.alive, &last.obs).into_iter().next()
-            } else {
-                let d = self.arch.dims.obs;
-                last.alive.iter().position(|&a| a == key).and_then(|k| {
-                    self.inputs(&[key], &last.obs[k * d..(k + 1) * d])
-                        .into_iter()
-                        .next()
-                })
-            };
-            p.end = Some(match nx {
-                Some((_, x, _)) if x.iter().all(|v| v.is_finite()) => {
-                    PathEnd::Truncated { x_last: x }
-                }
-                _ => PathEnd::Terminated,
-            });
-            let g = self.group_of(key);
-            self.paths[g].push(p);
-        }
-        self.ep.running = false;
-    }
-
-    pub(super) fn finish_episode(&mut self) -> EpisodeRow {
-        self.ep.running = false;
-        let agents = self.ep.agents_seen.len().max(1) as f64;
-        EpisodeRow {
-            episode: self.counters.episode - 1,
-            step: self.counters.step,
-            length: self.ep.t,
-            team_return: self.ep.team_return,
-            agent_return: self.ep.team_return / agents,
-            terms: self.ep.terms.clone(),
-            edges: 0.0,
-        }
-    }
-
-    /// One iteration: the rollout (whole episodes until `batch` agent-steps, or until the
-    /// budget `spec.steps` cuts it), the update of every group, its row, and a checkpoint when
-    /// due. Sets [`Trainer::clean`] to whether the batch was complete.
-    pub fn iteration(&mut self, obs: &mut dyn Observer) -> Result<()> {
-        let cfg = self.arch.cfg.clone();
-        let total = self.spec.steps;
-        // --- rollout ---
-        let mut agent_steps = 0usize;
-        let complete = loop {
-            if !self.ep.running {
-                if agent_steps >= cfg.batch {
-                    break true;
-                }
-                if self.counters.step >= total {
-                    break false;
-                }
-                self.start_episode(self.spec.seed)?;
-            }
-            if self.counters.step >= total {
-                self.cut_open_paths();
-                break false;
-            }
-            let (n, ended) = self.env_step(false, true)?;
-            self.counters.step += 1;
-            self.counters.extra.agent_steps += n as u64;
-            agent_steps += n;
-            obs.progress(self.counters.step, total);
-            if ended {
-                // --- log ---
-                let row = self.finish_episode();
-                obs.episode(&row)?;
-            }
-        };
-        self.clean = complete;
-        // --- update ---
-        let mut stats = Vec::new();
-        for g in 0..self.groups.len() {
-            let paths = std::mem::take(&mut self.paths[g]);
-            if paths.is_empty() {
-                continue;
-            }
-            stats.push(self.update_group(g, &paths)?);
-        }
-        if !stats.is_empty() {
-            // --- log ---
-            let row = self.update_row(&stats);
-            obs.update(&row)?;
-        }
-        // --- checkpoint ---
-        let step = self.counters.step;
-        if complete
-            && obs.wants_checkpoints()
-            && self.counters.checkpoint_due(cfg.checkpoint_every as u64)
-        {
-            let bytes = super::checkpoint::to_bytes(self, true)?;
-            obs.checkpoint(step, bytes, true)?;
-        }
-        Ok(())
-    }
-
-    /// Trains until `spec.steps` env steps, sending rows and checkpoints to `obs`. A final
-    /// checkpoint is always written (resumable when the last iteration was complete).
-    pub fn run(&mut self, obs: &mut dyn Observer) -> Result<()> {
-        self.last_time = Some((Instant::now(), self.counters.step));
-        while self.counters.step < self.spec.steps {
-            self.iteration(obs)?;
-        }
-        if !obs.wants_checkpoints() {
-            return Ok(());
-        }
-        let bytes = super::checkpoint::to_bytes(self, self.clean)?;
-        obs.checkpoint(self.counters.step, bytes, self.clean)?;
-        Ok(())
-    }
-
-    /// The baseline's values at raw inputs x (input, B) with path times t (B).
-    fn baseline_values(
-        &self,
-        g: usize,
-        x: &DMatrix<f32>,
-        xn: &DMatrix<f32>,
-        t: &[usize],
-    ) -> Result<Vec<f64>> {
-        let grp = &self.groups[g];
-        Ok(match (&self.arch.value, self.arch.cfg.baseline) {
-            (Some(vm), Baseline::Mlp) => {
-                let mut cache = crate::nn::MlpCache::default();
-                vm.forward(&grp.value, xn, &mut cache)?
-                    .iter()
-                    .map(|&v| v as f64)
-                    .collect()
-            }
-            _ => grp.linear.predict(x, t),
-        })
-    }
-
-    /// Steps 2–6 of an iteration for group `g` on its finished paths.
-    pub fn update_group(&mut self, g: usize, paths: &[Path]) -> Result<StepStats> {
-        let cfg = self.arch.cfg.clone();
-        let d = self.arch.dims.clone();
-        let b = GroupBatch::from_paths(paths, d.input, d.group_act);
-        let n = b.r.len();
-        let norm = |m: &DMatrix<f32>| {
-            if cfg.obs_norm {
-                self.groups[g].norm.apply(m)
-            } else {
-                m.clone()
-            }
-        };
-        let (xn, xln) = (norm(&b.x), norm(&b.x_last));
-        // --- update: advantages --- baseline values, GAE per path, standardised
-        let v = self.baseline_values(g, &b.x, &xn, &b.t)?;
-        let v_last = self.baseline_values(g, &b.x_last, &xln, &b.t_last)?;
-        let mut next_value = vec![0.0; n];
-        for (nv, nx) in next_value.iter_mut().zip(&b.next) {
-            if let Some(k) = *nx {
-                *nv = v[k];
-            }
-        }
-        for (k, &i) in b.last_of.iter().enumerate() {
-            next_value[i] = v_last[k];
-        }
-        let (adv, ret) = gae(
-            &b.r,
-            &b.done,
-            &v,
-            &next_value,
-            &b.next,
-            cfg.gamma,
-            cfg.lambda,
-        );
-        let adv_std = standardise(&adv);
-        // --- update: surrogate gradient, conjugate gradient, line search ---
-        let mut stats = {
-            let prob = StepProblem::new(
-                &self.arch,
-                &self.groups[g].policy,
-                &xn,
-                &b.u,
-                &row(&adv_std),
-            )?;
-            let p = policy_forward(
-                &self.arch.policy,
-                self.arch.log_std,
-                &self.groups[g].policy,
-                &cols(&xn, &(0..n.min(1))),
-                cfg.min_std,
-            )?;
-            let h = entropy(&p);
-            let mut s = trpo_step(&prob, &mut self.groups[g].policy)?;
-            s.entropy = h;
-            s
-        };
-        stats.value = v.iter().sum::<f64>() / n.max(1) as f64;
-        // --- update: baseline ---
-        match (&self.arch.value, cfg.baseline) {
-            (Some(vm), Baseline::Mlp) => {
-                // targets A + V (GAE), Adam epochs over shuffled minibatches
-                stats.baseline_mse = ret
-                    .iter()
-                    .zip(&v)
-                    .map(|(y, p)| (y - p).powi(2))
-                    .sum::<f64>()
-                    / n.max(1) as f64;
-                let y = row(&ret);
-                let mut idx: Vec<usize> = (0..n).collect();
-                let grp = &mut self.groups[g];
-                for _ in 0..cfg.vf_epochs {
-                    idx.shuffle(&mut self.rng);
-                    for mb in idx.chunks(cfg.vf_minibatch) {
-                        let xs = xn.select_columns(mb);
-                        let ys = y.select_columns(mb);
-                        grp.value.zero_grad();
-                        value_loss(vm, &mut grp.value, &xs, &ys, mb.len() as f64, true)?;
-                        grp.opt_value.step(&mut grp.value)?;
-                    }
-                }
-            }
-            _ => {
-                // discounted returns, bootstrapped at truncation (GAE with λ = 1)
-                let (_, disc) = gae(&b.r, &b.done, &v, &next_value, &b.next, cfg.gamma, 1.0);
-                stats.baseline_mse = disc
-                    .iter()
-                    .zip(&v)
-                    .map(|(y, p)| (y - p).powi(2))
-                    .sum::<f64>()
-                    / n.max(1) as f64;
-                self.groups[g].linear.fit(&b.x, &b.t, &disc, cfg.ridge);
-            }
-        }
-        // the normaliser moves after the update, so each batch's behaviour policy is π_old
-        if cfg.obs_norm {
-            self.groups[g].norm.update(&b.x);
-        }
-        Ok(stats)
-    }
-
-    fn update_row(&mut self, stats: &[StepStats]) -> UpdateRow {
-        let n = stats.len().max(1) as f64;
-        let mean = |f: &dyn Fn(&StepStats) -> f64| stats.iter().map(f).sum::<f64>() / n;
-        let accepted = stats.iter().all(|s| s.accepted);
-        let metrics = Metrics::from([
-            ("baseline_mse", mean(&|s| s.baseline_mse)),
-            ("improvement", mean(&|s| s.improvement)),
-            ("kl", mean(&|s| s.kl)),
-            ("backtracks", mean(&|s| s.backtracks as f64)),
-            ("accepted", f64::from(u8::from(accepted))),
-            ("entropy", mean(&|s| s.entropy)),
-            ("value", mean(&|s| s.value)),
-        ]);
-        let sps = crate::algos::core::run::steps_per_second(&mut self.last_time, self.counters.step);
-        let row = UpdateRow {
-            update: self.counters.updates,
-            step: self.counters.step,
-            metrics,
-            sps,
-        };
-        self.counters.updates += 1;
-        row
-    }
 }
