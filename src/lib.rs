@@ -15,7 +15,7 @@
 //! | [`nn`] | networks, graph layers, distributions and optimisers on nalgebra, with hand-written backward passes |
 //! | [`envs`] | the multi-agent environments on one contract |
 //! | [`bench`](mod@bench) | the measurements behind `smal bench` |
-//! | [`algos`] | SMAL and the baselines (MADDPG, C-MADDPG, IC3Net): models, learners, training loops, evaluation, checkpoints, the shared run driver |
+//! | [`algos`] | SMAL and the baselines (MADDPG, C-MADDPG, IC3Net, PS-TRPO); `algos::core` holds what they share (errors, rows, the run driver, evaluation), `algos::registry` lists them |
 //! | [`record`] | run directories, metrics CSV files, atomic writes |
 //! | [`cli`] | the `smal` command line (the only place that uses `anyhow`) |
 //!

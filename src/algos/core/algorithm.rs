@@ -36,3 +36,31 @@ pub fn common<X>(c: &Counters<X>) -> Counters {
         extra: Default::default(),
     }
 }
+
+/// The [`Algorithm`] methods every trainer implements the same way, for a trainer with fields
+/// `env` (the env), `spec` (its [`super::RunSpec`], whose config has `log_every`) and
+/// `counters` (a [`Counters`]) and a method `run(&mut self, &mut dyn Observer)`; `$columns` is
+/// its update-metrics list. Used inside `impl Algorithm for Trainer { … }`.
+macro_rules! common_algorithm_methods {
+    ($columns:expr) => {
+        fn reward_terms(&self) -> Vec<String> {
+            self.env.spec().reward_terms.clone()
+        }
+        fn update_columns(&self) -> Vec<&'static str> {
+            $columns.to_vec()
+        }
+        fn log_every(&self) -> u64 {
+            self.spec.algo.log_every as u64
+        }
+        fn counters(&self) -> crate::algos::core::Counters {
+            crate::algos::core::algorithm::common(&self.counters)
+        }
+        fn set_budget(&mut self, steps: u64) {
+            self.spec.steps = steps;
+        }
+        fn train(&mut self, obs: &mut dyn crate::algos::core::Observer) -> super::Result<()> {
+            self.run(obs)
+        }
+    };
+}
+pub(crate) use common_algorithm_methods;

@@ -6,8 +6,8 @@ use std::path::Path;
 use super::config::TrpoConfig;
 use super::train::{RunSpec, Trainer, UPDATE_COLUMNS};
 use super::Result;
-use crate::algos::core::algorithm::common;
-use crate::algos::core::{Algorithm, Counters, EpisodeRow, NullObserver, Observer};
+use crate::algos::core::algorithm::common_algorithm_methods;
+use crate::algos::core::{Algorithm, EpisodeRow, NullObserver};
 use crate::algos::registry::{BenchFigure, Entry, Trainable};
 
 /// The registry entry.
@@ -22,24 +22,7 @@ impl Algorithm for Trainer {
     fn name(&self) -> &'static str {
         "trpo"
     }
-    fn reward_terms(&self) -> Vec<String> {
-        self.env.spec().reward_terms.clone()
-    }
-    fn update_columns(&self) -> Vec<&'static str> {
-        UPDATE_COLUMNS.to_vec()
-    }
-    fn log_every(&self) -> u64 {
-        self.spec.algo.log_every as u64
-    }
-    fn counters(&self) -> Counters {
-        common(&self.counters)
-    }
-    fn set_budget(&mut self, steps: u64) {
-        self.spec.steps = steps;
-    }
-    fn train(&mut self, obs: &mut dyn Observer) -> Result<()> {
-        self.run(obs)
-    }
+    common_algorithm_methods!(UPDATE_COLUMNS);
     /// The Gaussian mean, cut at `max_path`; nothing is recorded for training; `edges` 0.
     fn eval_episode(&mut self, seed: u64, k: u64) -> Result<EpisodeRow> {
         let saved = self.counters.clone();
