@@ -2,9 +2,9 @@
 //! that one agent alone cannot have, shared rewards pay an agent for helping another, and the
 //! sparsity penalty λ removes edges.
 
+use smal::algos::core::{evaluate, NullObserver};
 use smal::algos::smal::config::{GraphSchedule, SmalConfig};
-use smal::algos::smal::train::NullObserver;
-use smal::algos::smal::{evaluate, RunSpec, Trainer};
+use smal::algos::smal::{RunSpec, Trainer};
 
 const SEEDS: [u64; 3] = [1, 2, 3];
 
@@ -36,7 +36,7 @@ fn train(env: &str, env_toml: &str, cfg: SmalConfig, seed: u64, steps: u64) -> (
         env_toml: env_toml.into(),
         seed,
         steps,
-        smal: cfg,
+        algo: cfg,
     };
     let mut tr = Trainer::new(spec).expect("trainer");
     tr.run(&mut NullObserver).expect("train");

@@ -7,8 +7,7 @@
 use nalgebra::DMatrix;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use smal::algos::smal::train::{EpisodeRow, Observer, UpdateRow};
-use smal::algos::smal::Result;
+use smal::algos::core::{EpisodeRow, Observer, Result, UpdateRow};
 use smal::algos::trpo::config::TrpoConfig;
 use smal::algos::trpo::losses::{kl, log_prob, policy_forward, surrogate};
 use smal::algos::trpo::networks::build;
@@ -121,7 +120,7 @@ fn spec(cfg: TrpoConfig, steps: u64) -> RunSpec {
         env_toml: "n_agents = 3\nepisode_len = 4".into(),
         seed: 3,
         steps,
-        trpo: cfg,
+        algo: cfg,
     }
 }
 
@@ -147,14 +146,25 @@ fn trainer_iterations_respect_the_trust_region() {
             12,
             "600 agent-steps = 50 episodes = 200 env steps"
         );
+        let metric = |r: &UpdateRow, name: &str| {
+            r.metrics
+                .get(name)
+                .unwrap_or_else(|| panic!("no {name} in {r:?}"))
+        };
         for r in &rows.0 {
             assert!(
-                r.loss.graph <= cfg.accept_kl_factor * cfg.max_kl,
+                metric(r, "kl") <= cfg.accept_kl_factor * cfg.max_kl,
                 "KL {r:?}"
             );
-            assert!(r.loss.actor >= 0.0, "surrogate fell: {r:?}");
+            assert!(metric(r, "improvement") >= 0.0, "surrogate fell: {r:?}");
         }
-        assert!(rows.0.iter().filter(|r| r.graph_step).count() >= 10);
+        assert!(
+            rows.0
+                .iter()
+                .filter(|r| metric(r, "accepted") == 1.0)
+                .count()
+                >= 10
+        );
     }
 }
 
@@ -179,7 +189,7 @@ fn a_run_is_the_same_on_one_and_three_threads() {
                 .iter()
                 .map(|v| v.to_bits())
                 .collect();
-            let stats: Vec<String> = rows.0.iter().map(|r| format!("{:?}", r.loss)).collect();
+            let stats: Vec<String> = rows.0.iter().map(|r| format!("{:?}", r.metrics)).collect();
             (p, stats)
         })
     };
