@@ -868,9 +868,21 @@ fn presets_are_resolved_under_the_tables_keys() {
             && out.contains("hidden = 8"),
         "{out}"
     );
-    // `cmaddpg` is the [maddpg] table with centralised = true, whatever the table says
-    let out = printed_config("cmaddpg", "[maddpg]\ncentralised = false\nhidden = 8\n");
+    // `cmaddpg` is the [maddpg] table with centralised = true; the algorithm's name decides,
+    // so a table that says otherwise is refused rather than mislabelling the run
+    let out = printed_config("cmaddpg", "[maddpg]\nhidden = 8\n");
     assert!(out.contains("centralised = true"), "{out}");
+    for (algo, says) in [("maddpg", "true"), ("cmaddpg", "false")] {
+        let tmp = tempfile::tempdir().unwrap();
+        common::write(
+            tmp.path(),
+            "c.toml",
+            &format!("[maddpg]\ncentralised = {says}\nhidden = 8\n"),
+        );
+        let (ok, out, err) = train(tmp.path(), algo, "signal", 16, 0, "runs");
+        assert!(!ok && err.contains("centralised"), "{algo}: {out}\n{err}");
+        assert!(!tmp.path().join("runs").exists(), "{algo}: a run directory was made");
+    }
     // [algo] is accepted for any algorithm
     let out = printed_config("smal", "[algo]\nhidden = 8\nwarmup = 8\n");
     assert!(

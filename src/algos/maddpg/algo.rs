@@ -46,12 +46,22 @@ impl Algorithm for Trainer {
 impl Trainable for Trainer {
     type Config = MaddpgConfig;
 
-    /// `cmaddpg` sets `centralised = true`; `maddpg` leaves it as the table has it.
+    /// The registry name decides `centralised` (`cmaddpg`: true), so run directories,
+    /// `config.toml` and checkpoints always name the algorithm that ran; a table that says
+    /// otherwise is refused.
     fn config(name: &str, table: &toml::Table) -> Result<MaddpgConfig> {
         let mut cfg = MaddpgConfig::from_table(table)?;
-        if name == "cmaddpg" {
-            cfg.centralised = true;
+        let centralised = name == "cmaddpg";
+        if table.contains_key("centralised") && cfg.centralised != centralised {
+            return Err(crate::algos::core::AlgoError::config(
+                "centralised",
+                format!(
+                    "is set by the algorithm: use --algo {} instead",
+                    if cfg.centralised { "cmaddpg" } else { "maddpg" }
+                ),
+            ));
         }
+        cfg.centralised = centralised;
         cfg.validate()?;
         Ok(cfg)
     }
