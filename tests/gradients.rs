@@ -7,7 +7,7 @@
 use nalgebra::DMatrix;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use smal::nn::dist::{self, HardConcrete};
+use smal::nn::dist::{self, HardConcrete, TanhGaussian};
 use smal::nn::gradcheck::{
     compare, compare_matrix, numeric_gradient, numeric_matrix_gradient, numeric_param_gradient,
     STEP,
@@ -293,6 +293,136 @@ fn tanh_squash_log_det_matches_direct_formula_and_finite_differences() {
         dot(&o, &r)
     });
     compare_matrix("tanh log det", &du, &num, TOL).unwrap();
+}
+
+#[test]
+fn tanh_gaussian_rsample_wrt_mean_and_log_std_and_matches_the_parts() {
+    let mut g = rng(16);
+    let (mean, log_std) = (rand_m(3, 5, &mut g), rand_m(3, 5, &mut g) * 0.5);
+    let eps: DMatrix<f64> = dist::gaussian_noise(3, 5, &mut g);
+    let (ra, rl) = (rand_m(3, 5, &mut g), rand_m(1, 5, &mut g));
+    let tg = TanhGaussian::rsample(mean.clone(), log_std.clone(), eps.clone()).unwrap();
+    // the value: log N(u) − log|det ∂tanh/∂u|, a = tanh(u), u = μ + σ ε
+    let (mut lp, mut ld) = (DMatrix::zeros(0, 0), DMatrix::zeros(0, 0));
+    dist::gaussian_log_prob(&mean, &log_std, &tg.u, &mut lp).unwrap();
+    dist::tanh_log_det(&tg.u, &mut ld);
+    assert!((&tg.logp - (lp - ld)).abs().max() < 1e-12);
+    assert!((&tg.a - tg.u.map(f64::tanh)).abs().max() == 0.0);
+    assert!(
+        (&tg.u - (&mean + log_std.map(f64::exp).component_mul(&eps)))
+            .abs()
+            .max()
+            < 1e-15
+    );
+    // Σ ra·a + Σ rl·logp, and each term alone (the optional gradients)
+    for (use_a, use_l) in [(true, true), (true, false), (false, true)] {
+        let (mut dm, mut dl) = (DMatrix::zeros(0, 0), DMatrix::zeros(0, 0));
+        tg.rsample_backward(use_a.then_some(&ra), use_l.then_some(&rl), &mut dm, &mut dl)
+            .unwrap();
+        let f = |m: &DMatrix<f64>, l: &DMatrix<f64>| {
+            let t = TanhGaussian::rsample(m.clone(), l.clone(), eps.clone()).unwrap();
+            let mut v = 0.0;
+            if use_a {
+                v += dot(&t.a, &ra);
+            }
+            if use_l {
+                v += dot(&t.logp, &rl);
+            }
+            v
+        };
+        let what = format!("tanh-gaussian rsample (a: {use_a}, logp: {use_l})");
+        compare_matrix(
+            &format!("{what} dmean"),
+            &dm,
+            &numeric_matrix_gradient(&mean, STEP, |m| f(m, &log_std)),
+            TOL,
+        )
+        .unwrap();
+        compare_matrix(
+            &format!("{what} dlogstd"),
+            &dl,
+            &numeric_matrix_gradient(&log_std, STEP, |l| f(&mean, l)),
+            TOL,
+        )
+        .unwrap();
+    }
+    // shapes are checked
+    let (mut dm, mut dl) = (DMatrix::zeros(0, 0), DMatrix::zeros(0, 0));
+    assert!(tg
+        .rsample_backward(None, Some(&rand_m(1, 4, &mut g)), &mut dm, &mut dl)
+        .is_err());
+    assert!(TanhGaussian::rsample(mean.clone(), log_std.clone(), rand_m(3, 4, &mut g)).is_err());
+}
+
+#[test]
+fn tanh_gaussian_score_and_entropy_wrt_mean_and_log_std() {
+    let mut g = rng(17);
+    let (mean, log_std) = (rand_m(2, 6, &mut g), rand_m(2, 6, &mut g) * 0.5);
+    let u = rand_m(2, 6, &mut g) * 2.0;
+    let (rl, re) = (rand_m(1, 6, &mut g), rand_m(1, 6, &mut g));
+    let tg = TanhGaussian::score(mean.clone(), log_std.clone(), u.clone()).unwrap();
+    // the score's value is the log-density of the stored u, tanh correction included
+    let (mut lp, mut ld) = (DMatrix::zeros(0, 0), DMatrix::zeros(0, 0));
+    dist::gaussian_log_prob(&mean, &log_std, &u, &mut lp).unwrap();
+    dist::tanh_log_det(&u, &mut ld);
+    assert!((&tg.logp - (lp - ld)).abs().max() < 1e-12);
+    assert!(tg.u == u && (&tg.a - u.map(f64::tanh)).abs().max() == 0.0);
+    let mut ent = DMatrix::zeros(0, 0);
+    dist::gaussian_entropy(&log_std, &mut ent);
+    assert!(tg.entropy() == ent);
+    for with_ent in [true, false] {
+        let (mut dm, mut dl) = (DMatrix::zeros(0, 0), DMatrix::zeros(0, 0));
+        tg.score_backward(&rl, with_ent.then_some(&re), &mut dm, &mut dl)
+            .unwrap();
+        let f = |m: &DMatrix<f64>, l: &DMatrix<f64>| {
+            let t = TanhGaussian::score(m.clone(), l.clone(), u.clone()).unwrap();
+            let mut v = dot(&t.logp, &rl);
+            if with_ent {
+                v += dot(&t.entropy(), &re);
+            }
+            v
+        };
+        let what = format!("tanh-gaussian score (entropy: {with_ent})");
+        compare_matrix(
+            &format!("{what} dmean"),
+            &dm,
+            &numeric_matrix_gradient(&mean, STEP, |m| f(m, &log_std)),
+            TOL,
+        )
+        .unwrap();
+        compare_matrix(
+            &format!("{what} dlogstd"),
+            &dl,
+            &numeric_matrix_gradient(&log_std, STEP, |l| f(&mean, l)),
+            TOL,
+        )
+        .unwrap();
+    }
+}
+
+#[test]
+fn per_coordinate_gaussian_terms_and_constants() {
+    // ½ ln 2πe is ½ (ln 2π + 1); ln 2π is the correctly rounded value
+    assert_eq!(dist::HALF_LN_2PI_E, 0.5 * (dist::LN_2PI + 1.0));
+    assert!((dist::LN_2PI - (2.0 * std::f64::consts::PI).ln()).abs() <= 4.0 * f64::EPSILON);
+    let (m, l, e): (f64, f64, f64) = (0.3, -0.7, 1.3);
+    assert_eq!(dist::normal_rsample(m, l, e), m + l.exp() * e);
+    let z: f64 = 0.4;
+    let direct = (-(z * z) / 2.0).exp().ln() - (l.exp() * (2.0 * std::f64::consts::PI).sqrt()).ln();
+    assert!((dist::normal_log_density(z, l) - direct).abs() < 1e-14);
+    for u in [-3.0, -0.5, 0.0, 0.8, 4.0] {
+        let direct = (1.0 - f64::tanh(u).powi(2)).ln();
+        assert!((dist::log1m_tanh2(u) - direct).abs() < 1e-12);
+    }
+    // d/dlogσ of μ + e^{logσ} ε
+    let num = numeric_gradient(&[l], STEP, |v| dist::normal_rsample(m, v[0], e));
+    compare(
+        "rsample dlogstd",
+        &[dist::normal_rsample_grad_log_std(1.0, l, e)],
+        &num,
+        TOL,
+    )
+    .unwrap();
 }
 
 #[test]

@@ -2,29 +2,29 @@
 //! (a variable number), so steps are sampled whole and the agents' coupling through messages
 //! and the graph is kept. Capacity is counted in agent transitions; the oldest steps go first.
 //!
-//! Every field is a flat `f32` vector, row-major per agent (agent k's observation is
-//! `obs[k·obs_dim .. (k+1)·obs_dim]`); edge matrices are (n, n) row-major, `v[i·n + j]` the
-//! edge j → i. A record knows the sequence number of the previous step of its episode, which
-//! is how truncated back-propagation finds the previous step's inputs.
+//! A record carries what every algorithm stores (ids, observations, actions, log-probs,
+//! rewards, flags, next observations, the episode link) plus an algorithm's own per-step data
+//! in `extra: X` (SMAL's latent states, messages and graphs; `()` for MADDPG); the buffer knows
+//! nothing of X. The common fields are flat `f32` vectors, row-major per agent (agent k's
+//! observation is `obs[k·obs_dim .. (k+1)·obs_dim]`). A record knows the sequence number of the
+//! previous step of its episode, which is how truncated back-propagation finds the previous
+//! step's inputs.
+
+use std::collections::VecDeque;
 
 use rand::{Rng, RngExt};
 
-/// One env step of every alive agent.
+/// One env step of every alive agent, with the algorithm's extras `X`.
 #[derive(Clone, Debug, Default, PartialEq)]
-pub struct StepRecord {
+pub struct StepRecord<X> {
     /// agent ids, in alive order (n of them)
     pub ids: Vec<u32>,
     /// observations, (n, obs)
     pub obs: Vec<f32>,
-    /// latent roles h as acted, (n, h)
-    pub h: Vec<f32>,
-    /// messages m as acted, (n, m)
-    pub m: Vec<f32>,
-    /// received messages m̄, (n, m)
-    pub mbar: Vec<f32>,
-    /// pre-tanh actions u, (n, act)
+    /// actions as stored by the algorithm (pre-tanh u for SMAL, the env's action for MADDPG),
+    /// (n, act)
     pub u: Vec<f32>,
-    /// log π(u) when acting, (n,)
+    /// log π(u) when acting, (n,) (empty where the algorithm keeps none)
     pub logp: Vec<f32>,
     /// raw rewards, (n,)
     pub r: Vec<f32>,
@@ -32,50 +32,42 @@ pub struct StepRecord {
     pub done: Vec<f32>,
     /// next observations (zeros if the agent left), (n, obs)
     pub next_obs: Vec<f32>,
-    /// next h, (n, h)
-    pub next_h: Vec<f32>,
-    /// next received messages, (n, m)
-    pub next_mbar: Vec<f32>,
-    /// the acted graph, (n, n)
-    pub v: Vec<f32>,
-    /// the h the graph was inferred from, (n, h)
-    pub h_src: Vec<f32>,
-    /// the previous graph ψ read, (n, n)
-    pub g_src: Vec<f32>,
-    /// gate noise used when inferring, one per ordered pair, i-major
-    pub gate_noise: Vec<f32>,
     /// sequence number of the previous step of the same episode, if any
     pub prev: Option<u64>,
     /// this step ended the episode (truncated, or no agent left)
     pub last: bool,
+    /// the algorithm's own per-step data
+    pub extra: X,
 }
 
-impl StepRecord {
+impl<X> StepRecord<X> {
     /// Agents in the step.
     pub fn n(&self) -> usize {
         self.ids.len()
     }
 }
 
-/// The ring of step records.
+/// The ring of step records with extras `X`.
 #[derive(Clone, Debug, Default, PartialEq)]
-pub struct Replay {
+pub struct Replay<X> {
     /// capacity in agent transitions
     pub capacity: usize,
     /// the records, oldest first after [`Replay::push`] wraps (ring order by `seq`)
-    pub records: std::collections::VecDeque<StepRecord>,
+    pub records: VecDeque<StepRecord<X>>,
     /// sequence number of `records[0]`
     pub first_seq: u64,
     /// agent transitions held
     pub agents: usize,
 }
 
-impl Replay {
+impl<X> Replay<X> {
     /// An empty buffer holding up to `capacity` agent transitions.
     pub fn new(capacity: usize) -> Self {
         Self {
             capacity,
-            ..Default::default()
+            records: VecDeque::new(),
+            first_seq: 0,
+            agents: 0,
         }
     }
 
@@ -95,7 +87,7 @@ impl Replay {
     }
 
     /// Appends a step, dropping the oldest steps beyond capacity; returns its sequence number.
-    pub fn push(&mut self, rec: StepRecord) -> u64 {
+    pub fn push(&mut self, rec: StepRecord<X>) -> u64 {
         let seq = self.next_seq();
         self.agents += rec.n();
         self.records.push_back(rec);
@@ -108,7 +100,7 @@ impl Replay {
     }
 
     /// The record with sequence number `seq`, if still held.
-    pub fn get(&self, seq: u64) -> Option<&StepRecord> {
+    pub fn get(&self, seq: u64) -> Option<&StepRecord<X>> {
         if seq < self.first_seq {
             return None;
         }
@@ -116,7 +108,7 @@ impl Replay {
     }
 
     /// Mutable access by sequence number.
-    pub fn get_mut(&mut self, seq: u64) -> Option<&mut StepRecord> {
+    pub fn get_mut(&mut self, seq: u64) -> Option<&mut StepRecord<X>> {
         if seq < self.first_seq {
             return None;
         }

@@ -12,7 +12,7 @@
 //! | [`matmul`], [`simd`] | every matrix product (in place, transposes as views, no allocation); element-wise loops at full vector width |
 //! | [`linear`], [`activation`], [`mlp`], [`lstm`] | dense layers and the LSTM, forward and backward |
 //! | [`graph`] | Chebyshev, exact spectral and mean-aggregation graph layers for ψ |
-//! | [`dist`] | Gaussian, tanh squashing, Bernoulli, hard-concrete gate |
+//! | [`dist`] | Gaussian, tanh squashing, the tanh-Gaussian policy, Bernoulli, hard-concrete gate |
 //! | [`optim`], [`flat`] | Adam, RMSprop, clipping; flat vectors, CG, Fisher-vector product |
 //! | [`checkpoint`] | safetensors save and load of parameters and optimiser state |
 //! | [`gradcheck`], [`bench`](mod@bench) | finite-difference helpers; the `smal bench nn` measurement |

@@ -20,11 +20,12 @@ use super::config::Ic3netConfig;
 use super::losses::{sequence_loss, LossCoefs, SeqStats, SeqStep};
 use super::networks::{build, Net, StepCache, StepInput};
 use super::Result;
-use crate::algos::core::{EpisodeRow, Metrics, NullObserver, Observer, UpdateRow};
 use crate::algos::core::AlgoError;
+use crate::algos::core::{EpisodeRow, Metrics, NullObserver, Observer, UpdateRow};
 use crate::envs::vec::copy_seed;
 use crate::envs::{registry, AgentId, MultiAgentEnv};
 use crate::nn::activation::sigmoid;
+use crate::nn::dist::normal_rsample;
 use crate::nn::init::standard_normal;
 use crate::nn::optim::RmsProp;
 use crate::nn::params::ParamStore;
@@ -190,7 +191,7 @@ impl Trainer {
                     let a = if deterministic {
                         mu
                     } else {
-                        mu + log_std[q].exp() * standard_normal(&mut rng)
+                        normal_rsample(mu, log_std[q], standard_normal(&mut rng))
                     };
                     action[(q, s)] = a as f32;
                     flat.push(action[(q, s)] as f64);
@@ -422,7 +423,8 @@ impl Trainer {
             ("value", sum.value_sum / na),
             ("links", sum.links_sum / ns),
         ]);
-        let sps = crate::algos::core::run::steps_per_second(&mut self.last_time, self.counters.step);
+        let sps =
+            crate::algos::core::run::steps_per_second(&mut self.last_time, self.counters.step);
         let row = UpdateRow {
             update: self.counters.updates,
             step: self.counters.step,

@@ -21,8 +21,8 @@ use serde::{Deserialize, Serialize};
 
 use super::train::{Counters, RunSpec, Trainer};
 use super::Result;
-use crate::algos::replay::{Replay, StepRecord};
 use crate::algos::core::AlgoError;
+use crate::algos::replay::{Replay, StepRecord};
 use crate::nn::checkpoint::{self as ck, RngState};
 use crate::nn::optim::Adam;
 use crate::nn::params::ParamStore;
@@ -48,7 +48,7 @@ pub struct MaddpgMeta {
     pub replay_lens: BTreeMap<String, usize>,
 }
 
-type Field = (&'static str, fn(&StepRecord) -> Vec<f32>);
+type Field = (&'static str, fn(&StepRecord<()>) -> Vec<f32>);
 
 const FIELDS: [Field; 8] = [
     ("n", |r| vec![r.n() as f32]),
@@ -266,7 +266,7 @@ pub fn restore(path: &Path) -> Result<Trainer> {
             out
         };
         let count = cols["n"].len();
-        let mut replay = Replay::new(tr.replay.capacity);
+        let mut replay = Replay::<()>::new(tr.replay.capacity);
         replay.first_seq = sm.replay_first_seq;
         for _ in 0..count {
             let n = take("n", 1)[0] as usize;

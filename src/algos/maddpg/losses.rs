@@ -15,6 +15,7 @@ use nalgebra::DMatrix;
 use super::config::ActorMode;
 use super::networks::Arch;
 use super::Result;
+use crate::nn::dist::{normal_rsample, normal_rsample_grad_log_std, HALF_LN_2PI_E};
 use crate::nn::matmul::gemm_tn;
 use crate::nn::mlp::{Mlp, MlpCache};
 use crate::nn::params::ParamStore;
@@ -66,7 +67,7 @@ pub fn head_action<T: Scalar>(
             if !deterministic {
                 for c in 0..p.ncols() {
                     for r in 0..d {
-                        a[(r, c)] += p[(d + r, c)].exp() * eps[(r, c)];
+                        a[(r, c)] = normal_rsample(p[(r, c)], p[(d + r, c)], eps[(r, c)]);
                     }
                 }
             }
@@ -91,7 +92,8 @@ pub fn head_backward<T: Scalar>(
             for c in 0..p.ncols() {
                 for r in 0..d {
                     dp[(r, c)] = da[(r, c)];
-                    dp[(d + r, c)] = da[(r, c)] * p[(d + r, c)].exp() * eps[(r, c)];
+                    dp[(d + r, c)] =
+                        normal_rsample_grad_log_std(da[(r, c)], p[(d + r, c)], eps[(r, c)]);
                 }
             }
             dp
@@ -240,7 +242,7 @@ pub fn actor_loss<T: Scalar>(
     let entropy = match mode {
         ActorMode::Gaussian => {
             let d = p.nrows() / 2;
-            let c0 = T::of_f64(0.5 * (1.0 + (2.0 * std::f64::consts::PI).ln()));
+            let c0 = T::of_f64(HALF_LN_2PI_E);
             let mut e = T::zero();
             for c in 0..b {
                 let s = (0..d).fold(T::zero(), |s, r| s + p[(d + r, c)] + c0);

@@ -22,9 +22,9 @@ use super::losses::{
 };
 use super::networks::{build, Arch, Group};
 use super::Result;
-use crate::algos::replay::{Replay, StepRecord};
-use crate::algos::core::{EpisodeRow, Metrics, Observer, UpdateRow};
 use crate::algos::core::AlgoError;
+use crate::algos::core::{EpisodeRow, Metrics, Observer, UpdateRow};
+use crate::algos::replay::{Replay, StepRecord};
 use crate::envs::vec::copy_seed;
 use crate::envs::{registry, AgentId, MultiAgentEnv};
 use crate::nn::init::standard_normal;
@@ -84,7 +84,7 @@ pub struct Trainer {
     /// the learner's RNG (batches and update noise); episodes have their own seeded streams
     pub rng: ChaCha8Rng,
     /// replay of joint transitions: one record per env step with every acting agent
-    pub replay: Replay,
+    pub replay: Replay<()>,
     /// counters
     pub counters: Counters,
     ep: Episode,
@@ -314,7 +314,7 @@ impl Trainer {
     }
 
     /// One env step of the running episode; returns the record and whether the episode ended.
-    pub(super) fn env_step(&mut self, deterministic: bool) -> Result<(StepRecord, bool)> {
+    pub(super) fn env_step(&mut self, deterministic: bool) -> Result<(StepRecord<()>, bool)> {
         let d = self.arch.dims.clone();
         let last = self.env.last();
         let acted = last.alive.clone();
@@ -629,7 +629,8 @@ impl Trainer {
             ("entropy", mean(&|s| s.1.entropy)),
             ("value", mean(&|s| s.0.q)),
         ]);
-        let sps = crate::algos::core::run::steps_per_second(&mut self.last_time, self.counters.step);
+        let sps =
+            crate::algos::core::run::steps_per_second(&mut self.last_time, self.counters.step);
         let row = UpdateRow {
             update: self.counters.updates,
             step: self.counters.step,

@@ -20,9 +20,8 @@ use std::path::Path;
 use nalgebra::DMatrix;
 use serde::{Deserialize, Serialize};
 
-use super::train::{Counters, RunSpec, Trainer};
+use super::train::{Counters, RunSpec, SmalExtra, SmalRecord, SmalReplay, Trainer};
 use super::{AlgoError, Result};
-use crate::algos::replay::{Replay, StepRecord};
 use crate::nn::checkpoint::{self as ck, RngState};
 use crate::nn::optim::Adam;
 use crate::nn::params::ParamStore;
@@ -46,26 +45,26 @@ pub struct SmalMeta {
     pub replay_lens: BTreeMap<String, usize>,
 }
 
-type Field = (&'static str, fn(&StepRecord) -> Vec<f32>);
+type Field = (&'static str, fn(&SmalRecord) -> Vec<f32>);
 
 const FIELDS: [Field; 19] = [
     ("n", |r| vec![r.n() as f32]),
     ("ids", |r| r.ids.iter().map(|&i| i as f32).collect()),
     ("obs", |r| r.obs.clone()),
-    ("h", |r| r.h.clone()),
-    ("m", |r| r.m.clone()),
-    ("mbar", |r| r.mbar.clone()),
+    ("h", |r| r.extra.h.clone()),
+    ("m", |r| r.extra.m.clone()),
+    ("mbar", |r| r.extra.mbar.clone()),
     ("u", |r| r.u.clone()),
     ("logp", |r| r.logp.clone()),
     ("r", |r| r.r.clone()),
     ("done", |r| r.done.clone()),
     ("next_obs", |r| r.next_obs.clone()),
-    ("next_h", |r| r.next_h.clone()),
-    ("next_mbar", |r| r.next_mbar.clone()),
-    ("v", |r| r.v.clone()),
-    ("h_src", |r| r.h_src.clone()),
-    ("g_src", |r| r.g_src.clone()),
-    ("gate_noise", |r| r.gate_noise.clone()),
+    ("next_h", |r| r.extra.next_h.clone()),
+    ("next_mbar", |r| r.extra.next_mbar.clone()),
+    ("v", |r| r.extra.v.clone()),
+    ("h_src", |r| r.extra.h_src.clone()),
+    ("g_src", |r| r.extra.g_src.clone()),
+    ("gate_noise", |r| r.extra.gate_noise.clone()),
     // the previous step of an episode is always the previous record (seq − 1)
     ("prev", |r| vec![if r.prev.is_some() { 1.0 } else { 0.0 }]),
     ("last", |r| vec![if r.last { 1.0 } else { 0.0 }]),
@@ -100,7 +99,7 @@ fn add_adam(
 // the combined store: parameters, Adam state, buffer (values or zeros of the right shapes)
 fn combined(
     tr: &Trainer,
-    replay: Option<(&Replay, Option<&BTreeMap<String, usize>>)>,
+    replay: Option<(&SmalReplay, Option<&BTreeMap<String, usize>>)>,
 ) -> Result<ParamStore<f32>> {
     let mut out = ParamStore::new();
     let s = &tr.stores;
@@ -240,31 +239,33 @@ pub fn restore(path: &Path) -> Result<Trainer> {
             out
         };
         let count = cols["n"].len();
-        let mut replay = Replay::new(tr.replay.capacity);
+        let mut replay = SmalReplay::new(tr.replay.capacity);
         replay.first_seq = sm.replay_first_seq;
         for k in 0..count {
             let seq = sm.replay_first_seq + k as u64;
             let n = take("n", 1)[0] as usize;
             let prev = take("prev", 1)[0];
-            let rec = StepRecord {
+            let rec = SmalRecord {
                 ids: take("ids", n).iter().map(|&x| x as u32).collect(),
                 obs: take("obs", n * d.obs),
-                h: take("h", n * d.h),
-                m: take("m", n * d.m),
-                mbar: take("mbar", n * d.m),
                 u: take("u", n * d.act),
                 logp: take("logp", n),
                 r: take("r", n),
                 done: take("done", n),
                 next_obs: take("next_obs", n * d.obs),
-                next_h: take("next_h", n * d.h),
-                next_mbar: take("next_mbar", n * d.m),
-                v: take("v", n * n),
-                h_src: take("h_src", n * d.h),
-                g_src: take("g_src", n * n),
-                gate_noise: take("gate_noise", n * n.saturating_sub(1)),
                 prev: (prev > 0.5).then(|| seq - 1),
                 last: take("last", 1)[0] > 0.5,
+                extra: SmalExtra {
+                    h: take("h", n * d.h),
+                    m: take("m", n * d.m),
+                    mbar: take("mbar", n * d.m),
+                    next_h: take("next_h", n * d.h),
+                    next_mbar: take("next_mbar", n * d.m),
+                    v: take("v", n * n),
+                    h_src: take("h_src", n * d.h),
+                    g_src: take("g_src", n * n),
+                    gate_noise: take("gate_noise", n * n.saturating_sub(1)),
+                },
             };
             replay.records.push_back(rec);
             replay.agents += n;

@@ -385,9 +385,9 @@ pub fn ac_loss<T: Scalar>(
     let c_next = &mut caches.next_pi;
     let xn = arch.pi_input(&b.layout, &b.next_obs, &b.next_h, &b.next_mbar);
     let outn = arch.pi.forward(&frozen.agent, &xn, c_next)?.clone();
-    let headn = PolicyHead::sample(&outn, &b.eps_next, false);
+    let headn = PolicyHead::sample(&outn, &b.eps_next, false)?;
     let c_tq = &mut caches.target;
-    let qn_in = critic_input(&b.next_obs, &b.next_h, &b.next_mbar, Some(&headn.a));
+    let qn_in = critic_input(&b.next_obs, &b.next_h, &b.next_mbar, Some(&headn.dist.a));
     let qn = arch.critic.forward(&frozen.target, &qn_in, c_tq)?.clone();
     let rhat = shared_rewards(&b.layout, &b.r, &b.v_share, cfg.share_rewards);
 
@@ -401,7 +401,7 @@ pub fn ac_loss<T: Scalar>(
     let mut lc = T::zero();
     for c in 0..cols {
         let cont = gamma * (T::one() - b.done[(0, c)]);
-        let ys = rhat[(0, c)] + cont * (qn[(0, c)] - alpha * headn.logp[(0, c)]);
+        let ys = rhat[(0, c)] + cont * (qn[(0, c)] - alpha * headn.dist.logp[(0, c)]);
         let yr = b.r[(0, c)] + cont * qn[(1, c)];
         let (es, er) = (q[(0, c)] - ys, q[(1, c)] - yr);
         lc += half * (es * es + er * er) * inv_b;
@@ -420,20 +420,20 @@ pub fn ac_loss<T: Scalar>(
     let xa = arch.pi_input(&b.layout, &b.obs, &h_use, &mbar_a);
     let c_pi = &mut caches.pi;
     let outa = arch.pi.forward(&live.agent, &xa, c_pi)?.clone();
-    let heada = PolicyHead::sample(&outa, &b.eps_act, false);
-    let qa_in = critic_input(&b.obs, &b.h, &b.mbar, Some(&heada.a));
+    let heada = PolicyHead::sample(&outa, &b.eps_act, false)?;
+    let qa_in = critic_input(&b.obs, &b.h, &b.mbar, Some(&heada.dist.a));
     let c_qa = &mut caches.critic_actor;
     let qa = arch.critic.forward(&frozen.critic, &qa_in, c_qa)?.clone();
     let mut la = T::zero();
     for c in 0..cols {
-        la += (alpha * heada.logp[(0, c)] - qa[(0, c)]) * inv_b;
+        la += (alpha * heada.dist.logp[(0, c)] - qa[(0, c)]) * inv_b;
     }
     let mut dqa = DMatrix::zeros(2, cols);
     dqa.row_mut(0).fill(-inv_b);
     let dxq = arch.critic.backward(&mut frozen.critic, c_qa, &dqa)?;
     let da = rows_of(dxq, d.obs + d.h + d.m, d.act);
     let dlogp = DMatrix::from_element(1, cols, alpha * inv_b);
-    let dout = heada.backward_rsample(Some(&da), Some(&dlogp));
+    let dout = heada.backward_rsample(Some(&da), Some(&dlogp))?;
     let dxa = arch.pi.backward(&mut live.agent, c_pi, &dout)?.clone();
     if ran_f {
         let dh = rows_of(&dxa, d.obs, d.h);
@@ -470,15 +470,15 @@ pub fn ac_loss<T: Scalar>(
         &mut st,
         |outg, j2_term, critic, c_qg| {
             let inv_k = T::one() / T::of_f64(n_steps as f64);
-            let headg = PolicyHead::sample(outg, &b.eps_graph, false);
-            let qg_in = critic_input(&b.obs, &b.h, &b.mbar, Some(&headg.a));
+            let headg = PolicyHead::sample(outg, &b.eps_graph, false)?;
+            let qg_in = critic_input(&b.obs, &b.h, &b.mbar, Some(&headg.dist.a));
             let qg = arch.critic.forward(critic, &qg_in, c_qg)?.clone();
             let lg = -(row(&qg, 1).iter().fold(T::zero(), |s, &x| s + x)) * inv_k + j2_term;
             let mut dqg = DMatrix::zeros(2, cols);
             dqg.row_mut(1).fill(-inv_k);
             let dxq = arch.critic.backward(critic, c_qg, &dqg)?;
             let da = rows_of(dxq, d.obs + d.h + d.m, d.act);
-            Ok((lg, headg.backward_rsample(Some(&da), None)))
+            Ok((lg, headg.backward_rsample(Some(&da), None)?))
         },
     )?;
     st.total = st.critic + st.actor + st.graph;
@@ -532,7 +532,7 @@ pub fn pg_loss<T: Scalar>(
     let xa = arch.pi_input(&b.layout, &b.obs, &h_use, &mbar_a);
     let c_pi = &mut caches.pi;
     let outa = arch.pi.forward(&live.agent, &xa, c_pi)?.clone();
-    let head = PolicyHead::score(&outa, &b.u);
+    let head = PolicyHead::score(&outa, &b.u)?;
     let ent = head.entropy();
     let clip = T::of_f64(cfg.pg.clip);
     let beta = T::of_f64(cfg.pg.entropy_coef);
@@ -540,7 +540,7 @@ pub fn pg_loss<T: Scalar>(
     let mut dlogp = DMatrix::zeros(1, cols);
     for c in 0..cols {
         let a = b.adv[(0, c)];
-        let lp = head.logp[(0, c)];
+        let lp = head.dist.logp[(0, c)];
         if cfg.pg.clip > 0.0 {
             let ratio = (lp - b.logp_old[(0, c)]).exp();
             let clipped = ratio.clamp(T::one() - clip, T::one() + clip);
@@ -558,7 +558,7 @@ pub fn pg_loss<T: Scalar>(
         la -= beta * ent[(0, c)] * inv_b;
     }
     let dent = DMatrix::from_element(1, cols, -beta * inv_b);
-    let dout = head.backward_score(&dlogp, Some(&dent));
+    let dout = head.backward_score(&dlogp, Some(&dent))?;
     let dxa = arch.pi.backward(&mut live.agent, c_pi, &dout)?.clone();
     if ran_f {
         let dh = rows_of(&dxa, d.obs, d.h);
@@ -591,14 +591,14 @@ pub fn pg_loss<T: Scalar>(
         &mut st,
         |outg, j2_term, _, _| {
             let inv_k = T::one() / T::of_f64(n_steps as f64);
-            let headg = PolicyHead::score(outg, &b.u);
+            let headg = PolicyHead::score(outg, &b.u)?;
             let mut lg = j2_term;
             let mut dl = DMatrix::zeros(1, cols);
             for c in 0..cols {
-                lg -= headg.logp[(0, c)] * b.adv_team[(0, c)] * inv_k;
+                lg -= headg.dist.logp[(0, c)] * b.adv_team[(0, c)] * inv_k;
                 dl[(0, c)] = -b.adv_team[(0, c)] * inv_k;
             }
-            Ok((lg, headg.backward_score(&dl, None)))
+            Ok((lg, headg.backward_score(&dl, None)?))
         },
     )?;
     st.total = st.critic + st.actor + st.graph;

@@ -13,7 +13,7 @@ use rand::Rng;
 use super::config::{Gate, GraphEncoder, Learner, MessageNorm, Mode, SmalConfig};
 use super::Result;
 use crate::nn::activation::Activation;
-use crate::nn::dist::HardConcrete;
+use crate::nn::dist::{HardConcrete, TanhGaussian};
 use crate::nn::graph::{ChebConv, GraphCache, MeanAggregation, SpectralConv};
 use crate::nn::mlp::{Mlp, MlpCache};
 use crate::nn::params::ParamStore;
@@ -495,23 +495,15 @@ pub fn shared_rewards<T: Scalar>(
 
 // --- the policy head ---
 
-/// A tanh-squashed diagonal Gaussian evaluated on a batch: all (act, cols) but `logp` (1, cols).
+/// π's output read as a tanh-squashed diagonal Gaussian ([`TanhGaussian`]): the rows `[μ; raw]`
+/// of π's output (2·act, cols), with log σ = [`LOG_STD_MIN`] + (max − min)·(tanh(raw) + 1)/2.
+/// The distribution's matrices are (act, cols) but `logp` (1, cols).
 #[derive(Clone, Debug, Default)]
 pub struct PolicyHead<T: Scalar> {
-    /// mean μ
-    pub mu: DMatrix<T>,
-    /// pre-squash raw log-std output
+    /// pre-squash raw log-std output, (act, cols)
     pub raw: DMatrix<T>,
-    /// log σ
-    pub log_std: DMatrix<T>,
-    /// standard normal noise ε (reparameterised mode)
-    pub eps: DMatrix<T>,
-    /// pre-tanh action u = μ + σ ε (or the given u in score mode)
-    pub u: DMatrix<T>,
-    /// action a = tanh(u)
-    pub a: DMatrix<T>,
-    /// log π(a), with the tanh correction
-    pub logp: DMatrix<T>,
+    /// the squashed Gaussian at μ and log σ: ε, u, a = tanh(u), log π(a)
+    pub dist: TanhGaussian<T>,
 }
 
 fn log_std_of<T: Scalar>(raw: T) -> (T, T) {
@@ -524,80 +516,56 @@ fn log_std_of<T: Scalar>(raw: T) -> (T, T) {
     )
 }
 
-// log(1 − tanh²(u)) = 2 (ln 2 − u − softplus(−2u))
-fn log1m_tanh2<T: Scalar>(u: T) -> T {
-    let two = T::of_f64(2.0);
-    two * (T::of_f64(std::f64::consts::LN_2) - u - crate::nn::activation::softplus(-two * u))
+// μ, raw and log σ from π's output (2·act, cols)
+fn split<T: Scalar>(out: &DMatrix<T>) -> (DMatrix<T>, DMatrix<T>, DMatrix<T>) {
+    let act = out.nrows() / 2;
+    let mu = out.rows(0, act).into_owned();
+    let raw = out.rows(act, act).into_owned();
+    let log_std = raw.map(|x| log_std_of(x).0);
+    (mu, raw, log_std)
 }
-
-const HALF_LN_2PI: f64 = 0.918_938_533_204_672_7;
 
 impl<T: Scalar> PolicyHead<T> {
     /// Reparameterised sample from π's output (2·act, cols) and noise ε (act, cols);
     /// `deterministic` uses u = μ.
-    pub fn sample(out: &DMatrix<T>, eps: &DMatrix<T>, deterministic: bool) -> Self {
-        let act = out.nrows() / 2;
-        let cols = out.ncols();
-        let mu = out.rows(0, act).into_owned();
-        let raw = out.rows(act, act).into_owned();
-        let log_std = raw.map(|x| log_std_of(x).0);
+    pub fn sample(out: &DMatrix<T>, eps: &DMatrix<T>, deterministic: bool) -> Result<Self> {
+        let (mu, raw, log_std) = split(out);
         let eps = if deterministic {
-            DMatrix::zeros(act, cols)
+            DMatrix::zeros(mu.nrows(), mu.ncols())
         } else {
             eps.clone()
         };
-        let u = DMatrix::from_fn(act, cols, |r, c| {
-            mu[(r, c)] + log_std[(r, c)].exp() * eps[(r, c)]
-        });
-        let a = u.map(|x| x.tanh());
-        let half = T::of_f64(0.5);
-        let logp = DMatrix::from_fn(1, cols, |_, c| {
-            let mut s = T::zero();
-            for r in 0..act {
-                let e = eps[(r, c)];
-                s += -half * e * e
-                    - log_std[(r, c)]
-                    - T::of_f64(HALF_LN_2PI)
-                    - log1m_tanh2(u[(r, c)]);
-            }
-            s
-        });
-        Self {
-            mu,
+        Ok(Self {
             raw,
-            log_std,
-            eps,
-            u,
-            a,
-            logp,
-        }
+            dist: TanhGaussian::rsample(mu, log_std, eps)?,
+        })
     }
 
     /// Log-probability of given pre-tanh actions u (act, cols) (score-function mode).
-    pub fn score(out: &DMatrix<T>, u: &DMatrix<T>) -> Self {
-        let act = out.nrows() / 2;
-        let cols = out.ncols();
-        let mu = out.rows(0, act).into_owned();
-        let raw = out.rows(act, act).into_owned();
-        let log_std = raw.map(|x| log_std_of(x).0);
-        let eps = DMatrix::from_fn(act, cols, |r, c| {
-            (u[(r, c)] - mu[(r, c)]) / log_std[(r, c)].exp()
-        });
-        let mut h = Self::sample(out, &eps, false);
-        h.u = u.clone();
-        h.a = u.map(|x| x.tanh());
-        h
+    pub fn score(out: &DMatrix<T>, u: &DMatrix<T>) -> Result<Self> {
+        let (mu, raw, log_std) = split(out);
+        Ok(Self {
+            raw,
+            dist: TanhGaussian::score(mu, log_std, u.clone())?,
+        })
     }
 
     /// Gaussian entropy Σ (log σ + ½ ln 2πe) per column (1, cols), tanh correction left out.
     pub fn entropy(&self) -> DMatrix<T> {
-        let c = T::of_f64(HALF_LN_2PI + 0.5);
-        DMatrix::from_fn(1, self.mu.ncols(), |_, k| {
-            self.log_std
-                .column(k)
-                .iter()
-                .fold(T::zero(), |s, &l| s + l + c)
-        })
+        self.dist.entropy()
+    }
+
+    // π's output gradient (2·act, cols) from the gradients w.r.t. μ and log σ
+    fn to_out(&self, dmu: &DMatrix<T>, dls: &DMatrix<T>) -> DMatrix<T> {
+        let (act, cols) = dmu.shape();
+        let mut dout = DMatrix::zeros(2 * act, cols);
+        for c in 0..cols {
+            for r in 0..act {
+                dout[(r, c)] = dmu[(r, c)];
+                dout[(act + r, c)] = dls[(r, c)] * log_std_of(self.raw[(r, c)]).1;
+            }
+        }
+        dout
     }
 
     /// Gradient w.r.t. π's output (2·act, cols) of a reparameterised sample, from da (act,
@@ -606,44 +574,22 @@ impl<T: Scalar> PolicyHead<T> {
         &self,
         da: Option<&DMatrix<T>>,
         dlogp: Option<&DMatrix<T>>,
-    ) -> DMatrix<T> {
-        let (act, cols) = self.mu.shape();
-        let mut dout = DMatrix::zeros(2 * act, cols);
-        let two = T::of_f64(2.0);
-        for c in 0..cols {
-            let dl = dlogp.map_or(T::zero(), |d| d[(0, c)]);
-            for r in 0..act {
-                let a = self.a[(r, c)];
-                let mut du = dl * two * a;
-                if let Some(da) = da {
-                    du += da[(r, c)] * (T::one() - a * a);
-                }
-                let sigma = self.log_std[(r, c)].exp();
-                let dls = du * sigma * self.eps[(r, c)] - dl;
-                dout[(r, c)] = du;
-                dout[(act + r, c)] = dls * log_std_of(self.raw[(r, c)]).1;
-            }
-        }
-        dout
+    ) -> Result<DMatrix<T>> {
+        let (mut dmu, mut dls) = (DMatrix::zeros(0, 0), DMatrix::zeros(0, 0));
+        self.dist.rsample_backward(da, dlogp, &mut dmu, &mut dls)?;
+        Ok(self.to_out(&dmu, &dls))
     }
 
     /// Gradient w.r.t. π's output of `Σ dlogp · log π(u)` at fixed u (score mode), plus
     /// `Σ dent · entropy`.
-    pub fn backward_score(&self, dlogp: &DMatrix<T>, dent: Option<&DMatrix<T>>) -> DMatrix<T> {
-        let (act, cols) = self.mu.shape();
-        let mut dout = DMatrix::zeros(2 * act, cols);
-        for c in 0..cols {
-            let dl = dlogp[(0, c)];
-            let de = dent.map_or(T::zero(), |d| d[(0, c)]);
-            for r in 0..act {
-                let z = self.eps[(r, c)];
-                let sigma = self.log_std[(r, c)].exp();
-                dout[(r, c)] = dl * z / sigma;
-                let dls = dl * (z * z - T::one()) + de;
-                dout[(act + r, c)] = dls * log_std_of(self.raw[(r, c)]).1;
-            }
-        }
-        dout
+    pub fn backward_score(
+        &self,
+        dlogp: &DMatrix<T>,
+        dent: Option<&DMatrix<T>>,
+    ) -> Result<DMatrix<T>> {
+        let (mut dmu, mut dls) = (DMatrix::zeros(0, 0), DMatrix::zeros(0, 0));
+        self.dist.score_backward(dlogp, dent, &mut dmu, &mut dls)?;
+        Ok(self.to_out(&dmu, &dls))
     }
 }
 

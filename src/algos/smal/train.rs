@@ -50,6 +50,37 @@ pub struct GraphCounters {
 /// Counters that a checkpoint restores.
 pub type Counters = crate::algos::core::Counters<GraphCounters>;
 
+/// SMAL's own part of a replay record: the recurrent state, messages and graph the agents
+/// acted with. Flat `f32` rows, row-major per agent as the common fields; edge matrices (n, n)
+/// row-major, `v[i·n + j]` the edge j → i.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct SmalExtra {
+    /// latent roles h as acted, (n, h)
+    pub h: Vec<f32>,
+    /// messages m as acted, (n, m)
+    pub m: Vec<f32>,
+    /// received messages m̄, (n, m)
+    pub mbar: Vec<f32>,
+    /// next h, (n, h)
+    pub next_h: Vec<f32>,
+    /// next received messages, (n, m)
+    pub next_mbar: Vec<f32>,
+    /// the acted graph, (n, n)
+    pub v: Vec<f32>,
+    /// the h the graph was inferred from, (n, h)
+    pub h_src: Vec<f32>,
+    /// the previous graph ψ read, (n, n)
+    pub g_src: Vec<f32>,
+    /// gate noise used when inferring, one per ordered pair, i-major, (n (n − 1),)
+    pub gate_noise: Vec<f32>,
+}
+
+/// One SMAL step record.
+pub type SmalRecord = StepRecord<SmalExtra>;
+
+/// SMAL's replay (ac) or rollout (pg) buffer.
+pub type SmalReplay = Replay<SmalExtra>;
+
 /// The columns of SMAL's `updates.csv` between `step` and `sps`.
 pub const UPDATE_COLUMNS: [&str; 8] = [
     "critic_loss",
@@ -103,7 +134,7 @@ pub struct Trainer {
     /// the learner's RNG (batches and update noise); episodes have their own seeded streams
     pub rng: ChaCha8Rng,
     /// replay buffer (ac) or rollout buffer (pg)
-    pub replay: Replay,
+    pub replay: SmalReplay,
     /// counters
     pub counters: Counters,
     graph_version: u64,
@@ -246,7 +277,7 @@ impl Trainer {
     }
 
     /// One env step of the running episode; returns the record and whether the episode ended.
-    pub(super) fn env_step(&mut self, deterministic: bool) -> Result<(StepRecord, bool)> {
+    pub(super) fn env_step(&mut self, deterministic: bool) -> Result<(SmalRecord, bool)> {
         let d = self.arch.dims.clone();
         let cfg = self.arch.cfg.clone();
         let n = self.ep.ids.len();
@@ -266,10 +297,10 @@ impl Trainer {
             let rng = self.ep.rng.as_mut().expect("episode rng");
             DMatrix::from_fn(d.act, n, |_, _| standard_normal(rng) as f32)
         };
-        let head = PolicyHead::sample(&out, &eps, deterministic);
-        let actions: Vec<f64> = head.a.iter().map(|&a| a as f64).collect();
+        let head = PolicyHead::sample(&out, &eps, deterministic)?;
+        let actions: Vec<f64> = head.dist.a.iter().map(|&a| a as f64).collect();
         // --- rollout: predict ---
-        let f_in = super::networks::vstack(&[&self.ep.h, &self.ep.m, &obs, &head.a]);
+        let f_in = super::networks::vstack(&[&self.ep.h, &self.ep.m, &obs, &head.dist.a]);
         let mut fc = MlpCache::default();
         let fo = self
             .arch
@@ -322,7 +353,7 @@ impl Trainer {
         }
         let mbar_next = self.received(&m_next, &self.ep.v);
         // --- store: the transition of every agent that acted ---
-        let mut rec = StepRecord {
+        let mut rec = SmalRecord {
             ids: acted.clone(),
             prev: self.ep.prev_seq,
             last: step.done(),
@@ -330,11 +361,13 @@ impl Trainer {
         };
         for (c, id) in acted.iter().enumerate() {
             rec.obs.extend(obs.column(c).iter());
-            rec.h.extend(x_col(&x, c, d.obs, d.h));
-            rec.m.extend(x_col(&f_in, c, d.h, d.m));
-            rec.mbar.extend(x.column(c).rows(d.obs + d.h, d.m).iter());
-            rec.u.extend(head.u.column(c).iter());
-            rec.logp.push(head.logp[(0, c)]);
+            rec.extra.h.extend(x_col(&x, c, d.obs, d.h));
+            rec.extra.m.extend(x_col(&f_in, c, d.h, d.m));
+            rec.extra
+                .mbar
+                .extend(x.column(c).rows(d.obs + d.h, d.m).iter());
+            rec.u.extend(head.dist.u.column(c).iter());
+            rec.logp.push(head.dist.logp[(0, c)]);
             rec.r.push(step.reward[c] as f32);
             rec.done.push(if step.terminated[c] { 1.0 } else { 0.0 });
             match alive
@@ -345,20 +378,20 @@ impl Trainer {
                 Some(k) => {
                     rec.next_obs
                         .extend(step.obs_row(k, od).iter().map(|&v| v as f32));
-                    rec.next_h.extend(h_next.column(k).iter());
-                    rec.next_mbar.extend(mbar_next.column(k).iter());
+                    rec.extra.next_h.extend(h_next.column(k).iter());
+                    rec.extra.next_mbar.extend(mbar_next.column(k).iter());
                 }
                 None => {
                     rec.next_obs.extend(std::iter::repeat_n(0.0, od));
-                    rec.next_h.extend(fo.column(c).rows(0, d.h).iter());
-                    rec.next_mbar.extend(std::iter::repeat_n(0.0, d.m));
+                    rec.extra.next_h.extend(fo.column(c).rows(0, d.h).iter());
+                    rec.extra.next_mbar.extend(std::iter::repeat_n(0.0, d.m));
                 }
             }
         }
-        rec.v = v_acted.transpose().iter().copied().collect();
-        rec.h_src = h_src.iter().copied().collect();
-        rec.g_src = g_src.transpose().iter().copied().collect();
-        rec.gate_noise = noise;
+        rec.extra.v = v_acted.transpose().iter().copied().collect();
+        rec.extra.h_src = h_src.iter().copied().collect();
+        rec.extra.g_src = g_src.transpose().iter().copied().collect();
+        rec.extra.gate_noise = noise;
         // --- log: episode sums ---
         self.ep.t += 1;
         self.ep.team_return += step.team_reward;
@@ -479,8 +512,8 @@ impl Trainer {
                 Arch::dense(n)
             } else {
                 let layout = Layout::from_counts(&[n]);
-                let h_src = DMatrix::from_column_slice(d.h, n, &r.h_src);
-                let g_src = DMatrix::from_row_slice(n, n, &r.g_src);
+                let h_src = DMatrix::from_column_slice(d.h, n, &r.extra.h_src);
+                let g_src = DMatrix::from_row_slice(n, n, &r.extra.g_src);
                 self.arch
                     .infer_edges(
                         &self.stores.graph,
@@ -516,37 +549,37 @@ impl Trainer {
     fn batch(&mut self, seqs: &[u64], train_graph: bool) -> Result<Batch<f32>> {
         let d = self.arch.dims.clone();
         let v_share = self.current_edges(seqs)?;
-        let recs: Vec<&StepRecord> = seqs
+        let recs: Vec<&SmalRecord> = seqs
             .iter()
             .map(|&s| self.replay.get(s).expect("held"))
             .collect();
         let ns: Vec<usize> = recs.iter().map(|r| r.n()).collect();
         let layout = Layout::from_counts(&ns);
         let cols = layout.cols();
-        let cat = |f: &dyn Fn(&StepRecord) -> &Vec<f32>, rows: usize| {
+        let cat = |f: &dyn Fn(&SmalRecord) -> &Vec<f32>, rows: usize| {
             let data: Vec<f32> = recs.iter().flat_map(|r| f(r).iter().copied()).collect();
             to_mat(&data, rows, cols)
         };
         let mut b = Batch {
             obs: cat(&|r| &r.obs, d.obs),
-            h: cat(&|r| &r.h, d.h),
-            m: cat(&|r| &r.m, d.m),
-            mbar: cat(&|r| &r.mbar, d.m),
+            h: cat(&|r| &r.extra.h, d.h),
+            m: cat(&|r| &r.extra.m, d.m),
+            mbar: cat(&|r| &r.extra.mbar, d.m),
             u: cat(&|r| &r.u, d.act),
             r: cat(&|r| &r.r, 1),
             done: cat(&|r| &r.done, 1),
             next_obs: cat(&|r| &r.next_obs, d.obs),
-            next_h: cat(&|r| &r.next_h, d.h),
-            next_mbar: cat(&|r| &r.next_mbar, d.m),
-            h_src: cat(&|r| &r.h_src, d.h),
+            next_h: cat(&|r| &r.extra.next_h, d.h),
+            next_mbar: cat(&|r| &r.extra.next_mbar, d.m),
+            h_src: cat(&|r| &r.extra.h_src, d.h),
             logp_old: cat(&|r| &r.logp, 1),
             v: recs
                 .iter()
-                .map(|r| DMatrix::from_row_slice(r.n(), r.n(), &r.v))
+                .map(|r| DMatrix::from_row_slice(r.n(), r.n(), &r.extra.v))
                 .collect(),
             g_src: recs
                 .iter()
-                .map(|r| DMatrix::from_row_slice(r.n(), r.n(), &r.g_src))
+                .map(|r| DMatrix::from_row_slice(r.n(), r.n(), &r.extra.g_src))
                 .collect(),
             v_share,
             train_graph,
@@ -565,7 +598,11 @@ impl Trainer {
                     b.has_prev[c] = true;
                     let mut col = b.prev_in.column_mut(c);
                     let mut at = 0;
-                    for (src, len) in [(&prev.h, d.h), (&prev.m, d.m), (&prev.obs, d.obs)] {
+                    for (src, len) in [
+                        (&prev.extra.h, d.h),
+                        (&prev.extra.m, d.m),
+                        (&prev.obs, d.obs),
+                    ] {
                         for q in 0..len {
                             col[at + q] = src[j * len + q];
                         }
@@ -579,7 +616,7 @@ impl Trainer {
         }
         b.gate_noise = recs
             .iter()
-            .flat_map(|r| r.gate_noise.iter().copied())
+            .flat_map(|r| r.extra.gate_noise.iter().copied())
             .collect();
         let rng = &mut self.rng;
         let mut normal =
@@ -662,7 +699,8 @@ impl Trainer {
                 .map(|v| self.arch.edge_count(v) as f64)
                 .sum::<f64>()
                 / b.v.len().max(1) as f64;
-        let sps = crate::algos::core::run::steps_per_second(&mut self.last_time, self.counters.step);
+        let sps =
+            crate::algos::core::run::steps_per_second(&mut self.last_time, self.counters.step);
         let metrics = Metrics::from([
             ("critic_loss", loss.critic),
             ("actor_loss", loss.actor),

@@ -13,13 +13,11 @@ use nalgebra::DMatrix;
 
 use super::Result;
 use crate::nn::dist::{
-    gaussian_kl, gaussian_kl_backward, gaussian_log_prob, gaussian_log_prob_backward,
+    gaussian_kl, gaussian_kl_backward, gaussian_log_prob, gaussian_log_prob_backward, HALF_LN_2PI_E,
 };
 use crate::nn::mlp::{Mlp, MlpCache};
 use crate::nn::params::{ParamId, ParamStore};
 use crate::nn::Scalar;
-
-const LN_2PI_E: f64 = 2.837_877_066_409_345_5;
 
 /// The policy's distribution on a batch.
 #[derive(Clone, Debug)]
@@ -72,7 +70,7 @@ pub fn log_prob<T: Scalar>(p: &PolicyOut<T>, actions: &DMatrix<T>) -> Result<DMa
 pub fn entropy<T: Scalar>(p: &PolicyOut<T>) -> f64 {
     p.log_std_col
         .iter()
-        .map(|&l| l.as_f64() + 0.5 * LN_2PI_E)
+        .map(|&l| l.as_f64() + HALF_LN_2PI_E)
         .sum()
 }
 

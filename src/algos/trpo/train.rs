@@ -32,11 +32,12 @@ use super::config::{Baseline, Sharing, TrpoConfig};
 use super::losses::{entropy, kl, log_prob, policy_forward, surrogate, value_loss};
 use super::networks::{build, Arch, Group};
 use super::Result;
-use crate::algos::returns::gae;
-use crate::algos::core::{EpisodeRow, Metrics, Observer, UpdateRow};
 use crate::algos::core::AlgoError;
+use crate::algos::core::{EpisodeRow, Metrics, Observer, UpdateRow};
+use crate::algos::returns::gae;
 use crate::envs::vec::copy_seed;
 use crate::envs::{registry, AgentId, MultiAgentEnv};
+use crate::nn::dist::normal_rsample;
 use crate::nn::flat::{
     conjugate_gradient, flat_grads, flat_params, gaussian_fisher_vector_product, set_flat_params,
 };
@@ -696,7 +697,7 @@ impl Trainer {
                         } else {
                             standard_normal(self.agent_rng(id)) as f32
                         };
-                        let a = m + ls.exp() * eps;
+                        let a = normal_rsample(m, ls, eps);
                         u[at + q] = a;
                         out[k * d.act + q] = a as f64;
                     }
@@ -1042,7 +1043,8 @@ impl Trainer {
             ("entropy", mean(&|s| s.entropy)),
             ("value", mean(&|s| s.value)),
         ]);
-        let sps = crate::algos::core::run::steps_per_second(&mut self.last_time, self.counters.step);
+        let sps =
+            crate::algos::core::run::steps_per_second(&mut self.last_time, self.counters.step);
         let row = UpdateRow {
             update: self.counters.updates,
             step: self.counters.step,
