@@ -881,7 +881,10 @@ fn presets_are_resolved_under_the_tables_keys() {
         );
         let (ok, out, err) = train(tmp.path(), algo, "signal", 16, 0, "runs");
         assert!(!ok && err.contains("centralised"), "{algo}: {out}\n{err}");
-        assert!(!tmp.path().join("runs").exists(), "{algo}: a run directory was made");
+        assert!(
+            !tmp.path().join("runs").exists(),
+            "{algo}: a run directory was made"
+        );
     }
     // [algo] is accepted for any algorithm
     let out = printed_config("smal", "[algo]\nhidden = 8\nwarmup = 8\n");

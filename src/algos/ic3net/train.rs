@@ -26,6 +26,7 @@ use crate::algos::core::{EpisodeRow, Metrics, NullObserver, Observer, UpdateRow}
 use crate::envs::vec::copy_seed;
 use crate::envs::{registry, AgentId, MultiAgentEnv};
 use crate::nn::activation::sigmoid;
+use crate::nn::dist::normal_rsample;
 use crate::nn::init::standard_normal;
 use crate::nn::optim::RmsProp;
 use crate::nn::params::ParamStore;
@@ -229,7 +230,7 @@ impl Trainer {
                     let a = if deterministic {
                         mu
                     } else {
-                        mu + log_std[q].exp() * standard_normal(&mut rng)
+                        normal_rsample(mu, log_std[q], standard_normal(&mut rng))
                     };
                     action[(q, s)] = a as f32;
                     flat.push(action[(q, s)] as f64);

@@ -48,7 +48,7 @@ pub struct MaddpgMeta {
     pub replay_lens: BTreeMap<String, usize>,
 }
 
-type Field = (&'static str, fn(&StepRecord) -> Vec<f32>);
+type Field = (&'static str, fn(&StepRecord<()>) -> Vec<f32>);
 
 const FIELDS: [Field; 8] = [
     ("n", |r| vec![r.n() as f32]),
@@ -266,7 +266,7 @@ pub fn restore(path: &Path) -> Result<Trainer> {
             out
         };
         let count = cols["n"].len();
-        let mut replay = Replay::new(tr.replay.capacity);
+        let mut replay = Replay::<()>::new(tr.replay.capacity);
         replay.first_seq = sm.replay_first_seq;
         for _ in 0..count {
             let n = take("n", 1)[0] as usize;

@@ -84,7 +84,7 @@ pub struct Trainer {
     /// the learner's RNG (batches and update noise); episodes have their own seeded streams
     pub rng: ChaCha8Rng,
     /// replay of joint transitions: one record per env step with every acting agent
-    pub replay: Replay,
+    pub replay: Replay<()>,
     /// counters
     pub counters: Counters,
     ep: Episode,
@@ -314,7 +314,7 @@ impl Trainer {
     }
 
     /// One env step of the running episode; returns the record and whether the episode ended.
-    pub(super) fn env_step(&mut self, deterministic: bool) -> Result<(StepRecord, bool)> {
+    pub(super) fn env_step(&mut self, deterministic: bool) -> Result<(StepRecord<()>, bool)> {
         let d = self.arch.dims.clone();
         let last = self.env.last();
         let acted = last.alive.clone();

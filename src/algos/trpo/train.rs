@@ -38,6 +38,7 @@ use crate::algos::core::{EpisodeRow, Metrics, Observer, UpdateRow};
 use crate::algos::returns::gae;
 use crate::envs::vec::copy_seed;
 use crate::envs::{registry, AgentId, MultiAgentEnv};
+use crate::nn::dist::normal_rsample;
 use crate::nn::flat::{
     conjugate_gradient, flat_grads, flat_params, gaussian_fisher_vector_product, set_flat_params,
 };
@@ -555,7 +556,7 @@ impl Trainer {
                         } else {
                             standard_normal(self.agent_rng(id)) as f32
                         };
-                        let a = m + ls.exp() * eps;
+                        let a = normal_rsample(m, ls, eps);
                         u[at + q] = a;
                         out[k * d.act + q] = a as f64;
                     }
