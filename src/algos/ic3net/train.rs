@@ -1,8 +1,7 @@
-//! The IC3Net training loop, read top to bottom: the trainer, `run`, one `train_batch`, the
-//! episode rollout and the update. One env; the run is a pure
-//! function of (env, config, seed) whatever the thread count (episodes' gradients are computed
-//! in parallel and summed in episode order), and a run resumed from a checkpoint continues bit
-//! for bit.
+//! The IC3Net training loop, read top to bottom: the trainer, `run`, one `train_batch`, the episode
+//! rollout and the update. One env; the run is a pure function of (env, config, seed) whatever the
+//! thread count (episodes' gradients are computed in parallel and summed in episode order), and a
+//! run resumed from a checkpoint continues bit for bit.
 //!
 //! Per update (stage banners match `docs/algorithms/ic3net.md`): `rollout` (whole episodes,
 //! each with `act` and `env step`, until `batch_steps` env steps; the budget may cut the last

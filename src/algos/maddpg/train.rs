@@ -1,7 +1,8 @@
-//! The MADDPG / C-MADDPG training loop and evaluation, read top to bottom. One env; the run is
-//! a pure function of (env, config, seed) whatever the thread count (the per-group updates run
-//! in parallel, but each reads only shared inputs and writes only its own group, and all noise
-//! is drawn before them), and a run resumed from a checkpoint continues bit for bit.
+//! The MADDPG / C-MADDPG training loop, read top to bottom: the trainer, `run`, the update and its
+//! per-group steps, then acting and the episode machinery. One env; the run is a pure function of
+//! (env, config, seed) whatever the thread count (the per-group updates run in parallel, but each
+//! reads only shared inputs and writes only its own group, and all noise is drawn before them), and
+//! a run resumed from a checkpoint continues bit for bit.
 //!
 //! Per env step (stage banners match `docs/algorithms/maddpg.md`): `act`, `env step`,
 //! `store`, then every `update_every` steps after warm-up an update (`update: batch`,
@@ -54,19 +55,6 @@ pub type Counters = crate::algos::core::Counters;
 /// The columns of MADDPG's `updates.csv` between `step` and `sps` (means over groups).
 pub const UPDATE_COLUMNS: [&str; 4] = ["critic_loss", "actor_loss", "entropy", "value"];
 
-/// The state of the running episode.
-#[derive(Clone, Debug, Default)]
-struct Episode {
-    running: bool,
-    rng: Option<ChaCha8Rng>,
-    /// OU state per slot, (slots·act) (tanh mode)
-    ou: Vec<f64>,
-    t: usize,
-    team_return: f64,
-    terms: Vec<f64>,
-    agents_seen: std::collections::BTreeSet<AgentId>,
-}
-
 /// A MADDPG (or C-MADDPG) learner bound to one env.
 pub struct Trainer {
     /// the run
@@ -93,44 +81,6 @@ pub struct Trainer {
     work: Vec<GroupCaches>,
     /// the update's batch buffers (derived, not checkpointed)
     batch_buf: Batch,
-}
-
-/// One group's layer caches, kept between updates so steady updates reuse their buffers.
-#[derive(Clone, Debug, Default)]
-struct GroupCaches {
-    target_actor: MlpCache<f32>,
-    target_critic: MlpCache<f32>,
-    critic: MlpCache<f32>,
-    actor: ActorCaches<f32>,
-    /// the group's actor input in the batch, (actor_in, B), and in the next step
-    actor_in: DMatrix<f32>,
-    target_in: DMatrix<f32>,
-    /// the group's update noise: seeded from the learner's stream, so groups draw in parallel
-    rng: Option<ChaCha8Rng>,
-    /// the rollout's actor input, (actor_in, 1), and its pass
-    act_in: DMatrix<f32>,
-    act: MlpCache<f32>,
-}
-
-fn row_mat(v: &[f32]) -> DMatrix<f32> {
-    DMatrix::from_row_slice(1, v.len(), v)
-}
-
-/// A sampled batch, laid out for every group (M slots, B samples, see [`super::networks`]).
-#[derive(Clone, Debug, Default)]
-pub struct Batch {
-    /// joint critic input with the replayed actions, (M·o + M·d + M, B)
-    pub x: DMatrix<f32>,
-    /// joint next input; the action rows are filled by the target actors, (same, B)
-    pub x_next: DMatrix<f32>,
-    /// each slot acted in the sampled step, (M, B)
-    pub acted: DMatrix<f32>,
-    /// each slot is alive in the next step, (M, B)
-    pub next_alive: DMatrix<f32>,
-    /// scaled reward of each slot, (M, B)
-    pub r: DMatrix<f32>,
-    /// each slot terminated, (M, B)
-    pub done: DMatrix<f32>,
 }
 
 impl Trainer {
@@ -181,29 +131,255 @@ impl Trainer {
         })
     }
 
-    /// Whether the loop is at an episode boundary (no episode running).
-    pub fn at_boundary(&self) -> bool {
-        !self.ep.running
-    }
-
-    fn check_ids(&self, ids: &[AgentId]) -> Result<()> {
-        let m = self.arch.dims.slots;
-        if let Some(id) = ids.iter().find(|&&i| i as usize >= m) {
-            return Err(AlgoError::Config {
-                key: "env".into(),
-                message: format!("agent id {id} has no slot (max_agents = {m})"),
-            });
+    /// Trains until `spec.steps` env steps, sending rows and checkpoints to `obs`. A final
+    /// checkpoint is always written.
+    pub fn run(&mut self, obs: &mut dyn Observer) -> Result<()> {
+        let total = self.spec.steps;
+        let cfg = self.arch.cfg.clone();
+        self.last_time = Some((Instant::now(), self.counters.step));
+        while self.counters.step < total {
+            if !self.ep.running {
+                self.start_episode(self.spec.seed)?;
+            }
+            // --- act, env step ---
+            let (rec, done) = self.env_step(false)?;
+            // --- store ---
+            self.replay.push(rec);
+            self.counters.step += 1;
+            let step = self.counters.step;
+            // --- update ---
+            if step >= cfg.warmup as u64 && step.is_multiple_of(cfg.update_every as u64) {
+                let row = self.update()?;
+                obs.update(&row)?;
+            }
+            obs.progress(step, total);
+            // --- log ---
+            if done {
+                let row = self.finish_episode();
+                obs.episode(&row)?;
+                // --- checkpoint ---
+                if obs.wants_checkpoints()
+                    && self.counters.checkpoint_due(cfg.checkpoint_every as u64)
+                {
+                    let bytes = super::checkpoint::to_bytes(self, true)?;
+                    obs.checkpoint(step, bytes, true)?;
+                }
+            }
         }
+        if !obs.wants_checkpoints() {
+            return Ok(());
+        }
+        let boundary = self.at_boundary();
+        let bytes = super::checkpoint::to_bytes(self, boundary)?;
+        obs.checkpoint(self.counters.step, bytes, boundary)?;
         Ok(())
     }
 
-    fn fixed_n_error(&self, what: String) -> AlgoError {
-        AlgoError::Config {
-            key: "cmaddpg".into(),
-            message: format!(
-                "C-MADDPG needs a fixed set of agents, but on {} {what}; use maddpg",
-                self.spec.env
-            ),
+    /// One update: a critic and an actor step of every group on one batch, then the targets.
+    fn update(&mut self) -> Result<UpdateRow> {
+        let d = self.arch.dims.clone();
+        let cfg = self.arch.cfg.clone();
+        // --- update: batch --- one index for every agent
+        let len = self.replay.len();
+        let idx: Vec<usize> = (0..cfg.batch)
+            .map(|_| self.rng.random_range(0..len))
+            .collect();
+        // the batch buffers are reused from update to update
+        let mut b = std::mem::take(&mut self.batch_buf);
+        self.batch_into(&idx, &mut b);
+        let bsz = idx.len();
+        // one noise stream per group and update, seeded from the learner's stream in group
+        // order: the groups draw their noise in parallel, and the bits do not depend on the
+        // thread count
+        self.work.resize_with(d.groups, GroupCaches::default);
+        for w in &mut self.work {
+            w.rng = Some(ChaCha8Rng::seed_from_u64(self.rng.random()));
+        }
+        // --- update: target actions --- a' = μ'_g(o'), zero for slots absent next (groups in
+        // parallel: each reads its own target actor and writes its own cache)
+        let arch = &self.arch;
+        let x_next = &b.x_next;
+        let next_actions: Vec<DMatrix<f32>> = self
+            .groups
+            .par_iter()
+            .zip(self.work.par_iter_mut())
+            .enumerate()
+            .map(|(g, (grp, work))| {
+                let eps = update_noise(arch, bsz, work)?;
+                actor_input_into(arch, g, x_next, &mut work.target_in);
+                let p = arch.actor.predict(
+                    &grp.actor_target,
+                    &work.target_in,
+                    &mut work.target_actor,
+                )?;
+                Ok(head_action(
+                    cfg.actor,
+                    p,
+                    &eps,
+                    cfg.actor != ActorMode::Gaussian,
+                ))
+            })
+            .collect::<Result<_>>()?;
+        let act0 = d.slots * d.obs;
+        for (g, a) in next_actions.iter().enumerate() {
+            for (j, s) in self.arch.group_slots(g).enumerate() {
+                for c in 0..bsz {
+                    let alive = b.next_alive[(s, c)];
+                    for q in 0..d.act {
+                        b.x_next[(act0 + s * d.act + q, c)] = alive * a[(j * d.act + q, c)];
+                    }
+                }
+            }
+        }
+        // per-group inputs, rewards, ends and masks
+        let mut jobs = Vec::with_capacity(d.groups);
+        for g in 0..d.groups {
+            let (x, xn) = if cfg.local_q {
+                let local = |m: &DMatrix<f32>| {
+                    let mut o = DMatrix::zeros(d.critic_in, bsz);
+                    o.rows_mut(0, d.obs).copy_from(&m.rows(g * d.obs, d.obs));
+                    o.rows_mut(d.obs, d.act)
+                        .copy_from(&m.rows(act0 + g * d.act, d.act));
+                    o
+                };
+                (Cow::Owned(local(&b.x)), Cow::Owned(local(&b.x_next)))
+            } else {
+                (Cow::Borrowed(&b.x), Cow::Borrowed(&b.x_next))
+            };
+            let (r, done, mask) = if cfg.centralised {
+                // team reward; the episode's end is every agent's
+                let r: Vec<f32> = (0..bsz)
+                    .map(|c| (0..d.slots).map(|s| b.r[(s, c)]).sum())
+                    .collect();
+                let done: Vec<f32> = (0..bsz)
+                    .map(|c| {
+                        let all = (0..d.slots)
+                            .filter(|&s| b.acted[(s, c)] > 0.5)
+                            .all(|s| b.done[(s, c)] > 0.5);
+                        if all {
+                            1.0
+                        } else {
+                            0.0
+                        }
+                    })
+                    .collect();
+                (
+                    row_mat(&r),
+                    row_mat(&done),
+                    DMatrix::from_element(1, bsz, 1.0),
+                )
+            } else {
+                (
+                    b.r.rows(g, 1).into_owned(),
+                    b.done.rows(g, 1).into_owned(),
+                    b.acted.rows(g, 1).into_owned(),
+                )
+            };
+            jobs.push(GroupJob {
+                joint: &b.x,
+                x,
+                xn,
+                r,
+                done,
+                mask,
+            });
+        }
+        let arch = &self.arch;
+        let stats: Vec<(CriticStats, ActorStats)> = self
+            .groups
+            .par_iter_mut()
+            .zip(self.opt_actor.par_iter_mut())
+            .zip(self.opt_critic.par_iter_mut())
+            .zip(self.work.par_iter_mut())
+            .zip(jobs.par_iter())
+            .enumerate()
+            .map(|(g, ((((grp, oa), oc), work), job))| {
+                update_group(arch, g, grp, oa, oc, work, job)
+            })
+            .collect::<Result<_>>()?;
+        drop(jobs);
+        self.batch_buf = b;
+        Ok(self.update_row(&stats))
+    }
+
+    fn update_row(&mut self, stats: &[(CriticStats, ActorStats)]) -> UpdateRow {
+        let n = stats.len().max(1) as f64;
+        let mean =
+            |f: &dyn Fn(&(CriticStats, ActorStats)) -> f64| stats.iter().map(f).sum::<f64>() / n;
+        let metrics = Metrics::from([
+            ("critic_loss", mean(&|s| s.0.loss)),
+            ("actor_loss", mean(&|s| s.1.loss)),
+            ("entropy", mean(&|s| s.1.entropy)),
+            ("value", mean(&|s| s.0.q)),
+        ]);
+        let sps =
+            crate::algos::core::run::steps_per_second(&mut self.last_time, self.counters.step);
+        let row = UpdateRow {
+            update: self.counters.updates,
+            step: self.counters.step,
+            metrics,
+            sps,
+        };
+        self.counters.updates += 1;
+        row
+    }
+
+    /// Assembles the batch of the records `idx` (positions in the buffer).
+    pub fn batch(&self, idx: &[usize]) -> Batch {
+        let mut out = Batch::default();
+        self.batch_into(idx, &mut out);
+        out
+    }
+
+    /// [`Trainer::batch`] into `out`, reusing its buffers when the shapes match.
+    pub fn batch_into(&self, idx: &[usize], out: &mut Batch) {
+        let d = &self.arch.dims;
+        let (m, b) = (d.slots, idx.len());
+        let rows = d.slots * d.obs + d.slots * d.act + d.slots;
+        let (act0, alive0) = (m * d.obs, m * d.obs + m * d.act);
+        ensure_shape(&mut out.x, rows, b);
+        ensure_shape(&mut out.x_next, rows, b);
+        for (mat, r) in [
+            (&mut out.acted, m),
+            (&mut out.next_alive, m),
+            (&mut out.r, m),
+            (&mut out.done, m),
+        ] {
+            ensure_shape(mat, r, b);
+            mat.as_mut_slice().fill(0.0);
+        }
+        let scale = self.arch.cfg.reward_scale as f32;
+        let mut present = vec![false; m];
+        for (c, &k) in idx.iter().enumerate() {
+            let rec = &self.replay.records[k];
+            let x = &mut out.x.as_mut_slice()[c * rows..(c + 1) * rows];
+            let xn = &mut out.x_next.as_mut_slice()[c * rows..(c + 1) * rows];
+            present.fill(false);
+            for (i, &id) in rec.ids.iter().enumerate() {
+                let s = id as usize;
+                present[s] = true;
+                let (o, a) = (s * d.obs..(s + 1) * d.obs, i * d.obs..(i + 1) * d.obs);
+                x[o.clone()].copy_from_slice(&rec.obs[a.clone()]);
+                xn[o].copy_from_slice(&rec.next_obs[a]);
+                x[act0 + s * d.act..act0 + (s + 1) * d.act]
+                    .copy_from_slice(&rec.u[i * d.act..(i + 1) * d.act]);
+                x[alive0 + s] = 1.0;
+                // not terminated: alive in the next state (truncation bootstraps)
+                xn[alive0 + s] = if rec.done[i] < 0.5 { 1.0 } else { 0.0 };
+                out.next_alive[(s, c)] = xn[alive0 + s];
+                out.acted[(s, c)] = 1.0;
+                out.r[(s, c)] = rec.r[i] * scale;
+                out.done[(s, c)] = rec.done[i];
+            }
+            // empty slots: zero observation, action and flag (x_next's action rows are all
+            // written by the target actors)
+            for s in (0..m).filter(|&s| !present[s]) {
+                x[s * d.obs..(s + 1) * d.obs].fill(0.0);
+                xn[s * d.obs..(s + 1) * d.obs].fill(0.0);
+                x[act0 + s * d.act..act0 + (s + 1) * d.act].fill(0.0);
+                x[alive0 + s] = 0.0;
+                xn[alive0 + s] = 0.0;
+            }
         }
     }
 
@@ -389,257 +565,102 @@ impl Trainer {
         }
     }
 
-    /// Trains until `spec.steps` env steps, sending rows and checkpoints to `obs`. A final
-    /// checkpoint is always written.
-    pub fn run(&mut self, obs: &mut dyn Observer) -> Result<()> {
-        let total = self.spec.steps;
-        let cfg = self.arch.cfg.clone();
-        self.last_time = Some((Instant::now(), self.counters.step));
-        while self.counters.step < total {
-            if !self.ep.running {
-                self.start_episode(self.spec.seed)?;
-            }
-            // --- act, env step ---
-            let (rec, done) = self.env_step(false)?;
-            // --- store ---
-            self.replay.push(rec);
-            self.counters.step += 1;
-            let step = self.counters.step;
-            // --- update ---
-            if step >= cfg.warmup as u64 && step.is_multiple_of(cfg.update_every as u64) {
-                let row = self.update()?;
-                obs.update(&row)?;
-            }
-            obs.progress(step, total);
-            // --- log ---
-            if done {
-                let row = self.finish_episode();
-                obs.episode(&row)?;
-                // --- checkpoint ---
-                if obs.wants_checkpoints()
-                    && self.counters.checkpoint_due(cfg.checkpoint_every as u64)
-                {
-                    let bytes = super::checkpoint::to_bytes(self, true)?;
-                    obs.checkpoint(step, bytes, true)?;
-                }
-            }
+    fn check_ids(&self, ids: &[AgentId]) -> Result<()> {
+        let m = self.arch.dims.slots;
+        if let Some(id) = ids.iter().find(|&&i| i as usize >= m) {
+            return Err(AlgoError::Config {
+                key: "env".into(),
+                message: format!("agent id {id} has no slot (max_agents = {m})"),
+            });
         }
-        if !obs.wants_checkpoints() {
-            return Ok(());
-        }
-        let boundary = self.at_boundary();
-        let bytes = super::checkpoint::to_bytes(self, boundary)?;
-        obs.checkpoint(self.counters.step, bytes, boundary)?;
         Ok(())
     }
 
-    /// Assembles the batch of the records `idx` (positions in the buffer).
-    pub fn batch(&self, idx: &[usize]) -> Batch {
-        let mut out = Batch::default();
-        self.batch_into(idx, &mut out);
-        out
-    }
-
-    /// [`Trainer::batch`] into `out`, reusing its buffers when the shapes match.
-    pub fn batch_into(&self, idx: &[usize], out: &mut Batch) {
-        let d = &self.arch.dims;
-        let (m, b) = (d.slots, idx.len());
-        let rows = d.slots * d.obs + d.slots * d.act + d.slots;
-        let (act0, alive0) = (m * d.obs, m * d.obs + m * d.act);
-        ensure_shape(&mut out.x, rows, b);
-        ensure_shape(&mut out.x_next, rows, b);
-        for (mat, r) in [
-            (&mut out.acted, m),
-            (&mut out.next_alive, m),
-            (&mut out.r, m),
-            (&mut out.done, m),
-        ] {
-            ensure_shape(mat, r, b);
-            mat.as_mut_slice().fill(0.0);
-        }
-        let scale = self.arch.cfg.reward_scale as f32;
-        let mut present = vec![false; m];
-        for (c, &k) in idx.iter().enumerate() {
-            let rec = &self.replay.records[k];
-            let x = &mut out.x.as_mut_slice()[c * rows..(c + 1) * rows];
-            let xn = &mut out.x_next.as_mut_slice()[c * rows..(c + 1) * rows];
-            present.fill(false);
-            for (i, &id) in rec.ids.iter().enumerate() {
-                let s = id as usize;
-                present[s] = true;
-                let (o, a) = (s * d.obs..(s + 1) * d.obs, i * d.obs..(i + 1) * d.obs);
-                x[o.clone()].copy_from_slice(&rec.obs[a.clone()]);
-                xn[o].copy_from_slice(&rec.next_obs[a]);
-                x[act0 + s * d.act..act0 + (s + 1) * d.act]
-                    .copy_from_slice(&rec.u[i * d.act..(i + 1) * d.act]);
-                x[alive0 + s] = 1.0;
-                // not terminated: alive in the next state (truncation bootstraps)
-                xn[alive0 + s] = if rec.done[i] < 0.5 { 1.0 } else { 0.0 };
-                out.next_alive[(s, c)] = xn[alive0 + s];
-                out.acted[(s, c)] = 1.0;
-                out.r[(s, c)] = rec.r[i] * scale;
-                out.done[(s, c)] = rec.done[i];
-            }
-            // empty slots: zero observation, action and flag (x_next's action rows are all
-            // written by the target actors)
-            for s in (0..m).filter(|&s| !present[s]) {
-                x[s * d.obs..(s + 1) * d.obs].fill(0.0);
-                xn[s * d.obs..(s + 1) * d.obs].fill(0.0);
-                x[act0 + s * d.act..act0 + (s + 1) * d.act].fill(0.0);
-                x[alive0 + s] = 0.0;
-                xn[alive0 + s] = 0.0;
-            }
+    fn fixed_n_error(&self, what: String) -> AlgoError {
+        AlgoError::Config {
+            key: "cmaddpg".into(),
+            message: format!(
+                "C-MADDPG needs a fixed set of agents, but on {} {what}; use maddpg",
+                self.spec.env
+            ),
         }
     }
 
-    /// One update: a critic and an actor step of every group on one batch, then the targets.
-    fn update(&mut self) -> Result<UpdateRow> {
-        let d = self.arch.dims.clone();
-        let cfg = self.arch.cfg.clone();
-        // --- update: batch --- one index for every agent
-        let len = self.replay.len();
-        let idx: Vec<usize> = (0..cfg.batch)
-            .map(|_| self.rng.random_range(0..len))
-            .collect();
-        // the batch buffers are reused from update to update
-        let mut b = std::mem::take(&mut self.batch_buf);
-        self.batch_into(&idx, &mut b);
-        let bsz = idx.len();
-        // one noise stream per group and update, seeded from the learner's stream in group
-        // order: the groups draw their noise in parallel, and the bits do not depend on the
-        // thread count
-        self.work.resize_with(d.groups, GroupCaches::default);
-        for w in &mut self.work {
-            w.rng = Some(ChaCha8Rng::seed_from_u64(self.rng.random()));
-        }
-        // --- update: target actions --- a' = μ'_g(o'), zero for slots absent next (groups in
-        // parallel: each reads its own target actor and writes its own cache)
-        let arch = &self.arch;
-        let x_next = &b.x_next;
-        let next_actions: Vec<DMatrix<f32>> = self
-            .groups
-            .par_iter()
-            .zip(self.work.par_iter_mut())
-            .enumerate()
-            .map(|(g, (grp, work))| {
-                let eps = update_noise(arch, bsz, work)?;
-                actor_input_into(arch, g, x_next, &mut work.target_in);
-                let p = arch.actor.predict(
-                    &grp.actor_target,
-                    &work.target_in,
-                    &mut work.target_actor,
-                )?;
-                Ok(head_action(
-                    cfg.actor,
-                    p,
-                    &eps,
-                    cfg.actor != ActorMode::Gaussian,
-                ))
-            })
-            .collect::<Result<_>>()?;
-        let act0 = d.slots * d.obs;
-        for (g, a) in next_actions.iter().enumerate() {
-            for (j, s) in self.arch.group_slots(g).enumerate() {
-                for c in 0..bsz {
-                    let alive = b.next_alive[(s, c)];
-                    for q in 0..d.act {
-                        b.x_next[(act0 + s * d.act + q, c)] = alive * a[(j * d.act + q, c)];
-                    }
-                }
-            }
-        }
-        // per-group inputs, rewards, ends and masks
-        let mut jobs = Vec::with_capacity(d.groups);
-        for g in 0..d.groups {
-            let (x, xn) = if cfg.local_q {
-                let local = |m: &DMatrix<f32>| {
-                    let mut o = DMatrix::zeros(d.critic_in, bsz);
-                    o.rows_mut(0, d.obs).copy_from(&m.rows(g * d.obs, d.obs));
-                    o.rows_mut(d.obs, d.act)
-                        .copy_from(&m.rows(act0 + g * d.act, d.act));
-                    o
-                };
-                (Cow::Owned(local(&b.x)), Cow::Owned(local(&b.x_next)))
-            } else {
-                (Cow::Borrowed(&b.x), Cow::Borrowed(&b.x_next))
-            };
-            let (r, done, mask) = if cfg.centralised {
-                // team reward; the episode's end is every agent's
-                let r: Vec<f32> = (0..bsz)
-                    .map(|c| (0..d.slots).map(|s| b.r[(s, c)]).sum())
-                    .collect();
-                let done: Vec<f32> = (0..bsz)
-                    .map(|c| {
-                        let all = (0..d.slots)
-                            .filter(|&s| b.acted[(s, c)] > 0.5)
-                            .all(|s| b.done[(s, c)] > 0.5);
-                        if all {
-                            1.0
-                        } else {
-                            0.0
-                        }
-                    })
-                    .collect();
-                (
-                    row_mat(&r),
-                    row_mat(&done),
-                    DMatrix::from_element(1, bsz, 1.0),
-                )
-            } else {
-                (
-                    b.r.rows(g, 1).into_owned(),
-                    b.done.rows(g, 1).into_owned(),
-                    b.acted.rows(g, 1).into_owned(),
-                )
-            };
-            jobs.push(GroupJob {
-                joint: &b.x,
-                x,
-                xn,
-                r,
-                done,
-                mask,
-            });
-        }
-        let arch = &self.arch;
-        let stats: Vec<(CriticStats, ActorStats)> = self
-            .groups
-            .par_iter_mut()
-            .zip(self.opt_actor.par_iter_mut())
-            .zip(self.opt_critic.par_iter_mut())
-            .zip(self.work.par_iter_mut())
-            .zip(jobs.par_iter())
-            .enumerate()
-            .map(|(g, ((((grp, oa), oc), work), job))| {
-                update_group(arch, g, grp, oa, oc, work, job)
-            })
-            .collect::<Result<_>>()?;
-        drop(jobs);
-        self.batch_buf = b;
-        Ok(self.update_row(&stats))
+    /// Whether the loop is at an episode boundary (no episode running).
+    pub fn at_boundary(&self) -> bool {
+        !self.ep.running
     }
+}
 
-    fn update_row(&mut self, stats: &[(CriticStats, ActorStats)]) -> UpdateRow {
-        let n = stats.len().max(1) as f64;
-        let mean =
-            |f: &dyn Fn(&(CriticStats, ActorStats)) -> f64| stats.iter().map(f).sum::<f64>() / n;
-        let metrics = Metrics::from([
-            ("critic_loss", mean(&|s| s.0.loss)),
-            ("actor_loss", mean(&|s| s.1.loss)),
-            ("entropy", mean(&|s| s.1.entropy)),
-            ("value", mean(&|s| s.0.q)),
-        ]);
-        let sps =
-            crate::algos::core::run::steps_per_second(&mut self.last_time, self.counters.step);
-        let row = UpdateRow {
-            update: self.counters.updates,
-            step: self.counters.step,
-            metrics,
-            sps,
-        };
-        self.counters.updates += 1;
-        row
-    }
+/// The critic step, then the actor step on the updated critic (the official order); each
+/// network's step also moves its target (`--- update: targets ---`).
+#[allow(clippy::too_many_arguments)]
+fn update_group(
+    arch: &Arch,
+    g: usize,
+    grp: &mut Group<f32>,
+    opt_actor: &mut Adam<f32>,
+    opt_critic: &mut Adam<f32>,
+    work: &mut GroupCaches,
+    job: &GroupJob,
+) -> Result<(CriticStats, ActorStats)> {
+    let cfg = &arch.cfg;
+    // --- update: critic --- y = r + γ(1 − done)·Q'(o', a')
+    let y = critic_target(
+        &arch.critic,
+        &grp.critic_target,
+        &job.xn,
+        &job.r,
+        &job.done,
+        cfg.gamma,
+        &mut work.target_critic,
+    )?;
+    // the gradients are zero here: fresh stores start so, and every step leaves them so
+    let cs = critic_loss(
+        &arch.critic,
+        &mut grp.critic,
+        &job.x,
+        &y,
+        &job.mask,
+        &mut work.critic,
+    )?;
+    step(opt_critic, &mut grp.critic, &mut grp.critic_target, cfg)?;
+    // --- update: actor --- −Q(o, a_1..μ_g(o)..a_N) + reg
+    let eps = update_noise(arch, job.joint.ncols(), work)?;
+    actor_input_into(arch, g, job.joint, &mut work.actor_in);
+    let st = actor_loss(
+        arch,
+        &mut grp.actor,
+        &grp.critic,
+        &work.actor_in,
+        &job.x,
+        arch.action_rows(g),
+        &eps,
+        &job.mask,
+        &mut work.actor,
+    )?;
+    step(opt_actor, &mut grp.actor, &mut grp.actor_target, cfg)?;
+    Ok((cs, st))
+}
+
+/// One network's optimiser step: its gradients clipped as configured, Adam, and the polyak
+/// move of its target, in one pass ([`Adam::step_fused`]); leaves the gradients zero for the
+/// next loss. (A group's targets are read only by its own next update, so each moves its own
+/// as soon as its network has stepped.)
+fn step(
+    opt: &mut Adam<f32>,
+    store: &mut ParamStore<f32>,
+    target: &mut ParamStore<f32>,
+    cfg: &MaddpgConfig,
+) -> Result<()> {
+    let scales = match cfg.clip {
+        Clip::Global => clip_scales(store, cfg.max_grad_norm, false)?,
+        Clip::PerTensor => clip_scales(store, cfg.max_grad_norm, true)?,
+        Clip::None => vec![1.0; store.len()],
+    };
+    // --- update: targets --- τ-average of the stepped network, in the same pass
+    opt.step_fused(store, &scales, target, cfg.tau)?;
+    Ok(())
 }
 
 /// One group's share of a batch (the joint inputs are shared unless the critics are local).
@@ -694,73 +715,53 @@ fn update_noise(arch: &Arch, bsz: usize, work: &mut GroupCaches) -> Result<DMatr
     }))
 }
 
-/// One network's optimiser step: its gradients clipped as configured, Adam, and the polyak
-/// move of its target, in one pass ([`Adam::step_fused`]); leaves the gradients zero for the
-/// next loss. (A group's targets are read only by its own next update, so each moves its own
-/// as soon as its network has stepped.)
-fn step(
-    opt: &mut Adam<f32>,
-    store: &mut ParamStore<f32>,
-    target: &mut ParamStore<f32>,
-    cfg: &MaddpgConfig,
-) -> Result<()> {
-    let scales = match cfg.clip {
-        Clip::Global => clip_scales(store, cfg.max_grad_norm, false)?,
-        Clip::PerTensor => clip_scales(store, cfg.max_grad_norm, true)?,
-        Clip::None => vec![1.0; store.len()],
-    };
-    // --- update: targets --- τ-average of the stepped network, in the same pass
-    opt.step_fused(store, &scales, target, cfg.tau)?;
-    Ok(())
+/// The state of the running episode.
+#[derive(Clone, Debug, Default)]
+struct Episode {
+    running: bool,
+    rng: Option<ChaCha8Rng>,
+    /// OU state per slot, (slots·act) (tanh mode)
+    ou: Vec<f64>,
+    t: usize,
+    team_return: f64,
+    terms: Vec<f64>,
+    agents_seen: std::collections::BTreeSet<AgentId>,
 }
 
-/// The critic step, then the actor step on the updated critic (the official order); each
-/// network's step also moves its target (`--- update: targets ---`).
-#[allow(clippy::too_many_arguments)]
-fn update_group(
-    arch: &Arch,
-    g: usize,
-    grp: &mut Group<f32>,
-    opt_actor: &mut Adam<f32>,
-    opt_critic: &mut Adam<f32>,
-    work: &mut GroupCaches,
-    job: &GroupJob,
-) -> Result<(CriticStats, ActorStats)> {
-    let cfg = &arch.cfg;
-    // --- update: critic --- y = r + γ(1 − done)·Q'(o', a')
-    let y = critic_target(
-        &arch.critic,
-        &grp.critic_target,
-        &job.xn,
-        &job.r,
-        &job.done,
-        cfg.gamma,
-        &mut work.target_critic,
-    )?;
-    // the gradients are zero here: fresh stores start so, and every step leaves them so
-    let cs = critic_loss(
-        &arch.critic,
-        &mut grp.critic,
-        &job.x,
-        &y,
-        &job.mask,
-        &mut work.critic,
-    )?;
-    step(opt_critic, &mut grp.critic, &mut grp.critic_target, cfg)?;
-    // --- update: actor --- −Q(o, a_1..μ_g(o)..a_N) + reg
-    let eps = update_noise(arch, job.joint.ncols(), work)?;
-    actor_input_into(arch, g, job.joint, &mut work.actor_in);
-    let st = actor_loss(
-        arch,
-        &mut grp.actor,
-        &grp.critic,
-        &work.actor_in,
-        &job.x,
-        arch.action_rows(g),
-        &eps,
-        &job.mask,
-        &mut work.actor,
-    )?;
-    step(opt_actor, &mut grp.actor, &mut grp.actor_target, cfg)?;
-    Ok((cs, st))
+/// One group's layer caches, kept between updates so steady updates reuse their buffers.
+#[derive(Clone, Debug, Default)]
+struct GroupCaches {
+    target_actor: MlpCache<f32>,
+    target_critic: MlpCache<f32>,
+    critic: MlpCache<f32>,
+    actor: ActorCaches<f32>,
+    /// the group's actor input in the batch, (actor_in, B), and in the next step
+    actor_in: DMatrix<f32>,
+    target_in: DMatrix<f32>,
+    /// the group's update noise: seeded from the learner's stream, so groups draw in parallel
+    rng: Option<ChaCha8Rng>,
+    /// the rollout's actor input, (actor_in, 1), and its pass
+    act_in: DMatrix<f32>,
+    act: MlpCache<f32>,
+}
+
+/// A sampled batch, laid out for every group (M slots, B samples, see [`super::networks`]).
+#[derive(Clone, Debug, Default)]
+pub struct Batch {
+    /// joint critic input with the replayed actions, (M·o + M·d + M, B)
+    pub x: DMatrix<f32>,
+    /// joint next input; the action rows are filled by the target actors, (same, B)
+    pub x_next: DMatrix<f32>,
+    /// each slot acted in the sampled step, (M, B)
+    pub acted: DMatrix<f32>,
+    /// each slot is alive in the next step, (M, B)
+    pub next_alive: DMatrix<f32>,
+    /// scaled reward of each slot, (M, B)
+    pub r: DMatrix<f32>,
+    /// each slot terminated, (M, B)
+    pub done: DMatrix<f32>,
+}
+
+fn row_mat(v: &[f32]) -> DMatrix<f32> {
+    DMatrix::from_row_slice(1, v.len(), v)
 }

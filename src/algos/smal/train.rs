@@ -1,6 +1,8 @@
-//! The SMAL training loop and evaluation, read top to bottom. One env, one thread: the run is a
-//! pure function of (env, config, seed), and a run resumed from a checkpoint continues bit for
-//! bit (checkpoints are taken at episode boundaries, with the replay buffer and the RNG).
+//! The SMAL training loop, read top to bottom: the trainer, `run`, the two updates (`ac`, `pg`) and
+//! their batches, then the episode machinery (start, env step, finish, graph inference). One env,
+//! one thread: the run is a pure function of (env, config, seed), and a run resumed from a
+//! checkpoint continues bit for bit (checkpoints are taken at episode boundaries, with the replay
+//! buffer and the RNG).
 //!
 //! Per env step (stage banners match `docs/algorithms/smal.md`): `rollout` (receive, act,
 //! predict, graph), `store`, then every `update_every` steps after warm-up an `update` (ac) or,
@@ -50,37 +52,6 @@ pub struct GraphCounters {
 /// Counters that a checkpoint restores.
 pub type Counters = crate::algos::core::Counters<GraphCounters>;
 
-/// SMAL's own part of a replay record: the recurrent state, messages and graph the agents
-/// acted with. Flat `f32` rows, row-major per agent as the common fields; edge matrices (n, n)
-/// row-major, `v[i·n + j]` the edge j → i.
-#[derive(Clone, Debug, Default, PartialEq)]
-pub struct SmalExtra {
-    /// latent roles h as acted, (n, h)
-    pub h: Vec<f32>,
-    /// messages m as acted, (n, m)
-    pub m: Vec<f32>,
-    /// received messages m̄, (n, m)
-    pub mbar: Vec<f32>,
-    /// next h, (n, h)
-    pub next_h: Vec<f32>,
-    /// next received messages, (n, m)
-    pub next_mbar: Vec<f32>,
-    /// the acted graph, (n, n)
-    pub v: Vec<f32>,
-    /// the h the graph was inferred from, (n, h)
-    pub h_src: Vec<f32>,
-    /// the previous graph ψ read, (n, n)
-    pub g_src: Vec<f32>,
-    /// gate noise used when inferring, one per ordered pair, i-major, (n (n − 1),)
-    pub gate_noise: Vec<f32>,
-}
-
-/// One SMAL step record.
-pub type SmalRecord = StepRecord<SmalExtra>;
-
-/// SMAL's replay (ac) or rollout (pg) buffer.
-pub type SmalReplay = Replay<SmalExtra>;
-
 /// The columns of SMAL's `updates.csv` between `step` and `sps`.
 pub const UPDATE_COLUMNS: [&str; 8] = [
     "critic_loss",
@@ -92,28 +63,6 @@ pub const UPDATE_COLUMNS: [&str; 8] = [
     "edges",
     "graph_step",
 ];
-
-/// The state of the running episode.
-#[derive(Clone, Debug, Default)]
-struct Episode {
-    running: bool,
-    rng: Option<ChaCha8Rng>,
-    ids: Vec<AgentId>,
-    h: DMatrix<f32>,
-    m: DMatrix<f32>,
-    mbar: DMatrix<f32>,
-    v: DMatrix<f32>,
-    h_src: DMatrix<f32>,
-    g_src: DMatrix<f32>,
-    gate_noise: Vec<f32>,
-    since_infer: usize,
-    prev_seq: Option<u64>,
-    t: usize,
-    team_return: f64,
-    terms: Vec<f64>,
-    edges: f64,
-    agents_seen: std::collections::BTreeSet<AgentId>,
-}
 
 /// A SMAL learner bound to one env.
 pub struct Trainer {
@@ -143,18 +92,6 @@ pub struct Trainer {
     last_time: Option<(Instant, u64)>,
     /// per-shard parameter copies and layer caches of the updates (derived, not checkpointed)
     work: Vec<ShardWork>,
-}
-
-/// One update shard's working set, kept between updates.
-#[derive(Clone, Debug)]
-struct ShardWork {
-    live: Stores<f32>,
-    frozen: Stores<f32>,
-    caches: LossCaches<f32>,
-}
-
-fn to_mat(data: &[f32], rows: usize, cols: usize) -> DMatrix<f32> {
-    DMatrix::from_column_slice(rows, cols, &data[..rows * cols])
 }
 
 impl Trainer {
@@ -199,54 +136,437 @@ impl Trainer {
         })
     }
 
-    /// Whether the loop is at an episode boundary (no episode running).
-    pub fn at_boundary(&self) -> bool {
-        !self.ep.running
-    }
-
-    /// Infers the graph over the episode's current agents from (h_src, g_src), stochastic
-    /// (training) or deterministic.
-    fn infer(&mut self, deterministic: bool) -> Result<()> {
-        let n = self.ep.ids.len();
-        if self.arch.cfg.graph == GraphKind::Mean || n < 2 {
-            self.ep.v = Arch::dense(n);
-            self.ep.gate_noise = vec![0.0; n * n.saturating_sub(1)];
+    /// Trains until `spec.steps` env steps (or the ε stop), sending rows and checkpoints to
+    /// `obs`. A final checkpoint is always written.
+    pub fn run(&mut self, obs: &mut dyn Observer) -> Result<()> {
+        let total = self.spec.steps;
+        let cfg = self.arch.cfg.clone();
+        self.last_time = Some((Instant::now(), self.counters.step));
+        while self.counters.step < total && !self.counters.extra.converged {
+            if !self.ep.running {
+                self.start_episode(self.spec.seed, false)?;
+            }
+            // --- rollout ---
+            let (rec, done) = self.env_step(false)?;
+            // --- store ---
+            let seq = self.replay.push(rec);
+            self.ep.prev_seq = Some(seq);
+            self.counters.step += 1;
+            let step = self.counters.step;
+            if step.is_multiple_of(cfg.graph_schedule.train_every as u64)
+                && cfg.graph == GraphKind::Learned
+            {
+                self.counters.extra.graph_due = true;
+            }
+            // --- update ---
+            match cfg.learner {
+                Learner::Ac => {
+                    if step >= cfg.warmup as u64 && step.is_multiple_of(cfg.update_every as u64) {
+                        let row = self.update_ac()?;
+                        obs.update(&row)?;
+                    }
+                }
+                Learner::Pg => {
+                    if self.replay.len() >= cfg.pg.rollout {
+                        let row = self.update_pg()?;
+                        obs.update(&row)?;
+                    }
+                }
+            }
+            obs.progress(step, total);
+            // --- log ---
+            if done {
+                let row = self.finish_episode();
+                if cfg.epsilon > 0.0 {
+                    let prev = self.counters.extra.smoothed;
+                    let s = prev.map_or(row.team_return, |p| 0.9 * p + 0.1 * row.team_return);
+                    self.counters.extra.smoothed = Some(s);
+                    if prev.is_some_and(|p| (s - p).abs() < cfg.epsilon)
+                        && step >= cfg.warmup as u64
+                    {
+                        self.counters.extra.converged = true;
+                    }
+                }
+                obs.episode(&row)?;
+                // --- checkpoint ---
+                if obs.wants_checkpoints()
+                    && self.counters.checkpoint_due(cfg.checkpoint_every as u64)
+                {
+                    let bytes = super::checkpoint::to_bytes(self, true)?;
+                    obs.checkpoint(step, bytes, true)?;
+                }
+            }
+        }
+        if !obs.wants_checkpoints() {
             return Ok(());
         }
-        let rng = self.ep.rng.as_mut().expect("episode rng");
-        let noise: Vec<f32> = (0..n * (n - 1)).map(|_| HardConcrete::noise(rng)).collect();
-        let layout = Layout::from_counts(&[n]);
-        let ef = self.arch.infer_edges(
-            &self.stores.graph,
-            &layout,
-            &self.ep.h_src,
-            std::slice::from_ref(&self.ep.g_src),
-            (!deterministic).then_some(noise.as_slice()),
-        )?;
-        self.ep.v = ef.v[0].clone();
-        self.ep.gate_noise = noise;
+        let boundary = self.at_boundary();
+        let bytes = super::checkpoint::to_bytes(self, boundary)?;
+        obs.checkpoint(self.counters.step, bytes, boundary)?;
         Ok(())
     }
 
-    fn received(&self, m: &DMatrix<f32>, v: &DMatrix<f32>) -> DMatrix<f32> {
-        if self.arch.cfg.share_messages {
-            let layout = Layout::from_counts(&[m.ncols()]);
-            messages(
-                self.arch.cfg.message_norm,
-                self.arch.cfg.mode,
-                &layout,
-                m,
-                std::slice::from_ref(v),
-            )
-        } else {
-            DMatrix::zeros(m.nrows(), m.ncols())
+    /// One off-policy update (ac).
+    fn update_ac(&mut self) -> Result<UpdateRow> {
+        let seqs = self.replay.sample(self.arch.cfg.batch, &mut self.rng);
+        let train_graph = self.counters.extra.graph_due;
+        let b = self.batch(&seqs, train_graph)?;
+        let shards = b.shards(self.arch.cfg.shards);
+        if train_graph {
+            self.take_graph_due();
         }
+        let stats = self.step_on(&shards)?;
+        // polyak target
+        let tau = self.arch.cfg.tau as f32;
+        let ids: Vec<_> = self.stores.critic.ids().collect();
+        for id in ids {
+            let src = self.stores.critic.value(id).clone();
+            let dst = self.stores.target.value_mut(id);
+            dst.zip_apply(&src, |t, s| *t = (1.0 - tau) * *t + tau * s);
+        }
+        Ok(self.update_row(stats, &b))
     }
 
-    fn random_state(&mut self, rows: usize, cols: usize) -> DMatrix<f32> {
-        let std = self.arch.cfg.init_std;
-        let rng = self.ep.rng.as_mut().expect("episode rng");
-        DMatrix::from_fn(rows, cols, |_, _| (std * standard_normal(rng)) as f32)
+    /// One on-policy update (pg) on the whole rollout, then the rollout is cleared.
+    fn update_pg(&mut self) -> Result<UpdateRow> {
+        let cfg = self.arch.cfg.clone();
+        let seqs: Vec<u64> = (self.replay.first_seq..self.replay.next_seq()).collect();
+        let train_graph = self.counters.extra.graph_due;
+        let mut b = self.batch(&seqs, train_graph)?;
+        if train_graph {
+            self.take_graph_due();
+        }
+        // values of every state and next state with the current critic (stop-gradient)
+        let mut c = MlpCache::default();
+        let v = self
+            .arch
+            .critic
+            .forward(
+                &self.stores.critic,
+                &critic_input(&b.obs, &b.h, &b.mbar, None),
+                &mut c,
+            )?
+            .clone();
+        let vn = self
+            .arch
+            .critic
+            .forward(
+                &self.stores.critic,
+                &critic_input(&b.next_obs, &b.next_h, &b.next_mbar, None),
+                &mut c,
+            )?
+            .clone();
+        let rhat = shared_rewards(&b.layout, &b.r, &b.v, cfg.share_rewards);
+        // each agent's next transition: the same id in the following record of the episode
+        let cols = b.layout.cols();
+        let mut next = vec![None; cols];
+        for k in 0..b.layout.steps().saturating_sub(1) {
+            let (r0, r1) = (
+                self.replay.get(seqs[k]).expect("held"),
+                self.replay.get(seqs[k + 1]).expect("held"),
+            );
+            if r1.prev != Some(seqs[k]) {
+                continue;
+            }
+            for (i, id) in r0.ids.iter().enumerate() {
+                if let Some(j) = r1.ids.iter().position(|x| x == id) {
+                    next[b.layout.off[k] + i] = Some(b.layout.off[k + 1] + j);
+                }
+            }
+        }
+        let done: Vec<bool> = b.done.iter().map(|&x| x > 0.5).collect();
+        let f64s =
+            |m: &DMatrix<f32>, r: usize| m.row(r).iter().map(|&x| x as f64).collect::<Vec<_>>();
+        let (adv, ret_s) = gae(
+            &f64s(&rhat, 0),
+            &done,
+            &f64s(&v, 0),
+            &f64s(&vn, 0),
+            &next,
+            cfg.gamma,
+            cfg.pg.gae_lambda,
+        );
+        let (adv_r, ret_r) = gae(
+            &f64s(&b.r, 0),
+            &done,
+            &f64s(&v, 1),
+            &f64s(&vn, 1),
+            &next,
+            cfg.gamma,
+            cfg.pg.gae_lambda,
+        );
+        let mean = adv.iter().sum::<f64>() / cols as f64;
+        let std = (adv.iter().map(|a| (a - mean).powi(2)).sum::<f64>() / cols as f64)
+            .sqrt()
+            .max(1e-8);
+        let row_of = |x: Vec<f64>| {
+            DMatrix::from_row_slice(1, cols, &x.iter().map(|&v| v as f32).collect::<Vec<_>>())
+        };
+        b.adv = row_of(adv.iter().map(|a| (a - mean) / std).collect());
+        b.ret_s = row_of(ret_s);
+        b.ret_r = row_of(ret_r);
+        let mut team = vec![0.0; cols];
+        for (&off, &n) in b.layout.off.iter().zip(&b.layout.n) {
+            let s: f64 = adv_r[off..off + n].iter().sum();
+            team[off..off + n].iter_mut().for_each(|t| *t = s);
+        }
+        b.adv_team = row_of(team);
+        let epochs = if cfg.pg.clip > 0.0 { cfg.pg.epochs } else { 1 };
+        let mut stats = LossStats::default();
+        let mut shards = b.shards(cfg.shards);
+        for e in 0..epochs {
+            for s in &mut shards {
+                s.train_graph = train_graph && e == 0;
+            }
+            let s = self.step_on(&shards)?;
+            if e == 0 {
+                stats = s;
+            }
+        }
+        b.train_graph = train_graph;
+        self.replay.clear();
+        Ok(self.update_row(stats, &b))
+    }
+
+    fn take_graph_due(&mut self) -> bool {
+        let due = self.counters.extra.graph_due;
+        if due {
+            self.counters.extra.graph_due = false;
+            self.counters.extra.graph_updates += 1;
+            self.graph_version += 1;
+        }
+        due
+    }
+
+    /// Assembles a batch of the records `seqs`, drawing its noise from the learner RNG.
+    fn batch(&mut self, seqs: &[u64], train_graph: bool) -> Result<Batch<f32>> {
+        let d = self.arch.dims.clone();
+        let v_share = self.current_edges(seqs)?;
+        let recs: Vec<&SmalRecord> = seqs
+            .iter()
+            .map(|&s| self.replay.get(s).expect("held"))
+            .collect();
+        let ns: Vec<usize> = recs.iter().map(|r| r.n()).collect();
+        let layout = Layout::from_counts(&ns);
+        let cols = layout.cols();
+        let cat = |f: &dyn Fn(&SmalRecord) -> &Vec<f32>, rows: usize| {
+            let data: Vec<f32> = recs.iter().flat_map(|r| f(r).iter().copied()).collect();
+            to_mat(&data, rows, cols)
+        };
+        let mut b = Batch {
+            obs: cat(&|r| &r.obs, d.obs),
+            h: cat(&|r| &r.extra.h, d.h),
+            m: cat(&|r| &r.extra.m, d.m),
+            mbar: cat(&|r| &r.extra.mbar, d.m),
+            u: cat(&|r| &r.u, d.act),
+            r: cat(&|r| &r.r, 1),
+            done: cat(&|r| &r.done, 1),
+            next_obs: cat(&|r| &r.next_obs, d.obs),
+            next_h: cat(&|r| &r.extra.next_h, d.h),
+            next_mbar: cat(&|r| &r.extra.next_mbar, d.m),
+            h_src: cat(&|r| &r.extra.h_src, d.h),
+            logp_old: cat(&|r| &r.logp, 1),
+            v: recs
+                .iter()
+                .map(|r| DMatrix::from_row_slice(r.n(), r.n(), &r.extra.v))
+                .collect(),
+            g_src: recs
+                .iter()
+                .map(|r| DMatrix::from_row_slice(r.n(), r.n(), &r.extra.g_src))
+                .collect(),
+            v_share,
+            train_graph,
+            ..Default::default()
+        };
+        // the previous step's f input per agent, for truncated BPTT
+        b.has_prev = vec![false; cols];
+        b.prev_in = DMatrix::zeros(d.f_in(), cols);
+        for (k, r) in recs.iter().enumerate() {
+            let Some(prev) = r.prev.and_then(|p| self.replay.get(p)) else {
+                continue;
+            };
+            for (i, id) in r.ids.iter().enumerate() {
+                if let Some(j) = prev.ids.iter().position(|p| p == id) {
+                    let c = layout.off[k] + i;
+                    b.has_prev[c] = true;
+                    let mut col = b.prev_in.column_mut(c);
+                    let mut at = 0;
+                    for (src, len) in [
+                        (&prev.extra.h, d.h),
+                        (&prev.extra.m, d.m),
+                        (&prev.obs, d.obs),
+                    ] {
+                        for q in 0..len {
+                            col[at + q] = src[j * len + q];
+                        }
+                        at += len;
+                    }
+                    for q in 0..d.act {
+                        col[at + q] = prev.u[j * d.act + q].tanh();
+                    }
+                }
+            }
+        }
+        b.gate_noise = recs
+            .iter()
+            .flat_map(|r| r.extra.gate_noise.iter().copied())
+            .collect();
+        let rng = &mut self.rng;
+        let mut normal =
+            |rows: usize| DMatrix::from_fn(rows, cols, |_, _| standard_normal(rng) as f32);
+        b.eps_next = normal(d.act);
+        b.eps_act = normal(d.act);
+        b.eps_graph = normal(d.act);
+        if self.arch.cfg.learner == Learner::Ac {
+            // fresh gate noise for the graph term
+            for u in b.gate_noise.iter_mut() {
+                *u = HardConcrete::noise(&mut self.rng);
+            }
+        }
+        b.layout = layout;
+        Ok(b)
+    }
+
+    /// Fills `v_share` for the records: the current graph's deterministic edges, cached per
+    /// graph version.
+    fn current_edges(&mut self, seqs: &[u64]) -> Result<Vec<DMatrix<f32>>> {
+        let d = self.arch.dims.clone();
+        let mut stale: Vec<u64> = Vec::new();
+        for &s in seqs {
+            let fresh = self
+                .v_cache
+                .get(&s)
+                .is_some_and(|(ver, _)| *ver == self.graph_version);
+            if !fresh && !stale.contains(&s) {
+                stale.push(s);
+            }
+        }
+        // one record at a time, so a record's edges never depend on which others are stale
+        for &s in &stale {
+            let r = self.replay.get(s).expect("held");
+            let n = r.n();
+            let v = if self.arch.cfg.graph == GraphKind::Mean || n < 2 {
+                Arch::dense(n)
+            } else {
+                let layout = Layout::from_counts(&[n]);
+                let h_src = DMatrix::from_column_slice(d.h, n, &r.extra.h_src);
+                let g_src = DMatrix::from_row_slice(n, n, &r.extra.g_src);
+                self.arch
+                    .infer_edges(
+                        &self.stores.graph,
+                        &layout,
+                        &h_src,
+                        std::slice::from_ref(&g_src),
+                        None,
+                    )?
+                    .v
+                    .swap_remove(0)
+            };
+            self.v_cache.insert(
+                s,
+                (self.graph_version, v.transpose().iter().copied().collect()),
+            );
+        }
+        // drop cache entries of records that left the buffer
+        let first = self.replay.first_seq;
+        if self.v_cache.len() > 2 * self.replay.len() + 64 {
+            self.v_cache.retain(|s, _| *s >= first);
+        }
+        Ok(seqs
+            .iter()
+            .map(|s| {
+                let (_, v) = &self.v_cache[s];
+                let n = (v.len() as f64).sqrt() as usize;
+                DMatrix::from_row_slice(n, n, v)
+            })
+            .collect())
+    }
+
+    /// One gradient step of every group from a batch cut into `shards` (see
+    /// [`Batch::shards`]): each shard's loss runs in parallel on its own copy of the parameters
+    /// (a live one that takes the gradients and a frozen one for the stop-gradients), then the
+    /// gradients are summed into `stores` in shard order.
+    fn step_on(&mut self, shards: &[Batch<f32>]) -> Result<LossStats> {
+        while self.work.len() < shards.len() {
+            self.work.push(ShardWork {
+                live: self.stores.clone(),
+                frozen: self.stores.clone(),
+                caches: LossCaches::default(),
+            });
+        }
+        let (arch, stores) = (&self.arch, &self.stores);
+        let results: Vec<Result<LossStats>> = self.work[..shards.len()]
+            .par_iter_mut()
+            .zip(shards.par_iter())
+            .map(|(w, b)| {
+                for copy in [&mut w.live, &mut w.frozen] {
+                    for (dst, src) in [
+                        (&mut copy.agent, &stores.agent),
+                        (&mut copy.graph, &stores.graph),
+                        (&mut copy.critic, &stores.critic),
+                        (&mut copy.target, &stores.target),
+                    ] {
+                        dst.copy_values_from(src)?;
+                        dst.zero_grad();
+                    }
+                }
+                loss_with(arch, &mut w.live, &mut w.frozen, b, &mut w.caches)
+            })
+            .collect();
+        let mut stats = LossStats::default();
+        for s in [
+            &mut self.stores.agent,
+            &mut self.stores.graph,
+            &mut self.stores.critic,
+        ] {
+            s.zero_grad();
+        }
+        for (w, r) in self.work.iter().zip(results) {
+            stats.add(&r?);
+            self.stores.agent.add_grads_from(&w.live.agent)?;
+            self.stores.graph.add_grads_from(&w.live.graph)?;
+            self.stores.critic.add_grads_from(&w.live.critic)?;
+        }
+        let clip = self.arch.cfg.max_grad_norm;
+        if clip > 0.0 {
+            clip_grad_norm(&mut self.stores.agent, clip)?;
+            clip_grad_norm(&mut self.stores.critic, clip)?;
+            clip_grad_norm(&mut self.stores.graph, clip)?;
+        }
+        self.opt_agent.step(&mut self.stores.agent)?;
+        self.opt_critic.step(&mut self.stores.critic)?;
+        if shards[0].train_graph && self.arch.cfg.graph == GraphKind::Learned {
+            self.opt_graph.step(&mut self.stores.graph)?;
+        }
+        Ok(stats)
+    }
+
+    fn update_row(&mut self, loss: LossStats, b: &Batch<f32>) -> UpdateRow {
+        let edges =
+            b.v.iter()
+                .map(|v| self.arch.edge_count(v) as f64)
+                .sum::<f64>()
+                / b.v.len().max(1) as f64;
+        let sps =
+            crate::algos::core::run::steps_per_second(&mut self.last_time, self.counters.step);
+        let metrics = Metrics::from([
+            ("critic_loss", loss.critic),
+            ("actor_loss", loss.actor),
+            ("graph_loss", loss.graph),
+            ("j2", loss.j2),
+            ("entropy", loss.entropy),
+            ("value", loss.value),
+            ("edges", edges),
+            ("graph_step", f64::from(u8::from(b.train_graph))),
+        ]);
+        let row = UpdateRow {
+            update: self.counters.updates,
+            step: self.counters.step,
+            metrics,
+            sps,
+        };
+        self.counters.updates += 1;
+        row
     }
 
     /// Resets the env for episode `counters.episode` with its own seed stream.
@@ -420,438 +740,120 @@ impl Trainer {
         }
     }
 
-    /// Trains until `spec.steps` env steps (or the ε stop), sending rows and checkpoints to
-    /// `obs`. A final checkpoint is always written.
-    pub fn run(&mut self, obs: &mut dyn Observer) -> Result<()> {
-        let total = self.spec.steps;
-        let cfg = self.arch.cfg.clone();
-        self.last_time = Some((Instant::now(), self.counters.step));
-        while self.counters.step < total && !self.counters.extra.converged {
-            if !self.ep.running {
-                self.start_episode(self.spec.seed, false)?;
-            }
-            // --- rollout ---
-            let (rec, done) = self.env_step(false)?;
-            // --- store ---
-            let seq = self.replay.push(rec);
-            self.ep.prev_seq = Some(seq);
-            self.counters.step += 1;
-            let step = self.counters.step;
-            if step.is_multiple_of(cfg.graph_schedule.train_every as u64)
-                && cfg.graph == GraphKind::Learned
-            {
-                self.counters.extra.graph_due = true;
-            }
-            // --- update ---
-            match cfg.learner {
-                Learner::Ac => {
-                    if step >= cfg.warmup as u64 && step.is_multiple_of(cfg.update_every as u64) {
-                        let row = self.update_ac()?;
-                        obs.update(&row)?;
-                    }
-                }
-                Learner::Pg => {
-                    if self.replay.len() >= cfg.pg.rollout {
-                        let row = self.update_pg()?;
-                        obs.update(&row)?;
-                    }
-                }
-            }
-            obs.progress(step, total);
-            // --- log ---
-            if done {
-                let row = self.finish_episode();
-                if cfg.epsilon > 0.0 {
-                    let prev = self.counters.extra.smoothed;
-                    let s = prev.map_or(row.team_return, |p| 0.9 * p + 0.1 * row.team_return);
-                    self.counters.extra.smoothed = Some(s);
-                    if prev.is_some_and(|p| (s - p).abs() < cfg.epsilon)
-                        && step >= cfg.warmup as u64
-                    {
-                        self.counters.extra.converged = true;
-                    }
-                }
-                obs.episode(&row)?;
-                // --- checkpoint ---
-                if obs.wants_checkpoints()
-                    && self.counters.checkpoint_due(cfg.checkpoint_every as u64)
-                {
-                    let bytes = super::checkpoint::to_bytes(self, true)?;
-                    obs.checkpoint(step, bytes, true)?;
-                }
-            }
-        }
-        if !obs.wants_checkpoints() {
+    /// Infers the graph over the episode's current agents from (h_src, g_src), stochastic
+    /// (training) or deterministic.
+    fn infer(&mut self, deterministic: bool) -> Result<()> {
+        let n = self.ep.ids.len();
+        if self.arch.cfg.graph == GraphKind::Mean || n < 2 {
+            self.ep.v = Arch::dense(n);
+            self.ep.gate_noise = vec![0.0; n * n.saturating_sub(1)];
             return Ok(());
         }
-        let boundary = self.at_boundary();
-        let bytes = super::checkpoint::to_bytes(self, boundary)?;
-        obs.checkpoint(self.counters.step, bytes, boundary)?;
+        let rng = self.ep.rng.as_mut().expect("episode rng");
+        let noise: Vec<f32> = (0..n * (n - 1)).map(|_| HardConcrete::noise(rng)).collect();
+        let layout = Layout::from_counts(&[n]);
+        let ef = self.arch.infer_edges(
+            &self.stores.graph,
+            &layout,
+            &self.ep.h_src,
+            std::slice::from_ref(&self.ep.g_src),
+            (!deterministic).then_some(noise.as_slice()),
+        )?;
+        self.ep.v = ef.v[0].clone();
+        self.ep.gate_noise = noise;
         Ok(())
     }
 
-    /// Fills `v_share` for the records: the current graph's deterministic edges, cached per
-    /// graph version.
-    fn current_edges(&mut self, seqs: &[u64]) -> Result<Vec<DMatrix<f32>>> {
-        let d = self.arch.dims.clone();
-        let mut stale: Vec<u64> = Vec::new();
-        for &s in seqs {
-            let fresh = self
-                .v_cache
-                .get(&s)
-                .is_some_and(|(ver, _)| *ver == self.graph_version);
-            if !fresh && !stale.contains(&s) {
-                stale.push(s);
-            }
+    fn received(&self, m: &DMatrix<f32>, v: &DMatrix<f32>) -> DMatrix<f32> {
+        if self.arch.cfg.share_messages {
+            let layout = Layout::from_counts(&[m.ncols()]);
+            messages(
+                self.arch.cfg.message_norm,
+                self.arch.cfg.mode,
+                &layout,
+                m,
+                std::slice::from_ref(v),
+            )
+        } else {
+            DMatrix::zeros(m.nrows(), m.ncols())
         }
-        // one record at a time, so a record's edges never depend on which others are stale
-        for &s in &stale {
-            let r = self.replay.get(s).expect("held");
-            let n = r.n();
-            let v = if self.arch.cfg.graph == GraphKind::Mean || n < 2 {
-                Arch::dense(n)
-            } else {
-                let layout = Layout::from_counts(&[n]);
-                let h_src = DMatrix::from_column_slice(d.h, n, &r.extra.h_src);
-                let g_src = DMatrix::from_row_slice(n, n, &r.extra.g_src);
-                self.arch
-                    .infer_edges(
-                        &self.stores.graph,
-                        &layout,
-                        &h_src,
-                        std::slice::from_ref(&g_src),
-                        None,
-                    )?
-                    .v
-                    .swap_remove(0)
-            };
-            self.v_cache.insert(
-                s,
-                (self.graph_version, v.transpose().iter().copied().collect()),
-            );
-        }
-        // drop cache entries of records that left the buffer
-        let first = self.replay.first_seq;
-        if self.v_cache.len() > 2 * self.replay.len() + 64 {
-            self.v_cache.retain(|s, _| *s >= first);
-        }
-        Ok(seqs
-            .iter()
-            .map(|s| {
-                let (_, v) = &self.v_cache[s];
-                let n = (v.len() as f64).sqrt() as usize;
-                DMatrix::from_row_slice(n, n, v)
-            })
-            .collect())
     }
 
-    /// Assembles a batch of the records `seqs`, drawing its noise from the learner RNG.
-    fn batch(&mut self, seqs: &[u64], train_graph: bool) -> Result<Batch<f32>> {
-        let d = self.arch.dims.clone();
-        let v_share = self.current_edges(seqs)?;
-        let recs: Vec<&SmalRecord> = seqs
-            .iter()
-            .map(|&s| self.replay.get(s).expect("held"))
-            .collect();
-        let ns: Vec<usize> = recs.iter().map(|r| r.n()).collect();
-        let layout = Layout::from_counts(&ns);
-        let cols = layout.cols();
-        let cat = |f: &dyn Fn(&SmalRecord) -> &Vec<f32>, rows: usize| {
-            let data: Vec<f32> = recs.iter().flat_map(|r| f(r).iter().copied()).collect();
-            to_mat(&data, rows, cols)
-        };
-        let mut b = Batch {
-            obs: cat(&|r| &r.obs, d.obs),
-            h: cat(&|r| &r.extra.h, d.h),
-            m: cat(&|r| &r.extra.m, d.m),
-            mbar: cat(&|r| &r.extra.mbar, d.m),
-            u: cat(&|r| &r.u, d.act),
-            r: cat(&|r| &r.r, 1),
-            done: cat(&|r| &r.done, 1),
-            next_obs: cat(&|r| &r.next_obs, d.obs),
-            next_h: cat(&|r| &r.extra.next_h, d.h),
-            next_mbar: cat(&|r| &r.extra.next_mbar, d.m),
-            h_src: cat(&|r| &r.extra.h_src, d.h),
-            logp_old: cat(&|r| &r.logp, 1),
-            v: recs
-                .iter()
-                .map(|r| DMatrix::from_row_slice(r.n(), r.n(), &r.extra.v))
-                .collect(),
-            g_src: recs
-                .iter()
-                .map(|r| DMatrix::from_row_slice(r.n(), r.n(), &r.extra.g_src))
-                .collect(),
-            v_share,
-            train_graph,
-            ..Default::default()
-        };
-        // the previous step's f input per agent, for truncated BPTT
-        b.has_prev = vec![false; cols];
-        b.prev_in = DMatrix::zeros(d.f_in(), cols);
-        for (k, r) in recs.iter().enumerate() {
-            let Some(prev) = r.prev.and_then(|p| self.replay.get(p)) else {
-                continue;
-            };
-            for (i, id) in r.ids.iter().enumerate() {
-                if let Some(j) = prev.ids.iter().position(|p| p == id) {
-                    let c = layout.off[k] + i;
-                    b.has_prev[c] = true;
-                    let mut col = b.prev_in.column_mut(c);
-                    let mut at = 0;
-                    for (src, len) in [
-                        (&prev.extra.h, d.h),
-                        (&prev.extra.m, d.m),
-                        (&prev.obs, d.obs),
-                    ] {
-                        for q in 0..len {
-                            col[at + q] = src[j * len + q];
-                        }
-                        at += len;
-                    }
-                    for q in 0..d.act {
-                        col[at + q] = prev.u[j * d.act + q].tanh();
-                    }
-                }
-            }
-        }
-        b.gate_noise = recs
-            .iter()
-            .flat_map(|r| r.extra.gate_noise.iter().copied())
-            .collect();
-        let rng = &mut self.rng;
-        let mut normal =
-            |rows: usize| DMatrix::from_fn(rows, cols, |_, _| standard_normal(rng) as f32);
-        b.eps_next = normal(d.act);
-        b.eps_act = normal(d.act);
-        b.eps_graph = normal(d.act);
-        if self.arch.cfg.learner == Learner::Ac {
-            // fresh gate noise for the graph term
-            for u in b.gate_noise.iter_mut() {
-                *u = HardConcrete::noise(&mut self.rng);
-            }
-        }
-        b.layout = layout;
-        Ok(b)
+    fn random_state(&mut self, rows: usize, cols: usize) -> DMatrix<f32> {
+        let std = self.arch.cfg.init_std;
+        let rng = self.ep.rng.as_mut().expect("episode rng");
+        DMatrix::from_fn(rows, cols, |_, _| (std * standard_normal(rng)) as f32)
     }
 
-    /// One gradient step of every group from a batch cut into `shards` (see
-    /// [`Batch::shards`]): each shard's loss runs in parallel on its own copy of the parameters
-    /// (a live one that takes the gradients and a frozen one for the stop-gradients), then the
-    /// gradients are summed into `stores` in shard order.
-    fn step_on(&mut self, shards: &[Batch<f32>]) -> Result<LossStats> {
-        while self.work.len() < shards.len() {
-            self.work.push(ShardWork {
-                live: self.stores.clone(),
-                frozen: self.stores.clone(),
-                caches: LossCaches::default(),
-            });
-        }
-        let (arch, stores) = (&self.arch, &self.stores);
-        let results: Vec<Result<LossStats>> = self.work[..shards.len()]
-            .par_iter_mut()
-            .zip(shards.par_iter())
-            .map(|(w, b)| {
-                for copy in [&mut w.live, &mut w.frozen] {
-                    for (dst, src) in [
-                        (&mut copy.agent, &stores.agent),
-                        (&mut copy.graph, &stores.graph),
-                        (&mut copy.critic, &stores.critic),
-                        (&mut copy.target, &stores.target),
-                    ] {
-                        dst.copy_values_from(src)?;
-                        dst.zero_grad();
-                    }
-                }
-                loss_with(arch, &mut w.live, &mut w.frozen, b, &mut w.caches)
-            })
-            .collect();
-        let mut stats = LossStats::default();
-        for s in [
-            &mut self.stores.agent,
-            &mut self.stores.graph,
-            &mut self.stores.critic,
-        ] {
-            s.zero_grad();
-        }
-        for (w, r) in self.work.iter().zip(results) {
-            stats.add(&r?);
-            self.stores.agent.add_grads_from(&w.live.agent)?;
-            self.stores.graph.add_grads_from(&w.live.graph)?;
-            self.stores.critic.add_grads_from(&w.live.critic)?;
-        }
-        let clip = self.arch.cfg.max_grad_norm;
-        if clip > 0.0 {
-            clip_grad_norm(&mut self.stores.agent, clip)?;
-            clip_grad_norm(&mut self.stores.critic, clip)?;
-            clip_grad_norm(&mut self.stores.graph, clip)?;
-        }
-        self.opt_agent.step(&mut self.stores.agent)?;
-        self.opt_critic.step(&mut self.stores.critic)?;
-        if shards[0].train_graph && self.arch.cfg.graph == GraphKind::Learned {
-            self.opt_graph.step(&mut self.stores.graph)?;
-        }
-        Ok(stats)
+    /// Whether the loop is at an episode boundary (no episode running).
+    pub fn at_boundary(&self) -> bool {
+        !self.ep.running
     }
+}
 
-    fn update_row(&mut self, loss: LossStats, b: &Batch<f32>) -> UpdateRow {
-        let edges =
-            b.v.iter()
-                .map(|v| self.arch.edge_count(v) as f64)
-                .sum::<f64>()
-                / b.v.len().max(1) as f64;
-        let sps =
-            crate::algos::core::run::steps_per_second(&mut self.last_time, self.counters.step);
-        let metrics = Metrics::from([
-            ("critic_loss", loss.critic),
-            ("actor_loss", loss.actor),
-            ("graph_loss", loss.graph),
-            ("j2", loss.j2),
-            ("entropy", loss.entropy),
-            ("value", loss.value),
-            ("edges", edges),
-            ("graph_step", f64::from(u8::from(b.train_graph))),
-        ]);
-        let row = UpdateRow {
-            update: self.counters.updates,
-            step: self.counters.step,
-            metrics,
-            sps,
-        };
-        self.counters.updates += 1;
-        row
-    }
+/// The state of the running episode.
+#[derive(Clone, Debug, Default)]
+struct Episode {
+    running: bool,
+    rng: Option<ChaCha8Rng>,
+    ids: Vec<AgentId>,
+    h: DMatrix<f32>,
+    m: DMatrix<f32>,
+    mbar: DMatrix<f32>,
+    v: DMatrix<f32>,
+    h_src: DMatrix<f32>,
+    g_src: DMatrix<f32>,
+    gate_noise: Vec<f32>,
+    since_infer: usize,
+    prev_seq: Option<u64>,
+    t: usize,
+    team_return: f64,
+    terms: Vec<f64>,
+    edges: f64,
+    agents_seen: std::collections::BTreeSet<AgentId>,
+}
 
-    fn take_graph_due(&mut self) -> bool {
-        let due = self.counters.extra.graph_due;
-        if due {
-            self.counters.extra.graph_due = false;
-            self.counters.extra.graph_updates += 1;
-            self.graph_version += 1;
-        }
-        due
-    }
+/// One update shard's working set, kept between updates.
+#[derive(Clone, Debug)]
+struct ShardWork {
+    live: Stores<f32>,
+    frozen: Stores<f32>,
+    caches: LossCaches<f32>,
+}
 
-    /// One off-policy update (ac).
-    fn update_ac(&mut self) -> Result<UpdateRow> {
-        let seqs = self.replay.sample(self.arch.cfg.batch, &mut self.rng);
-        let train_graph = self.counters.extra.graph_due;
-        let b = self.batch(&seqs, train_graph)?;
-        let shards = b.shards(self.arch.cfg.shards);
-        if train_graph {
-            self.take_graph_due();
-        }
-        let stats = self.step_on(&shards)?;
-        // polyak target
-        let tau = self.arch.cfg.tau as f32;
-        let ids: Vec<_> = self.stores.critic.ids().collect();
-        for id in ids {
-            let src = self.stores.critic.value(id).clone();
-            let dst = self.stores.target.value_mut(id);
-            dst.zip_apply(&src, |t, s| *t = (1.0 - tau) * *t + tau * s);
-        }
-        Ok(self.update_row(stats, &b))
-    }
+/// SMAL's own part of a replay record: the recurrent state, messages and graph the agents
+/// acted with. Flat `f32` rows, row-major per agent as the common fields; edge matrices (n, n)
+/// row-major, `v[i·n + j]` the edge j → i.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct SmalExtra {
+    /// latent roles h as acted, (n, h)
+    pub h: Vec<f32>,
+    /// messages m as acted, (n, m)
+    pub m: Vec<f32>,
+    /// received messages m̄, (n, m)
+    pub mbar: Vec<f32>,
+    /// next h, (n, h)
+    pub next_h: Vec<f32>,
+    /// next received messages, (n, m)
+    pub next_mbar: Vec<f32>,
+    /// the acted graph, (n, n)
+    pub v: Vec<f32>,
+    /// the h the graph was inferred from, (n, h)
+    pub h_src: Vec<f32>,
+    /// the previous graph ψ read, (n, n)
+    pub g_src: Vec<f32>,
+    /// gate noise used when inferring, one per ordered pair, i-major, (n (n − 1),)
+    pub gate_noise: Vec<f32>,
+}
 
-    /// One on-policy update (pg) on the whole rollout, then the rollout is cleared.
-    fn update_pg(&mut self) -> Result<UpdateRow> {
-        let cfg = self.arch.cfg.clone();
-        let seqs: Vec<u64> = (self.replay.first_seq..self.replay.next_seq()).collect();
-        let train_graph = self.counters.extra.graph_due;
-        let mut b = self.batch(&seqs, train_graph)?;
-        if train_graph {
-            self.take_graph_due();
-        }
-        // values of every state and next state with the current critic (stop-gradient)
-        let mut c = MlpCache::default();
-        let v = self
-            .arch
-            .critic
-            .forward(
-                &self.stores.critic,
-                &critic_input(&b.obs, &b.h, &b.mbar, None),
-                &mut c,
-            )?
-            .clone();
-        let vn = self
-            .arch
-            .critic
-            .forward(
-                &self.stores.critic,
-                &critic_input(&b.next_obs, &b.next_h, &b.next_mbar, None),
-                &mut c,
-            )?
-            .clone();
-        let rhat = shared_rewards(&b.layout, &b.r, &b.v, cfg.share_rewards);
-        // each agent's next transition: the same id in the following record of the episode
-        let cols = b.layout.cols();
-        let mut next = vec![None; cols];
-        for k in 0..b.layout.steps().saturating_sub(1) {
-            let (r0, r1) = (
-                self.replay.get(seqs[k]).expect("held"),
-                self.replay.get(seqs[k + 1]).expect("held"),
-            );
-            if r1.prev != Some(seqs[k]) {
-                continue;
-            }
-            for (i, id) in r0.ids.iter().enumerate() {
-                if let Some(j) = r1.ids.iter().position(|x| x == id) {
-                    next[b.layout.off[k] + i] = Some(b.layout.off[k + 1] + j);
-                }
-            }
-        }
-        let done: Vec<bool> = b.done.iter().map(|&x| x > 0.5).collect();
-        let f64s =
-            |m: &DMatrix<f32>, r: usize| m.row(r).iter().map(|&x| x as f64).collect::<Vec<_>>();
-        let (adv, ret_s) = gae(
-            &f64s(&rhat, 0),
-            &done,
-            &f64s(&v, 0),
-            &f64s(&vn, 0),
-            &next,
-            cfg.gamma,
-            cfg.pg.gae_lambda,
-        );
-        let (adv_r, ret_r) = gae(
-            &f64s(&b.r, 0),
-            &done,
-            &f64s(&v, 1),
-            &f64s(&vn, 1),
-            &next,
-            cfg.gamma,
-            cfg.pg.gae_lambda,
-        );
-        let mean = adv.iter().sum::<f64>() / cols as f64;
-        let std = (adv.iter().map(|a| (a - mean).powi(2)).sum::<f64>() / cols as f64)
-            .sqrt()
-            .max(1e-8);
-        let row_of = |x: Vec<f64>| {
-            DMatrix::from_row_slice(1, cols, &x.iter().map(|&v| v as f32).collect::<Vec<_>>())
-        };
-        b.adv = row_of(adv.iter().map(|a| (a - mean) / std).collect());
-        b.ret_s = row_of(ret_s);
-        b.ret_r = row_of(ret_r);
-        let mut team = vec![0.0; cols];
-        for (&off, &n) in b.layout.off.iter().zip(&b.layout.n) {
-            let s: f64 = adv_r[off..off + n].iter().sum();
-            team[off..off + n].iter_mut().for_each(|t| *t = s);
-        }
-        b.adv_team = row_of(team);
-        let epochs = if cfg.pg.clip > 0.0 { cfg.pg.epochs } else { 1 };
-        let mut stats = LossStats::default();
-        let mut shards = b.shards(cfg.shards);
-        for e in 0..epochs {
-            for s in &mut shards {
-                s.train_graph = train_graph && e == 0;
-            }
-            let s = self.step_on(&shards)?;
-            if e == 0 {
-                stats = s;
-            }
-        }
-        b.train_graph = train_graph;
-        self.replay.clear();
-        Ok(self.update_row(stats, &b))
-    }
+/// One SMAL step record.
+pub type SmalRecord = StepRecord<SmalExtra>;
+
+/// SMAL's replay (ac) or rollout (pg) buffer.
+pub type SmalReplay = Replay<SmalExtra>;
+
+fn to_mat(data: &[f32], rows: usize, cols: usize) -> DMatrix<f32> {
+    DMatrix::from_column_slice(rows, cols, &data[..rows * cols])
 }
 
 fn x_col(m: &DMatrix<f32>, c: usize, at: usize, len: usize) -> Vec<f32> {

@@ -1,8 +1,8 @@
 //! The PS-TRPO training loop, read top to bottom: the trainer, its loop (`run`, `iteration`,
 //! `update_group`), then the episode machinery and the TRPO step's math. One env; the run is a pure
-//! function of (env, config, seed) whatever the thread count (gradients, Fisher-vector
-//! products and line-search losses are computed on fixed shards of 1024 samples in parallel
-//! and summed in shard order), and a run resumed from a checkpoint continues bit for bit.
+//! function of (env, config, seed) whatever the thread count (gradients, Fisher-vector products and
+//! line-search losses are computed on fixed shards of 1024 samples in parallel and summed in shard
+//! order), and a run resumed from a checkpoint continues bit for bit.
 //!
 //! One iteration (stage banners match `docs/algorithms/trpo.md`): `rollout` (whole episodes
 //! until the batch holds `batch` agent-steps; each agent's trajectory is its own path), then
