@@ -22,7 +22,7 @@ use serde::{Deserialize, Serialize};
 use super::train::{Counters, RunSpec, Trainer};
 use super::Result;
 use crate::algos::core::AlgoError;
-use crate::algos::replay::{Replay, StepRecord};
+use crate::algos::replay::Replay;
 use crate::nn::checkpoint::{self as ck, RngState};
 use crate::nn::optim::Adam;
 use crate::nn::params::ParamStore;
@@ -47,19 +47,6 @@ pub struct MaddpgMeta {
     /// length of each stored buffer field
     pub replay_lens: BTreeMap<String, usize>,
 }
-
-type Field = (&'static str, fn(&StepRecord<()>) -> Vec<f32>);
-
-const FIELDS: [Field; 8] = [
-    ("n", |r| vec![r.n() as f32]),
-    ("ids", |r| r.ids.iter().map(|&i| i as f32).collect()),
-    ("obs", |r| r.obs.clone()),
-    ("u", |r| r.u.clone()),
-    ("r", |r| r.r.clone()),
-    ("done", |r| r.done.clone()),
-    ("next_obs", |r| r.next_obs.clone()),
-    ("last", |r| vec![if r.last { 1.0 } else { 0.0 }]),
-];
 
 const ROLES: [&str; 4] = ["actor", "critic", "actor_target", "critic_target"];
 
@@ -110,18 +97,7 @@ fn combined(tr: &Trainer, lens: Option<&BTreeMap<String, usize>>) -> Result<Para
         )?;
     }
     if tr.spec.algo.checkpoint_replay {
-        for (name, f) in FIELDS {
-            let mut row: Vec<f32> = match lens {
-                Some(l) => vec![0.0; l[name]],
-                None => tr.replay.records.iter().flat_map(f).collect(),
-            };
-            // one pad entry so no tensor is empty
-            row.push(0.0);
-            out.add(
-                &format!("replay.{name}"),
-                DMatrix::from_row_slice(1, row.len(), &row),
-            )?;
-        }
+        tr.replay.add_to_store(&mut out, lens)?;
     }
     Ok(out)
 }
@@ -130,15 +106,11 @@ fn combined(tr: &Trainer, lens: Option<&BTreeMap<String, usize>>) -> Result<Para
 pub fn to_bytes(tr: &Trainer, resumable: bool) -> Result<Vec<u8>> {
     let has_replay = tr.spec.algo.checkpoint_replay;
     let store = combined(tr, None)?;
-    let mut lens = BTreeMap::new();
-    if has_replay {
-        for (name, f) in FIELDS {
-            lens.insert(
-                name.to_string(),
-                tr.replay.records.iter().map(|r| f(r).len()).sum(),
-            );
-        }
-    }
+    let lens = if has_replay {
+        tr.replay.column_lens()
+    } else {
+        BTreeMap::new()
+    };
     let meta = MaddpgMeta {
         algo: tr.spec.algo_name().to_string(),
         run: tr.spec.clone(),
@@ -249,40 +221,11 @@ pub fn restore(path: &Path) -> Result<Trainer> {
     }
     tr.counters = sm.counters.clone();
     if sm.has_replay {
-        let cols: BTreeMap<&str, Vec<f32>> = FIELDS
-            .iter()
-            .map(|(n, _)| {
-                let m = store.value(store.id(&format!("replay.{n}")).expect("checked"));
-                let v: Vec<f32> = m.iter().copied().collect();
-                (*n, v[..v.len() - 1].to_vec())
-            })
-            .collect();
-        let (od, ad) = (tr.arch.dims.obs, tr.arch.dims.act);
-        let mut at: BTreeMap<&str, usize> = BTreeMap::new();
-        let mut take = |name: &'static str, len: usize| -> Vec<f32> {
-            let a = at.entry(name).or_insert(0);
-            let out = cols[name][*a..*a + len].to_vec();
-            *a += len;
-            out
-        };
-        let count = cols["n"].len();
-        let mut replay = Replay::<()>::new(tr.replay.capacity);
-        replay.first_seq = sm.replay_first_seq;
-        for _ in 0..count {
-            let n = take("n", 1)[0] as usize;
-            let rec = StepRecord {
-                ids: take("ids", n).iter().map(|&x| x as u32).collect(),
-                obs: take("obs", n * od),
-                u: take("u", n * ad),
-                r: take("r", n),
-                done: take("done", n),
-                next_obs: take("next_obs", n * od),
-                last: take("last", 1)[0] > 0.5,
-                ..Default::default()
-            };
-            replay.agents += n;
-            replay.records.push_back(rec);
-        }
+        let replay = Replay::<()>::from_store(tr.replay.capacity, sm.replay_first_seq, &store)
+            .map_err(|message| AlgoError::Checkpoint {
+                path: path.to_path_buf(),
+                message,
+            })?;
         tr.replay = replay;
     }
     Ok(tr)

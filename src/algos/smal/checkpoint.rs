@@ -20,8 +20,9 @@ use std::path::Path;
 use nalgebra::DMatrix;
 use serde::{Deserialize, Serialize};
 
-use super::train::{Counters, RunSpec, SmalExtra, SmalRecord, SmalReplay, Trainer};
+use super::train::{Counters, RunSpec, SmalExtra, SmalReplay, Trainer};
 use super::{AlgoError, Result};
+use crate::algos::replay::{Column, Extra, Per};
 use crate::nn::checkpoint::{self as ck, RngState};
 use crate::nn::optim::Adam;
 use crate::nn::params::ParamStore;
@@ -45,30 +46,67 @@ pub struct SmalMeta {
     pub replay_lens: BTreeMap<String, usize>,
 }
 
-type Field = (&'static str, fn(&SmalRecord) -> Vec<f32>);
-
-const FIELDS: [Field; 19] = [
-    ("n", |r| vec![r.n() as f32]),
-    ("ids", |r| r.ids.iter().map(|&i| i as f32).collect()),
-    ("obs", |r| r.obs.clone()),
-    ("h", |r| r.extra.h.clone()),
-    ("m", |r| r.extra.m.clone()),
-    ("mbar", |r| r.extra.mbar.clone()),
-    ("u", |r| r.u.clone()),
-    ("logp", |r| r.logp.clone()),
-    ("r", |r| r.r.clone()),
-    ("done", |r| r.done.clone()),
-    ("next_obs", |r| r.next_obs.clone()),
-    ("next_h", |r| r.extra.next_h.clone()),
-    ("next_mbar", |r| r.extra.next_mbar.clone()),
-    ("v", |r| r.extra.v.clone()),
-    ("h_src", |r| r.extra.h_src.clone()),
-    ("g_src", |r| r.extra.g_src.clone()),
-    ("gate_noise", |r| r.extra.gate_noise.clone()),
-    // the previous step of an episode is always the previous record (seq − 1)
-    ("prev", |r| vec![if r.prev.is_some() { 1.0 } else { 0.0 }]),
-    ("last", |r| vec![if r.last { 1.0 } else { 0.0 }]),
-];
+/// SMAL's extras as replay columns (`replay.<name>` in a checkpoint, after the common ones).
+impl Extra for SmalExtra {
+    fn columns() -> Vec<Column<Self>> {
+        vec![
+            Column {
+                name: "h",
+                per: Per::Agent,
+                get: |r| r.extra.h.clone(),
+                set: |r, v| r.extra.h = v,
+            },
+            Column {
+                name: "m",
+                per: Per::Agent,
+                get: |r| r.extra.m.clone(),
+                set: |r, v| r.extra.m = v,
+            },
+            Column {
+                name: "mbar",
+                per: Per::Agent,
+                get: |r| r.extra.mbar.clone(),
+                set: |r, v| r.extra.mbar = v,
+            },
+            Column {
+                name: "next_h",
+                per: Per::Agent,
+                get: |r| r.extra.next_h.clone(),
+                set: |r, v| r.extra.next_h = v,
+            },
+            Column {
+                name: "next_mbar",
+                per: Per::Agent,
+                get: |r| r.extra.next_mbar.clone(),
+                set: |r, v| r.extra.next_mbar = v,
+            },
+            Column {
+                name: "v",
+                per: Per::Pair,
+                get: |r| r.extra.v.clone(),
+                set: |r, v| r.extra.v = v,
+            },
+            Column {
+                name: "h_src",
+                per: Per::Agent,
+                get: |r| r.extra.h_src.clone(),
+                set: |r, v| r.extra.h_src = v,
+            },
+            Column {
+                name: "g_src",
+                per: Per::Pair,
+                get: |r| r.extra.g_src.clone(),
+                set: |r, v| r.extra.g_src = v,
+            },
+            Column {
+                name: "gate_noise",
+                per: Per::DistinctPair,
+                get: |r| r.extra.gate_noise.clone(),
+                set: |r, v| r.extra.gate_noise = v,
+            },
+        ]
+    }
+}
 
 fn add_group(out: &mut ParamStore<f32>, prefix: &str, s: &ParamStore<f32>) -> Result<()> {
     for id in s.ids() {
@@ -111,19 +149,7 @@ fn combined(
     add_adam(&mut out, "graph", &s.graph, &tr.opt_graph)?;
     add_adam(&mut out, "critic", &s.critic, &tr.opt_critic)?;
     if let Some((rp, lens)) = replay {
-        for (name, f) in FIELDS {
-            let data: Vec<f32> = match lens {
-                Some(l) => vec![0.0; l[name]],
-                None => rp.records.iter().flat_map(f).collect(),
-            };
-            // one pad entry so no tensor is empty
-            let mut row = data;
-            row.push(0.0);
-            out.add(
-                &format!("replay.{name}"),
-                DMatrix::from_row_slice(1, row.len(), &row),
-            )?;
-        }
+        rp.add_to_store(&mut out, lens)?;
     }
     Ok(out)
 }
@@ -132,15 +158,11 @@ fn combined(
 pub fn to_bytes(tr: &Trainer, resumable: bool) -> Result<Vec<u8>> {
     let has_replay = tr.spec.algo.checkpoint_replay;
     let store = combined(tr, has_replay.then_some((&tr.replay, None)))?;
-    let mut lens = BTreeMap::new();
-    if has_replay {
-        for (name, f) in FIELDS {
-            lens.insert(
-                name.to_string(),
-                tr.replay.records.iter().map(|r| f(r).len()).sum(),
-            );
-        }
-    }
+    let lens = if has_replay {
+        tr.replay.column_lens()
+    } else {
+        BTreeMap::new()
+    };
     let meta = SmalMeta {
         run: tr.spec.clone(),
         counters: tr.counters.clone(),
@@ -224,52 +246,11 @@ pub fn restore(path: &Path) -> Result<Trainer> {
     }
     tr.counters = sm.counters.clone();
     if sm.has_replay {
-        let get = |name: &str| -> Vec<f32> {
-            let m = store.value(store.id(&format!("replay.{name}")).expect("checked"));
-            let v: Vec<f32> = m.iter().copied().collect();
-            v[..v.len() - 1].to_vec()
-        };
-        let cols: BTreeMap<&str, Vec<f32>> = FIELDS.iter().map(|(n, _)| (*n, get(n))).collect();
-        let d = tr.arch.dims.clone();
-        let mut at: BTreeMap<&str, usize> = BTreeMap::new();
-        let mut take = |name: &'static str, len: usize| -> Vec<f32> {
-            let a = at.entry(name).or_insert(0);
-            let out = cols[name][*a..*a + len].to_vec();
-            *a += len;
-            out
-        };
-        let count = cols["n"].len();
-        let mut replay = SmalReplay::new(tr.replay.capacity);
-        replay.first_seq = sm.replay_first_seq;
-        for k in 0..count {
-            let seq = sm.replay_first_seq + k as u64;
-            let n = take("n", 1)[0] as usize;
-            let prev = take("prev", 1)[0];
-            let rec = SmalRecord {
-                ids: take("ids", n).iter().map(|&x| x as u32).collect(),
-                obs: take("obs", n * d.obs),
-                u: take("u", n * d.act),
-                logp: take("logp", n),
-                r: take("r", n),
-                done: take("done", n),
-                next_obs: take("next_obs", n * d.obs),
-                prev: (prev > 0.5).then(|| seq - 1),
-                last: take("last", 1)[0] > 0.5,
-                extra: SmalExtra {
-                    h: take("h", n * d.h),
-                    m: take("m", n * d.m),
-                    mbar: take("mbar", n * d.m),
-                    next_h: take("next_h", n * d.h),
-                    next_mbar: take("next_mbar", n * d.m),
-                    v: take("v", n * n),
-                    h_src: take("h_src", n * d.h),
-                    g_src: take("g_src", n * n),
-                    gate_noise: take("gate_noise", n * n.saturating_sub(1)),
-                },
-            };
-            replay.records.push_back(rec);
-            replay.agents += n;
-        }
+        let replay = SmalReplay::from_store(tr.replay.capacity, sm.replay_first_seq, &store)
+            .map_err(|message| AlgoError::Checkpoint {
+                path: path.to_path_buf(),
+                message,
+            })?;
         tr.replay = replay;
     }
     Ok(tr)
