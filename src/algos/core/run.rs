@@ -286,3 +286,15 @@ pub fn timed_steps_per_second(
     }
     Ok((step - start) as f64 / clock.elapsed().as_secs_f64())
 }
+
+/// Training speed of `tr` with updates included: trains to its budget first (the warm-up),
+/// then in chunks of 500 env steps for about `seconds`; env steps per second.
+pub fn bench_rate(tr: &mut dyn Algorithm, seconds: f64) -> Result<f64> {
+    tr.train(&mut super::NullObserver)?;
+    let first = tr.counters().step;
+    timed_steps_per_second(seconds, first, |target| {
+        tr.set_budget(target);
+        tr.train(&mut super::NullObserver)?;
+        Ok(tr.counters().step)
+    })
+}

@@ -7,7 +7,7 @@ use super::config::{Learner, SmalConfig};
 use super::train::{RunSpec, Trainer, UPDATE_COLUMNS};
 use super::Result;
 use crate::algos::core::algorithm::common_algorithm_methods;
-use crate::algos::core::{Algorithm, EpisodeRow, NullObserver};
+use crate::algos::core::{Algorithm, EpisodeRow};
 use crate::algos::registry::{BenchFigure, Entry, Trainable};
 
 /// The registry entry.
@@ -71,13 +71,7 @@ impl Trainable for Trainer {
                 steps: 1000,
                 algo: smal,
             })?;
-            tr.run(&mut NullObserver)?;
-            let first = tr.counters.step;
-            let rate = crate::algos::core::run::timed_steps_per_second(seconds, first, |target| {
-                tr.spec.steps = target;
-                tr.run(&mut NullObserver)?;
-                Ok(tr.counters.step)
-            })?;
+            let rate = crate::algos::core::run::bench_rate(&mut tr, seconds)?;
             out.push(BenchFigure {
                 algo: format!("smal/{label}"),
                 note: note.into(),
