@@ -1,10 +1,15 @@
 //! Multi-Ant: local rewards add up to Ant-v5's reward (recomputed here from the state), the
-//! observation index map, contact costs, the ring-ant generator.
+//! observation index map, contact costs, the ring-ant generator, and the one-agent ant
+//! (`agents = "one"`: Ant-v5's spaces, the same physics and reward as the four legs).
 
 mod common;
 
-use smal::envs::multiant::{ring_ant_mjcf, MultiAnt, MultiAntConfig, RewardMode};
-use smal::envs::MultiAgentEnv;
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use smal::envs::multiant::{ring_ant_mjcf, Agents, MultiAnt, MultiAntConfig, RewardMode};
+use smal::envs::registry::make;
+use smal::envs::{EnvError, MultiAgentEnv};
+use smal::mujoco::ObjType;
 
 fn actions(t: usize, n: usize) -> Vec<f64> {
     (0..2 * n)
@@ -202,4 +207,261 @@ fn a_blow_up_truncates_is_counted_and_does_not_leak_into_the_next_episode() {
         assert!(!x.blowup);
     }
     assert_eq!(env.state_bytes(), fresh.state_bytes());
+}
+
+// --- one agent (agents = "one") ---
+
+fn one(max_steps: usize) -> MultiAntConfig {
+    MultiAntConfig {
+        agents: Agents::One,
+        max_steps,
+        ..MultiAntConfig::default()
+    }
+}
+
+/// Gymnasium Ant-v5's action order (its ant.xml `<actuator>` block).
+const ANT_V5_ACTIONS: [&str; 8] = [
+    "hip_4", "ankle_4", "hip_1", "ankle_1", "hip_2", "ankle_2", "hip_3", "ankle_3",
+];
+
+/// The four legs' actions (leg order 1..4, [hip, ankle] each) for one agent's action `a8` in
+/// Ant-v5's order.
+fn legs_actions(a8: &[f64]) -> Vec<f64> {
+    let at = |name: &str| a8[ANT_V5_ACTIONS.iter().position(|n| *n == name).unwrap()];
+    (1..=4)
+        .flat_map(|k| [at(&format!("hip_{k}")), at(&format!("ankle_{k}"))])
+        .collect()
+}
+
+#[test]
+fn one_agent_has_ant_v5_spaces_action_order_and_observation() {
+    let mut env = MultiAnt::new(one(1000)).unwrap();
+    let spec = env.spec().clone();
+    assert_eq!((spec.obs_dim, spec.act_dim, spec.max_agents), (105, 8, 1));
+    assert_eq!(spec.max_steps, 1000);
+    // 14 bodies: world, torso, 3 per leg; Ant-v5 observes cfrc_ext[1:], 13 × 6 = 78
+    let m = env.model();
+    assert_eq!((m.nbody(), m.nq(), m.nv(), m.nu()), (14, 15, 14, 8));
+    let trnid = m.actuator_trnid();
+    let joints: Vec<String> = (0..8)
+        .map(|a| m.label(ObjType::Joint, trnid[2 * a] as usize))
+        .collect();
+    assert_eq!(joints, ANT_V5_ACTIONS);
+    let first = env.reset(5).unwrap().clone();
+    assert_eq!(first.alive, vec![0]);
+    assert_eq!(first.obs.len(), 105);
+    // action k drives actuator k
+    let a: Vec<f64> = (0..8).map(|k| 0.1 * k as f64 - 0.35).collect();
+    let step = env.step(&a).unwrap().clone();
+    assert_eq!(env.data().ctrl(), &a[..]);
+    assert_eq!((step.acted.clone(), step.alive.clone()), (vec![0], vec![0]));
+    assert_eq!(step.reward.len(), 1);
+    let d = env.data();
+    let (q, v, c) = (d.qpos(), d.qvel(), d.cfrc_ext());
+    let o = &step.obs;
+    assert_eq!(&o[0..13], &q[2..15]);
+    assert_eq!(&o[13..27], v);
+    for (k, f) in c[6..].iter().enumerate() {
+        assert_eq!(o[27 + k], f.clamp(-1.0, 1.0), "cfrc_ext entry {}", 6 + k);
+    }
+    assert_eq!(env.neighbours(), vec![]);
+}
+
+#[test]
+fn one_agent_reward_is_the_sum_of_the_legs_rewards_on_the_same_physics() {
+    let mut steps = 0;
+    for seed in 0..4 {
+        let mut one_env = MultiAnt::new(one(500)).unwrap();
+        let mut legs = MultiAnt::new(MultiAntConfig::default()).unwrap();
+        let r1 = one_env.reset(seed).unwrap().clone();
+        let r4 = legs.reset(seed).unwrap().clone();
+        assert_eq!(one_env.state_bytes(), legs.state_bytes());
+        // the one-agent observation holds the same numbers as the legs' (torso z, quaternion)
+        assert_eq!(&r1.obs[0..5], &r4.obs[31..36]);
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        loop {
+            let a8: Vec<f64> = (0..8).map(|_| rng.random_range(-1.0..=1.0)).collect();
+            let x0 = one_env.data().xpos()[3 * one_env.torso()];
+            let s1 = one_env.step(&a8).unwrap().clone();
+            let s4 = legs.step(&legs_actions(&a8)).unwrap().clone();
+            let t = s1.t;
+            // same ctrl entries, same physics, bit for bit
+            assert_eq!(one_env.data().ctrl(), legs.data().ctrl(), "t {t}");
+            assert_eq!(one_env.state_bytes(), legs.state_bytes(), "t {t}");
+            let sum: f64 = s4.reward.iter().sum();
+            let tol = 1e-12 * sum.abs().max(1.0);
+            assert!((s1.reward[0] - sum).abs() <= tol, "t {t}: {s1:?} vs {sum}");
+            assert!((s1.team_reward - s4.team_reward).abs() <= tol);
+            for k in 0..4 {
+                assert!((s1.terms[k] - s4.terms[k]).abs() <= tol, "t {t} term {k}");
+            }
+            // and it is Ant-v5's formula, recomputed from the state
+            let d = one_env.data();
+            let forward = (d.xpos()[3 * one_env.torso()] - x0) / 0.05;
+            let z = d.qpos()[2];
+            let healthy = (0.2..=1.0).contains(&z) && d.qpos().iter().all(|v| v.is_finite());
+            let ctrl = 0.5 * a8.iter().map(|v| v * v).sum::<f64>();
+            let contact = 5e-4
+                * d.cfrc_ext()
+                    .iter()
+                    .map(|f| f.clamp(-1.0, 1.0).powi(2))
+                    .sum::<f64>();
+            let v5 = forward + if healthy { 1.0 } else { 0.0 } - ctrl - contact;
+            assert!(
+                (s1.reward[0] - v5).abs() <= tol,
+                "t {t}: {} vs {v5}",
+                s1.reward[0]
+            );
+            assert_eq!(
+                (s1.terminated[0], s1.truncated),
+                (s4.terminated[0], s4.truncated)
+            );
+            assert!(s4.terminated.iter().all(|&x| x == s1.terminated[0]));
+            steps += 1;
+            if s1.done() {
+                assert!(s4.done());
+                break;
+            }
+        }
+    }
+    assert!(steps > 100, "{steps} steps in all");
+}
+
+/// One step's record: observation bits, reward bits, done, state bytes.
+type TraceRow = (Vec<u64>, Vec<u64>, bool, Vec<u8>);
+
+/// One episode with seeded random actions, one row per reset or step.
+fn one_agent_trace(env: &mut MultiAnt, seed: u64) -> Vec<TraceRow> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5EED);
+    let first = env.reset(seed).unwrap();
+    let mut out = vec![(common::bits(&first.obs), vec![], false, env.state_bytes())];
+    loop {
+        // half-size actions: the ant stays up for longer
+        let a: Vec<f64> = (0..8).map(|_| rng.random_range(-0.5..=0.5)).collect();
+        let s = env.step(&a).unwrap();
+        let done = s.done();
+        let row = (
+            common::bits(&s.obs),
+            common::bits(&s.reward),
+            done,
+            env.state_bytes(),
+        );
+        out.push(row);
+        if done {
+            return out;
+        }
+    }
+}
+
+#[test]
+fn one_agent_rollout_is_bitwise_deterministic() {
+    let mut a = MultiAnt::new(one(1000)).unwrap();
+    let mut b = MultiAnt::new(one(1000)).unwrap();
+    let ta = one_agent_trace(&mut a, 7);
+    // b has a history first
+    one_agent_trace(&mut b, 99);
+    let tb = one_agent_trace(&mut b, 7);
+    assert!(ta.len() > 100, "{} steps", ta.len());
+    assert_eq!(ta, tb);
+    assert_ne!(ta, one_agent_trace(&mut b, 8));
+}
+
+#[test]
+fn one_agent_zero_policy_is_truncated_at_max_steps() {
+    let mut env = MultiAnt::new(one(1000)).unwrap();
+    env.reset(0).unwrap();
+    let mut ret = 0.0;
+    for t in 1..=1000 {
+        let s = env.step(&[0.0; 8]).unwrap();
+        assert_eq!(s.obs.len(), 105);
+        assert!(s.obs.iter().all(|v| v.is_finite()));
+        ret += s.team_reward;
+        assert_eq!(s.done(), t == 1000, "t {t}");
+        if t == 1000 {
+            assert!(s.truncated && !s.terminated[0]);
+        }
+    }
+    // healthy all along: about 1 per step, less the contact cost
+    assert!((900.0..1001.0).contains(&ret), "return {ret}");
+}
+
+#[test]
+fn one_agent_works_on_a_ring_ant() {
+    let mut env = MultiAnt::new(MultiAntConfig {
+        legs: Some(6),
+        ..one(500)
+    })
+    .unwrap();
+    let m = env.model();
+    let obs_dim = m.nq() - 2 + m.nv() + 6 * (m.nbody() - 1);
+    assert_eq!(
+        (
+            env.spec().obs_dim,
+            env.spec().act_dim,
+            env.spec().max_agents
+        ),
+        (obs_dim, 12, 1)
+    );
+    env.reset(1).unwrap();
+    for t in 0..50 {
+        let s = env.step(&actions(t, 6)).unwrap();
+        assert!(s.obs.iter().all(|v| v.is_finite()));
+        if s.done() {
+            break;
+        }
+    }
+}
+
+#[test]
+fn a_wrong_agents_value_is_refused_naming_the_key() {
+    for (text, value) in [("agents = \"two\"\n", "\"two\""), ("agents = 1\n", "1")] {
+        let e = make("multiant", Some(text)).err().unwrap();
+        assert!(
+            matches!(&e, EnvError::Config { key, .. } if key == "agents"),
+            "{e}"
+        );
+        let s = e.to_string();
+        assert!(
+            s.contains("\"legs\" or \"one\"") && s.ends_with(value),
+            "{s}"
+        );
+    }
+    // per-leg observation keys are refused with one agent, not ignored
+    for (text, key) in [
+        ("agents = \"one\"\nagent_obsk = 2\n", "agent_obsk"),
+        (
+            "agents = \"one\"\nobs_neighbours = \"ring\"\n",
+            "obs_neighbours",
+        ),
+    ] {
+        let e = make("multiant", Some(text)).err().unwrap();
+        assert!(
+            matches!(&e, EnvError::Config { key: k, .. } if k == key),
+            "{e}"
+        );
+    }
+    // the default is today's four legs
+    assert_eq!(MultiAntConfig::default().agents, Agents::Legs);
+    let env = make("multiant", Some("agents = \"legs\"\n")).unwrap();
+    assert_eq!((env.spec().max_agents, env.spec().obs_dim), (4, 42));
+}
+
+#[test]
+fn the_documented_single_agent_config_builds_ant_v5() {
+    // the TOML block of docs/environments.md that sets agents = "one"
+    let doc = std::fs::read_to_string(common::root().join("docs/environments.md")).unwrap();
+    let block = doc
+        .split("```toml\n")
+        .skip(1)
+        .map(|b| b.split("```").next().unwrap())
+        .find(|b| b.contains("agents = \"one\""))
+        .expect("a toml block with agents = \"one\" in docs/environments.md");
+    let table: toml::Table = toml::from_str(block).unwrap();
+    let env_table = toml::to_string(table["env"].as_table().unwrap()).unwrap();
+    let env = make("multiant", Some(&env_table)).unwrap();
+    let spec = env.spec();
+    assert_eq!(
+        (spec.obs_dim, spec.act_dim, spec.max_agents, spec.max_steps),
+        (105, 8, 1, 1000)
+    );
 }

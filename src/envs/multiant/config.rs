@@ -1,7 +1,35 @@
 //! Configuration of Multi-Ant: every field has a default; unknown keys are rejected.
 
 use crate::envs::{EnvError, Result};
-use serde::{Deserialize, Serialize};
+use serde::{Deserialize, Deserializer, Serialize};
+
+/// Who acts on the ant.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Agents {
+    /// one agent per leg, acting on [hip, ankle] and observing MaMuJoCo's per-leg observation
+    /// (default)
+    Legs,
+    /// one agent owning every actuator, in the model's actuator order (for `models/ant.xml`
+    /// Gymnasium Ant-v5's: hip_4, ankle_4, hip_1, ankle_1, hip_2, ankle_2, hip_3, ankle_3), and
+    /// observing Ant-v5's default observation (105 dims for the ant)
+    One,
+}
+
+impl<'de> Deserialize<'de> for Agents {
+    // by hand, so that a wrong value or type is reported under the key `agents`: serde's
+    // messages ("unknown variant `x`") would make the registry report `x` as the key
+    fn deserialize<D: Deserializer<'de>>(deserializer: D) -> std::result::Result<Self, D::Error> {
+        let value = toml::Value::deserialize(deserializer)?;
+        match value.as_str() {
+            Some("legs") => Ok(Agents::Legs),
+            Some("one") => Ok(Agents::One),
+            _ => Err(serde::de::Error::custom(format!(
+                "agents must be \"legs\" or \"one\", not {value}"
+            ))),
+        }
+    }
+}
 
 /// How local rewards are paid.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -25,7 +53,9 @@ pub enum ObsNeighbours {
     Ring,
 }
 
-/// Multi-Ant: the Gymnasium ant (or an N-leg ring ant), one agent per leg.
+/// Multi-Ant: the Gymnasium ant (or an N-leg ring ant), one agent per leg, or one agent for
+/// the whole ant (`agents = "one"`; with `max_steps = 1000` it is Gymnasium Ant-v5 with its
+/// defaults, the single-agent check of the learner).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct MultiAntConfig {
@@ -33,15 +63,20 @@ pub struct MultiAntConfig {
     pub model: String,
     /// generate an N-leg ring ant instead of loading `model` (N ≥ 3)
     pub legs: Option<usize>,
+    /// "legs" (default): one agent per leg; "one": one agent owning all actuators (act_dim = nu,
+    /// 8 for the ant) that observes Ant-v5's qpos without x, y, qvel and clipped cfrc_ext of
+    /// every body but the world (105 dims for the ant)
+    pub agents: Agents,
     /// "local" (default): shares that add up to Ant-v5's reward; "team": everyone gets it all
     pub reward_mode: RewardMode,
-    /// observation depth k of MaMuJoCo: 0 (39 dims), 1 (42, default), 2 (45)
+    /// observation depth k of MaMuJoCo: 0 (39 dims), 1 (42, default), 2 (45); legs only
     pub agent_obsk: usize,
-    /// which legs count as neighbours in the observation: "auto", "all", "ring"
+    /// which legs count as neighbours in the observation: "auto", "all", "ring"; legs only
     pub obs_neighbours: ObsNeighbours,
     /// physics steps per env step (default 5: dt = 0.05 s)
     pub frame_skip: usize,
-    /// episode length in env steps (default 500, A.2; Gymnasium uses 1000)
+    /// episode length in env steps (default 500, A.2; Gymnasium uses 1000, so the single-agent
+    /// check sets 1000 with `agents = "one"`)
     pub max_steps: usize,
     /// reward per step while healthy (default 1.0)
     pub healthy_reward: f64,
@@ -66,6 +101,7 @@ impl Default for MultiAntConfig {
         MultiAntConfig {
             model: "ant".into(),
             legs: None,
+            agents: Agents::Legs,
             reward_mode: RewardMode::Local,
             agent_obsk: 1,
             obs_neighbours: ObsNeighbours::Auto,
@@ -104,6 +140,21 @@ impl MultiAntConfig {
                 return Err(bad(
                     "legs",
                     format!("{n} legs is more than the 64 supported"),
+                ));
+            }
+        }
+        // the per-leg observation keys mean nothing to one agent: refuse them rather than ignore
+        if self.agents == Agents::One {
+            if self.agent_obsk != 1 {
+                return Err(bad(
+                    "agent_obsk",
+                    "applies to agents = \"legs\" only (one agent sees Ant-v5's observation)",
+                ));
+            }
+            if self.obs_neighbours != ObsNeighbours::Auto {
+                return Err(bad(
+                    "obs_neighbours",
+                    "applies to agents = \"legs\" only (one agent sees Ant-v5's observation)",
                 ));
             }
         }

@@ -19,16 +19,30 @@
 //! cost of its own bodies and `1/N` of the rest (world, torso). Terms: `forward`, `healthy`,
 //! `ctrl`, `contact`. Unhealthy (torso z outside [0.2, 1.0] or a non-finite state) ends the
 //! episode for every leg; 500 steps truncate it.
+//!
+//! `agents = "one"` puts one agent on the same physics: it owns every actuator, in the model's
+//! actuator order (for `models/ant.xml` Ant-v5's: hip_4, ankle_4, hip_1, ankle_1, hip_2,
+//! ankle_2, hip_3, ankle_3), observes Ant-v5's default observation
+//!
+//! | idx (ant) | value |
+//! |---|---|
+//! | 0–12 | `qpos` without the free joint's x, y (Ant-v5 `qpos[2:]`: z, quaternion, 8 joints) |
+//! | 13–26 | `qvel` (14) |
+//! | 27–104 | cfrc_ext of bodies 1.. (every body but the world: 13 × 6), clipped |
+//!
+//! and is paid Ant-v5's reward (the four terms of the whole ant). With `max_steps = 1000` this
+//! is Gymnasium Ant-v5 with its defaults, except that the reset observation carries the
+//! cfrc_ext of `mj_rnePostConstraint` (zero unless the reset pose touches the floor).
 
 mod config;
 mod ring;
 
-pub use config::{MultiAntConfig, ObsNeighbours, RewardMode};
+pub use config::{Agents, MultiAntConfig, ObsNeighbours, RewardMode};
 pub use ring::ring_ant_mjcf;
 
 use super::robot::Robot;
 use super::{check_actions, AgentId, EnvError, EnvSpec, MultiAgentEnv, Result, Step};
-use crate::agents::Partition;
+use crate::agents::{Agent, Partition};
 use crate::models::Source;
 use crate::mujoco::Model;
 use rand::{RngExt, SeedableRng};
@@ -57,12 +71,15 @@ pub struct MultiAnt {
     config: MultiAntConfig,
     spec: EnvSpec,
     robot: Robot,
+    /// the legs, in leg (body-id) order; agents when `agents = "legs"`
     legs: Vec<Leg>,
+    /// bodies whose contact cost each agent pays in full, per agent
+    agent_bodies: Vec<Vec<usize>>,
     /// the torso body id
     torso: usize,
     /// first qpos / dof address of the torso's free joint
     root_adr: (usize, usize),
-    /// bodies in no leg (world, torso): their contact cost is split equally
+    /// bodies in no agent (legs: world, torso; one: world): their contact cost is split equally
     shared_bodies: Vec<usize>,
     rng: ChaCha8Rng,
     step: Step,
@@ -139,21 +156,56 @@ impl MultiAnt {
                 neighbours,
             });
         }
+        let (partition, obs_dim) = match config.agents {
+            Agents::Legs => {
+                let max_nb = legs.iter().map(|l| l.neighbours.len()).max().unwrap_or(0);
+                let max_bodies = legs.iter().map(|l| l.bodies.len()).max().unwrap_or(0);
+                let obs_dim = 4 + 6 * max_bodies + 6 + max_nb * config.agent_obsk.min(2) + 11;
+                (partition, obs_dim)
+            }
+            Agents::One => {
+                // the whole ant: torso and legs, every joint, every actuator in file order
+                // (the action order of Ant-v5)
+                let mut bodies: Vec<usize> = std::iter::once(torso)
+                    .chain(partition.agents.iter().flat_map(|a| a.bodies.clone()))
+                    .collect();
+                bodies.sort_unstable();
+                let joints: Vec<usize> = (0..model.njnt())
+                    .filter(|&j| bodies.contains(&(model.jnt_bodyid()[j] as usize)))
+                    .collect();
+                let whole = Agent {
+                    name: model.label(crate::mujoco::ObjType::Body, torso),
+                    bodies,
+                    joints,
+                    actuators: (0..model.nu()).collect(),
+                };
+                let obs_dim = model.nq() - 2 + model.nv() + 6 * (model.nbody() - 1);
+                (
+                    Partition {
+                        agents: vec![whole],
+                        ..partition
+                    },
+                    obs_dim,
+                )
+            }
+        };
+        let agent_bodies: Vec<Vec<usize>> =
+            partition.agents.iter().map(|a| a.bodies.clone()).collect();
         let shared_bodies: Vec<usize> = (0..model.nbody())
-            .filter(|b| !legs.iter().any(|l| l.bodies.contains(b)))
+            .filter(|b| !agent_bodies.iter().any(|ab| ab.contains(b)))
             .collect();
-        let max_nb = legs.iter().map(|l| l.neighbours.len()).max().unwrap_or(0);
-        let max_bodies = legs.iter().map(|l| l.bodies.len()).max().unwrap_or(0);
-        let obs_dim = 4 + 6 * max_bodies + 6 + max_nb * config.agent_obsk.min(2) + 11;
+        let n_agents = partition.agents.len();
         let robot = Robot::new(model.clone(), partition, config.frame_skip)?;
         let spec = EnvSpec {
-            name: match config.legs {
-                Some(n) => format!("multiant (ring, {n} legs)"),
-                None => "multiant".into(),
+            name: match (config.legs, config.agents) {
+                (Some(n), Agents::Legs) => format!("multiant (ring, {n} legs)"),
+                (Some(n), Agents::One) => format!("multiant (ring, {n} legs, one agent)"),
+                (None, Agents::Legs) => "multiant".into(),
+                (None, Agents::One) => "multiant (one agent)".into(),
             },
             obs_dim,
-            act_dim: 2,
-            max_agents: n,
+            act_dim: robot.act_dim,
+            max_agents: n_agents,
             dt: robot.dt(),
             max_steps: config.max_steps,
             reward_terms: REWARD_TERMS.iter().map(|s| s.to_string()).collect(),
@@ -165,6 +217,7 @@ impl MultiAnt {
             spec,
             robot,
             legs,
+            agent_bodies,
             torso,
             root_adr,
             shared_bodies,
@@ -196,7 +249,7 @@ impl MultiAnt {
         &mut self.robot.data
     }
 
-    /// Body ids of each leg, in agent order.
+    /// Body ids of each leg, in leg order (the agent order when `agents = "legs"`).
     pub fn leg_bodies(&self) -> Vec<Vec<usize>> {
         self.legs.iter().map(|l| l.bodies.clone()).collect()
     }
@@ -227,6 +280,35 @@ impl MultiAnt {
     }
 
     fn observe(&mut self) {
+        match self.config.agents {
+            Agents::Legs => self.observe_legs(),
+            Agents::One => self.observe_one(),
+        }
+        if self.config.obs_noise > 0.0 {
+            for v in self.step.obs.iter_mut() {
+                let n: f64 = self.rng.sample(StandardNormal);
+                *v += self.config.obs_noise * n;
+            }
+        }
+    }
+
+    /// Ant-v5's observation: qpos without the root's x, y; qvel; clipped cfrc_ext of bodies 1..
+    fn observe_one(&mut self) {
+        let [lo, hi] = self.config.contact_force_range;
+        let d = &self.robot.data;
+        let (qpos, qvel, cfrc) = (d.qpos(), d.qvel(), d.cfrc_ext());
+        let x = self.root_adr.0;
+        let obs = &mut self.step.obs;
+        obs.clear();
+        obs.extend_from_slice(&qpos[..x]);
+        obs.extend_from_slice(&qpos[x + 2..]);
+        obs.extend_from_slice(qvel);
+        obs.extend(cfrc[6..].iter().map(|f| f.clamp(lo, hi)));
+        debug_assert_eq!(obs.len(), self.spec.obs_dim);
+    }
+
+    /// MaMuJoCo's per-leg observation, one row per leg.
+    fn observe_legs(&mut self) {
         let [lo, hi] = self.config.contact_force_range;
         let k = self.config.agent_obsk.min(2);
         let obs_dim = self.spec.obs_dim;
@@ -259,12 +341,6 @@ impl MultiAnt {
             obs.extend_from_slice(&qpos[self.root_adr.0 + 2..self.root_adr.0 + 7]);
             obs.extend_from_slice(&qvel[self.root_adr.1..self.root_adr.1 + 6]);
         }
-        if self.config.obs_noise > 0.0 {
-            for v in obs.iter_mut() {
-                let n: f64 = self.rng.sample(StandardNormal);
-                *v += self.config.obs_noise * n;
-            }
-        }
     }
 }
 
@@ -283,7 +359,9 @@ impl MultiAgentEnv for MultiAnt {
         self.step.clear(n_terms);
         self.step.t = 0;
         self.step.alive.clear();
-        self.step.alive.extend(0..self.legs.len() as AgentId);
+        self.step
+            .alive
+            .extend(0..self.agent_bodies.len() as AgentId);
         self.observe();
         self.running = true;
         Ok(&self.step)
@@ -293,10 +371,11 @@ impl MultiAgentEnv for MultiAnt {
         if !self.running {
             return Err(EnvError::NotRunning);
         }
-        let n = self.legs.len();
+        let n = self.agent_bodies.len();
+        let act_dim = self.spec.act_dim;
         self.actions.clear();
         self.actions.extend_from_slice(actions);
-        let clipped = check_actions(&mut self.actions, &self.step.alive, 2)?;
+        let clipped = check_actions(&mut self.actions, &self.step.alive, act_dim)?;
         let n_terms = REWARD_TERMS.len();
         self.step.clear(n_terms);
         self.step.clipped_actions = clipped;
@@ -319,10 +398,10 @@ impl MultiAgentEnv for MultiAnt {
         let shared_contact: f64 = self.shared_bodies.iter().map(|&b| self.contact(b)).sum();
         let nf = n as f64;
         let mut team = [0.0; 4];
-        for (i, leg) in self.legs.iter().enumerate() {
-            let a = &self.actions[2 * i..2 * i + 2];
-            let ctrl = -self.config.ctrl_cost_weight * (a[0] * a[0] + a[1] * a[1]);
-            let own: f64 = leg.bodies.iter().map(|&b| self.contact(b)).sum();
+        for (i, bodies) in self.agent_bodies.iter().enumerate() {
+            let a = &self.actions[act_dim * i..act_dim * (i + 1)];
+            let ctrl = -self.config.ctrl_cost_weight * a.iter().map(|v| v * v).sum::<f64>();
+            let own: f64 = bodies.iter().map(|&b| self.contact(b)).sum();
             let contact = -self.config.contact_cost_weight * (own + shared_contact / nf);
             let row = [forward / nf, healthy_r / nf, ctrl, contact];
             for (t, v) in team.iter_mut().zip(row) {
@@ -358,8 +437,11 @@ impl MultiAgentEnv for MultiAnt {
     }
 
     fn neighbours(&self) -> Vec<(AgentId, AgentId)> {
-        // physical adjacency: legs next to each other around the torso
-        let n = self.legs.len() as AgentId;
+        // physical adjacency: legs next to each other around the torso (one agent: none)
+        let n = self.agent_bodies.len() as AgentId;
+        if n < 2 {
+            return Vec::new();
+        }
         let mut v: Vec<(AgentId, AgentId)> = (0..n)
             .map(|i| {
                 let j = (i + 1) % n;
