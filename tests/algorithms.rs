@@ -75,7 +75,7 @@ const CASES: &[Case] = &[
         algo: "smal",
         keys: "hidden = 16\nh_dim = 3\nm_dim = 3\ng_dim = 4\nwarmup = 20\nupdate_every = 10\n\
                batch = 8\nbuffer = 2000\nshards = 3\ncheckpoint_every = 100\nlog_every = 20\n\
-               graph_schedule = { infer_every = 2, train_every = 30 }\npg = { rollout = 20 }\n",
+               graph_schedule = { infer_every = 2, train_every = 30 }\npg = { rollout = 20, anneal_lr = false }\n",
         variants: &[
             Variant {
                 label: "pg",

@@ -64,6 +64,7 @@ fn tiny_batch(arch: &Arch, ns: &[usize], rng: &mut ChaCha8Rng) -> Batch<f64> {
         ret_s: rand_mat(1, b, 1.0, rng),
         ret_r: rand_mat(1, b, 1.0, rng),
         adv_team: rand_mat(1, b, 1.0, rng),
+        v_old: rand_mat(2, b, 1.0, rng),
         train_graph: true,
         denom: None,
         layout,
@@ -182,6 +183,43 @@ fn pg_loss_matches_finite_differences() {
     };
     check(pg(0.0), "pg");
     check(pg(0.5), "pg clipped");
+    // CleanRL's clipped value loss around the rollout's values (random v_old: some columns
+    // clipped, some not)
+    check(
+        SmalConfig {
+            learner: Learner::Pg,
+            pg: PgConfig {
+                clip: 0.5,
+                clip_value: true,
+                ..Default::default()
+            },
+            ..Default::default()
+        },
+        "pg clipped value",
+    );
+}
+
+/// A minibatch of steps picked in any order is a batch of its own: picking every step in
+/// order gives the whole batch's loss, and a contiguous pick gives the loss of
+/// `Batch::steps` over the same range.
+#[test]
+fn selected_steps_are_a_batch_of_their_own() {
+    let (arch, base) = tiny(
+        SmalConfig {
+            learner: Learner::Pg,
+            ..Default::default()
+        },
+        5,
+    );
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    let b = tiny_batch(&arch, &[3, 2, 3, 3, 2], &mut rng);
+    let value = |x: &Batch<f64>| total(&arch, &base, &base, x);
+    assert_eq!(value(&b.select(&[0, 1, 2, 3, 4])), value(&b));
+    assert_eq!(value(&b.select(&[1, 2, 3])), value(&b.steps(1, 4)));
+    let picked = b.select(&[4, 0, 2]);
+    assert_eq!(picked.layout.n, vec![2, 3, 3]);
+    assert_eq!(picked.obs.column(0), b.obs.column(b.layout.off[4]));
+    assert_eq!(picked.gate_noise.len(), 2 + 6 + 6);
 }
 
 /// An update cut into shards of consecutive steps (run in parallel by the trainer) has the

@@ -38,12 +38,23 @@ where
         Ok(_) => return Err(bad(section, "the config does not serialise to a table")),
         Err(e) => return Err(bad(section, e.to_string())),
     };
-    for (k, v) in table {
-        merged.insert(k.clone(), v.clone());
-    }
+    merge_into(&mut merged, table);
     toml::Value::Table(merged)
         .try_into()
         .map_err(|e: toml::de::Error| bad(section, e.message().trim()))
+}
+
+/// Merges `over` into `base` key by key; nested tables (`[smal.pg]`) merge recursively, so a
+/// table that names one nested key keeps the preset's others.
+fn merge_into(base: &mut toml::Table, over: &toml::Table) {
+    for (k, v) in over {
+        match (base.get_mut(k), v) {
+            (Some(toml::Value::Table(b)), toml::Value::Table(o)) => merge_into(b, o),
+            _ => {
+                base.insert(k.clone(), v.clone());
+            }
+        }
+    }
 }
 
 /// Every value must be ≥ 1; the error names the first that is not.

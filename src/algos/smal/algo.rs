@@ -35,14 +35,7 @@ impl Trainable for Trainer {
     type Config = SmalConfig;
 
     fn config(_name: &str, table: &toml::Table) -> Result<SmalConfig> {
-        let cfg: SmalConfig =
-            toml::Value::Table(table.clone())
-                .try_into()
-                .map_err(|e: toml::de::Error| {
-                    crate::algos::core::AlgoError::config("smal", e.message().trim())
-                })?;
-        cfg.validate()?;
-        Ok(cfg)
+        SmalConfig::from_table(table)
     }
     fn fresh(spec: RunSpec) -> Result<Self> {
         Trainer::new(spec)
@@ -50,14 +43,23 @@ impl Trainable for Trainer {
     fn restore(path: &Path) -> Result<Self> {
         super::checkpoint::restore(path)
     }
-    /// Both learners at the default config (`ac`: one update of batch 250 every 25 env
-    /// steps; `pg`: rollouts of 1000 steps, 4 epochs), after a warm-up of 1000 env steps.
+    /// Both learners at the default config (`ac`: one update of `batch` every `update_every`
+    /// env steps; `pg`: rollouts of `pg.rollout` steps, `pg.epochs` × `pg.minibatches` Adam
+    /// steps), after a warm-up of 1000 env steps (one rollout for `pg`).
     fn bench(env: &str, seconds: f64) -> Result<Vec<BenchFigure>> {
         let mut out = Vec::new();
-        for (label, learner, note) in [
-            ("ac", Learner::Ac, "batch 250 every 25 steps"),
-            ("pg", Learner::Pg, "rollouts of 1000 steps, 4 epochs"),
-        ] {
+        let d = SmalConfig::default();
+        let notes = [
+            format!("batch {} every {} steps", d.batch, d.update_every),
+            format!(
+                "rollouts of {} steps, {} epochs x {} minibatches",
+                d.pg.rollout, d.pg.epochs, d.pg.minibatches
+            ),
+        ];
+        for ((label, learner), note) in [("ac", Learner::Ac), ("pg", Learner::Pg)]
+            .into_iter()
+            .zip(notes)
+        {
             let smal = SmalConfig {
                 learner,
                 warmup: 1000,
@@ -68,13 +70,13 @@ impl Trainable for Trainer {
                 env: env.to_string(),
                 env_toml: String::new(),
                 seed: 0,
-                steps: 1000,
+                steps: 1000.max(d.pg.rollout as u64),
                 algo: smal,
             })?;
             let rate = crate::algos::core::run::bench_rate(&mut tr, seconds)?;
             out.push(BenchFigure {
                 algo: format!("smal/{label}"),
-                note: note.into(),
+                note,
                 detail: serde_json::json!({}),
                 env_steps_per_s: rate,
             });

@@ -22,6 +22,7 @@ use serde::{Deserialize, Serialize};
 
 use super::train::{Counters, RunSpec, SmalExtra, SmalReplay, Trainer};
 use super::{AlgoError, Result};
+use crate::algos::core::normalize::NormState;
 use crate::algos::replay::{Column, Extra, Per};
 use crate::nn::checkpoint::{self as ck, RngState};
 use crate::nn::optim::Adam;
@@ -44,6 +45,9 @@ pub struct SmalMeta {
     pub replay_first_seq: u64,
     /// length of each stored buffer field
     pub replay_lens: BTreeMap<String, usize>,
+    /// the observation and reward normalisers' state (exact bits)
+    #[serde(default)]
+    pub norm: NormState,
 }
 
 /// SMAL's extras as replay columns (`replay.<name>` in a checkpoint, after the common ones).
@@ -171,6 +175,7 @@ pub fn to_bytes(tr: &Trainer, resumable: bool) -> Result<Vec<u8>> {
         has_replay,
         replay_first_seq: tr.replay.first_seq,
         replay_lens: lens,
+        norm: NormState::capture(tr.obs_norm.as_ref(), tr.reward_scale.as_ref()),
     };
     let meta = crate::algos::core::run::checkpoint_meta(
         &meta,
@@ -245,6 +250,29 @@ pub fn restore(path: &Path) -> Result<Trainer> {
         tr.rng = rng.restore()?;
     }
     tr.counters = sm.counters.clone();
+    if tr.obs_norm.is_some() {
+        let dim = tr.env.spec().obs_dim;
+        tr.obs_norm = Some(
+            sm.norm
+                .obs_stats(dim)
+                .ok_or_else(|| AlgoError::Checkpoint {
+                    path: path.to_path_buf(),
+                    message: format!(
+                        "obs_norm is on but the checkpoint holds no stats of {dim} observations"
+                    ),
+                })?,
+        );
+    }
+    if tr.reward_scale.is_some() {
+        tr.reward_scale = Some(
+            sm.norm
+                .reward_scale()
+                .ok_or_else(|| AlgoError::Checkpoint {
+                    path: path.to_path_buf(),
+                    message: "reward_scale is on but the checkpoint holds no reward scale".into(),
+                })?,
+        );
+    }
     if sm.has_replay {
         let replay = SmalReplay::from_store(tr.replay.capacity, sm.replay_first_seq, &store)
             .map_err(|message| AlgoError::Checkpoint {

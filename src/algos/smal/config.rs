@@ -87,6 +87,19 @@ impl Default for GraphSchedule {
     }
 }
 
+/// Which defaults a `[smal]` table starts from (`preset = "…"`); keys beside it override.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Preset {
+    /// the learning defaults: the `pg` learner at the level of CleanRL's PPO (γ 0.99, lr 3e-4,
+    /// observation and reward normalisation, 2048-step rollouts in 32 minibatches × 10 epochs,
+    /// value clipping, learning-rate annealing, gradient-norm clip 0.5)
+    Default,
+    /// the paper's appendix A.2 as written (γ 0.95, lr 1e-3, one full-batch step per epoch,
+    /// no normalisation): the settings the paper's tables were made with
+    Paper,
+}
+
 /// On-policy learner options (`[smal.pg]`).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -101,6 +114,16 @@ pub struct PgConfig {
     pub epochs: usize,
     /// entropy bonus coefficient
     pub entropy_coef: f64,
+    /// minibatches per epoch: each epoch shuffles the rollout's env steps (whole steps, so the
+    /// agents' coupling through messages is kept) and takes one Adam step per minibatch
+    pub minibatches: usize,
+    /// standardise advantages per minibatch (over the whole rollout with one minibatch)
+    pub norm_adv: bool,
+    /// clip the value update to ±`clip` around the rollout's values (CleanRL's `clip_vloss`)
+    pub clip_value: bool,
+    /// anneal the learning rates of π, f and the critic linearly to 0 over the run's budget
+    /// (the schedule follows the budget: a resume that extends it changes the rates from there)
+    pub anneal_lr: bool,
 }
 
 impl Default for PgConfig {
@@ -111,6 +134,10 @@ impl Default for PgConfig {
             clip: 0.2,
             epochs: 4,
             entropy_coef: 0.0,
+            minibatches: 1,
+            norm_adv: true,
+            clip_value: false,
+            anneal_lr: false,
         }
     }
 }
@@ -119,6 +146,8 @@ impl Default for PgConfig {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SmalConfig {
+    /// the defaults the table starts from: `default` (learning defaults) or `paper` (A.2)
+    pub preset: Preset,
     /// `pg` (on-policy score function, default: it learned best per CPU second on the three
     /// paper envs, see `docs/algorithms/smal.md`) or `ac` (replay actor-critic)
     pub learner: Learner,
@@ -196,11 +225,26 @@ pub struct SmalConfig {
     pub checkpoint_replay: bool,
     /// a plain log line every this many env steps when stderr is not a terminal
     pub log_every: usize,
+    /// standardise observations by running mean and variance (clipped to ±10); the stats are
+    /// in checkpoints and evaluation uses them frozen
+    pub obs_norm: bool,
+    /// `pg` learner: divide rewards by the running standard deviation of each agent's
+    /// discounted return (clipped to ±10); episode metrics stay in raw rewards. The `ac`
+    /// learner always learns from raw rewards (as SAC does: α is in reward units)
+    pub reward_scale: bool,
 }
 
 impl Default for SmalConfig {
     fn default() -> Self {
+        Self::of_preset(Preset::Default)
+    }
+}
+
+impl SmalConfig {
+    /// The paper's appendix A.2 set (the defaults before the learning work).
+    pub fn paper() -> Self {
         Self {
+            preset: Preset::Paper,
             learner: Learner::Pg,
             message_norm: MessageNorm::Mean,
             graph_encoder: GraphEncoder::Chebyshev,
@@ -236,7 +280,60 @@ impl Default for SmalConfig {
             checkpoint_every: 50_000,
             checkpoint_replay: true,
             log_every: 5_000,
+            obs_norm: false,
+            reward_scale: false,
         }
+    }
+
+    /// The learning defaults: CleanRL-level PPO settings for the `pg` learner on top of A.2's
+    /// model sizes (see `docs/algorithms/smal.md`).
+    pub fn learning() -> Self {
+        Self {
+            preset: Preset::Default,
+            lr_policy: 3e-4,
+            lr_critic: 3e-4,
+            // A.2's 1e-2 drives the edge logits to a dead end (all closed or all open) within a
+            // few graph steps at λ = 0: see docs/algorithms/smal.md, "The graph at λ = 0"
+            lr_graph: 1e-3,
+            gamma: 0.99,
+            max_grad_norm: 0.5,
+            obs_norm: true,
+            reward_scale: true,
+            pg: PgConfig {
+                rollout: 2048,
+                gae_lambda: 0.95,
+                clip: 0.2,
+                epochs: 10,
+                entropy_coef: 0.0,
+                minibatches: 32,
+                norm_adv: true,
+                clip_value: true,
+                anneal_lr: true,
+            },
+            ..Self::paper()
+        }
+    }
+
+    /// The defaults of a preset.
+    pub fn of_preset(p: Preset) -> Self {
+        match p {
+            Preset::Default => Self::learning(),
+            Preset::Paper => Self::paper(),
+        }
+    }
+
+    /// Parses a `[smal]` table: the `preset` key picks the defaults, the other keys override
+    /// them (nested tables such as `[smal.pg]` merge key by key). Unknown keys and wrong types
+    /// are errors that name the key.
+    pub fn from_table(table: &toml::Table) -> Result<Self, super::AlgoError> {
+        let cfg = crate::algos::core::config::from_table(
+            table,
+            "smal",
+            Preset::Default,
+            Self::of_preset,
+        )?;
+        cfg.validate()?;
+        Ok(cfg)
     }
 }
 
@@ -268,6 +365,7 @@ impl SmalConfig {
             ),
             ("pg.rollout", self.pg.rollout),
             ("pg.epochs", self.pg.epochs),
+            ("pg.minibatches", self.pg.minibatches),
             ("checkpoint_every", self.checkpoint_every),
             ("log_every", self.log_every),
         ])?;

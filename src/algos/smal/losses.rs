@@ -71,6 +71,9 @@ pub struct Batch<T: Scalar> {
     pub ret_r: DMatrix<T>,
     /// the raw team advantage of the column's step (1, B) (pg)
     pub adv_team: DMatrix<T>,
+    /// the critic's values when the rollout ended, rows (R̂, raw R) (2, B), for value clipping
+    /// (pg; empty without it)
+    pub v_old: DMatrix<T>,
     /// whether the graph term is part of this loss
     pub train_graph: bool,
     /// the (columns, steps) the loss's means divide by; `None`: this batch's own. A shard of a
@@ -167,8 +170,85 @@ impl<T: Scalar> Batch<T> {
             ret_s: cut(&self.ret_s),
             ret_r: cut(&self.ret_r),
             adv_team: cut(&self.adv_team),
+            v_old: cut(&self.v_old),
             train_graph: self.train_graph,
             denom: self.denom,
+        }
+    }
+
+    /// The steps `ks` (any order) as a batch of their own: own layout, columns gathered,
+    /// divided by its own sizes (a minibatch).
+    pub fn select(&self, ks: &[usize]) -> Batch<T> {
+        let l = &self.layout;
+        let cols = l.cols();
+        let idx: Vec<usize> = ks
+            .iter()
+            .flat_map(|&k| l.off[k]..l.off[k] + l.n[k])
+            .collect();
+        let gather = |m: &DMatrix<T>| {
+            if m.ncols() == cols && cols > 0 {
+                DMatrix::from_fn(m.nrows(), idx.len(), |r, c| m[(r, idx[c])])
+            } else {
+                m.clone()
+            }
+        };
+        let per_step = |v: &Vec<DMatrix<T>>| {
+            if v.len() == l.steps() {
+                ks.iter().map(|&k| v[k].clone()).collect()
+            } else {
+                v.clone()
+            }
+        };
+        let mut pair_off = Vec::with_capacity(l.steps() + 1);
+        pair_off.push(0);
+        for &n in &l.n {
+            pair_off.push(pair_off.last().copied().unwrap_or(0) + n * n.saturating_sub(1));
+        }
+        let gate_noise = if self.gate_noise.len() == pair_off[l.steps()] {
+            ks.iter()
+                .flat_map(|&k| {
+                    self.gate_noise[pair_off[k]..pair_off[k + 1]]
+                        .iter()
+                        .copied()
+                })
+                .collect()
+        } else {
+            self.gate_noise.clone()
+        };
+        Batch {
+            layout: Layout::from_counts(&ks.iter().map(|&k| l.n[k]).collect::<Vec<_>>()),
+            obs: gather(&self.obs),
+            h: gather(&self.h),
+            m: gather(&self.m),
+            mbar: gather(&self.mbar),
+            u: gather(&self.u),
+            r: gather(&self.r),
+            done: gather(&self.done),
+            next_obs: gather(&self.next_obs),
+            next_h: gather(&self.next_h),
+            next_mbar: gather(&self.next_mbar),
+            v: per_step(&self.v),
+            v_share: per_step(&self.v_share),
+            h_src: gather(&self.h_src),
+            g_src: per_step(&self.g_src),
+            has_prev: if self.has_prev.len() == cols {
+                idx.iter().map(|&c| self.has_prev[c]).collect()
+            } else {
+                self.has_prev.clone()
+            },
+            prev_in: gather(&self.prev_in),
+            eps_next: gather(&self.eps_next),
+            eps_act: gather(&self.eps_act),
+            eps_graph: gather(&self.eps_graph),
+            gate_noise,
+            logp_old: gather(&self.logp_old),
+            adv: gather(&self.adv),
+            ret_s: gather(&self.ret_s),
+            ret_r: gather(&self.ret_r),
+            adv_team: gather(&self.adv_team),
+            v_old: gather(&self.v_old),
+            train_graph: self.train_graph,
+            denom: None,
         }
     }
 }
@@ -514,8 +594,27 @@ pub fn pg_loss<T: Scalar>(
     let mut dv = DMatrix::zeros(2, cols);
     let half = T::of_f64(0.5);
     let mut lc = T::zero();
+    let clip_v = cfg.pg.clip_value && cfg.pg.clip > 0.0 && b.v_old.ncols() == cols;
+    let eps_v = T::of_f64(cfg.pg.clip);
     for c in 0..cols {
         let (es, er) = (v[(0, c)] - b.ret_s[(0, c)], v[(1, c)] - b.ret_r[(0, c)]);
+        if clip_v {
+            // CleanRL's clipped value loss: max of the plain and the clipped error, per head
+            for (row, e, ret) in [(0, es, b.ret_s[(0, c)]), (1, er, b.ret_r[(0, c)])] {
+                let old = b.v_old[(row, c)];
+                let dvc = (v[(row, c)] - old).clamp(-eps_v, eps_v);
+                let ec = old + dvc - ret;
+                if e * e >= ec * ec {
+                    lc += half * e * e * inv_b;
+                    dv[(row, c)] = e * inv_b;
+                } else {
+                    lc += half * ec * ec * inv_b;
+                    let inside = (v[(row, c)] - old).abs() < eps_v;
+                    dv[(row, c)] = if inside { ec * inv_b } else { T::zero() };
+                }
+            }
+            continue;
+        }
         lc += half * (es * es + er * er) * inv_b;
         dv[(0, c)] = es * inv_b;
         dv[(1, c)] = er * inv_b;

@@ -13,6 +13,7 @@
 use std::time::Instant;
 
 use nalgebra::DMatrix;
+use rand::seq::SliceRandom;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
@@ -22,6 +23,7 @@ use super::config::{GraphKind, Learner, SmalConfig};
 use super::losses::{critic_input, loss_with, Batch, LossCaches, LossStats};
 use super::networks::{build, messages, shared_rewards, Arch, Layout, PolicyHead, Stores};
 use super::Result;
+use crate::algos::core::normalize::{RewardScale, RunningStats};
 use crate::algos::core::{EpisodeRow, Metrics, Observer, UpdateRow};
 use crate::algos::replay::{Replay, StepRecord};
 use crate::algos::returns::gae;
@@ -90,6 +92,10 @@ pub struct Trainer {
     v_cache: std::collections::HashMap<u64, (u64, Vec<f32>)>,
     ep: Episode,
     last_time: Option<(Instant, u64)>,
+    /// running observation stats (`obs_norm`), updated while training, frozen in evaluation
+    pub obs_norm: Option<RunningStats>,
+    /// reward scale by the running return spread (`reward_scale`)
+    pub reward_scale: Option<RewardScale>,
     /// per-shard parameter copies and layer caches of the updates (derived, not checkpointed)
     work: Vec<ShardWork>,
 }
@@ -131,6 +137,10 @@ impl Trainer {
             v_cache: Default::default(),
             ep: Episode::default(),
             last_time: None,
+            obs_norm: c.obs_norm.then(|| RunningStats::new(es.obs_dim)),
+            // the ac learner keeps raw rewards (as SAC does): its entropy weight α is in reward units
+            reward_scale: (c.reward_scale && c.learner == Learner::Pg)
+                .then(|| RewardScale::new(es.max_agents, c.gamma)),
             work: Vec::new(),
             spec,
         })
@@ -295,14 +305,15 @@ impl Trainer {
             cfg.gamma,
             cfg.pg.gae_lambda,
         );
-        let mean = adv.iter().sum::<f64>() / cols as f64;
-        let std = (adv.iter().map(|a| (a - mean).powi(2)).sum::<f64>() / cols as f64)
-            .sqrt()
-            .max(1e-8);
         let row_of = |x: Vec<f64>| {
             DMatrix::from_row_slice(1, cols, &x.iter().map(|&v| v as f32).collect::<Vec<_>>())
         };
-        b.adv = row_of(adv.iter().map(|a| (a - mean) / std).collect());
+        let minibatches = cfg.pg.minibatches.clamp(1, b.layout.steps().max(1));
+        b.adv = if cfg.pg.norm_adv && minibatches == 1 {
+            row_of(standardised(&adv))
+        } else {
+            row_of(adv)
+        };
         b.ret_s = row_of(ret_s);
         b.ret_r = row_of(ret_r);
         let mut team = vec![0.0; cols];
@@ -311,16 +322,55 @@ impl Trainer {
             team[off..off + n].iter_mut().for_each(|t| *t = s);
         }
         b.adv_team = row_of(team);
+        if cfg.pg.clip_value {
+            b.v_old = v;
+        }
+        if cfg.pg.anneal_lr {
+            // linear to 0 over the budget, as CleanRL: this update's fraction of it left
+            let total = self.spec.steps.max(1) as f64;
+            let before = self.counters.step.saturating_sub(cfg.pg.rollout as u64);
+            let left = 1.0 - before as f64 / total;
+            let frac = left.clamp(0.0, 1.0) as f32;
+            self.opt_agent.lr = cfg.lr_policy as f32 * frac;
+            self.opt_critic.lr = cfg.lr_critic as f32 * frac;
+        }
         let epochs = if cfg.pg.clip > 0.0 { cfg.pg.epochs } else { 1 };
         let mut stats = LossStats::default();
-        let mut shards = b.shards(cfg.shards);
-        for e in 0..epochs {
-            for s in &mut shards {
-                s.train_graph = train_graph && e == 0;
+        if minibatches == 1 {
+            let mut shards = b.shards(cfg.shards);
+            for e in 0..epochs {
+                for s in &mut shards {
+                    s.train_graph = train_graph && e == 0;
+                }
+                let s = self.step_on(&shards)?;
+                if e == 0 {
+                    stats = s;
+                }
             }
-            let s = self.step_on(&shards)?;
-            if e == 0 {
-                stats = s;
+        } else {
+            // --- update: minibatches --- whole env steps, reshuffled every epoch
+            let steps = b.layout.steps();
+            let mut order: Vec<usize> = (0..steps).collect();
+            for e in 0..epochs {
+                order.shuffle(&mut self.rng);
+                for i in 0..minibatches {
+                    let ks = &order[i * steps / minibatches..(i + 1) * steps / minibatches];
+                    let mut mb = b.select(ks);
+                    if cfg.pg.norm_adv {
+                        let a: Vec<f64> = mb.adv.iter().map(|&x| x as f64).collect();
+                        let z = standardised(&a);
+                        mb.adv = DMatrix::from_row_slice(
+                            1,
+                            z.len(),
+                            &z.iter().map(|&x| x as f32).collect::<Vec<_>>(),
+                        );
+                    }
+                    mb.train_graph = train_graph && e == 0 && i == 0;
+                    let s = self.step_on(&mb.shards(cfg.shards))?;
+                    if e == 0 && i == 0 {
+                        stats = s;
+                    }
+                }
             }
         }
         b.train_graph = train_graph;
@@ -602,7 +652,13 @@ impl Trainer {
         let cfg = self.arch.cfg.clone();
         let n = self.ep.ids.len();
         let od = self.env.spec().obs_dim;
-        let obs64 = self.env.last().obs.clone();
+        let mut obs64 = self.env.last().obs.clone();
+        if let Some(st) = &mut self.obs_norm {
+            if !deterministic {
+                st.update(&obs64);
+            }
+            obs64 = st.normalise(&obs64);
+        }
         let obs = DMatrix::from_fn(od, n, |r, c| obs64[c * od + r] as f32);
         // --- rollout: act ---
         let layout = Layout::from_counts(&[n]);
@@ -672,7 +728,14 @@ impl Trainer {
             self.ep.ids = alive.clone();
         }
         let mbar_next = self.received(&m_next, &self.ep.v);
-        // --- store: the transition of every agent that acted ---
+        // --- store: the transition of every agent that acted (rewards scaled when asked) ---
+        let rewards = match (&mut self.reward_scale, deterministic) {
+            (Some(rs), false) => {
+                let slots: Vec<usize> = acted.iter().map(|&id| id as usize).collect();
+                rs.scale(&slots, &step.reward, &step.terminated)
+            }
+            _ => step.reward.clone(),
+        };
         let mut rec = SmalRecord {
             ids: acted.clone(),
             prev: self.ep.prev_seq,
@@ -688,7 +751,7 @@ impl Trainer {
                 .extend(x.column(c).rows(d.obs + d.h, d.m).iter());
             rec.u.extend(head.dist.u.column(c).iter());
             rec.logp.push(head.dist.logp[(0, c)]);
-            rec.r.push(step.reward[c] as f32);
+            rec.r.push(rewards[c] as f32);
             rec.done.push(if step.terminated[c] { 1.0 } else { 0.0 });
             match alive
                 .iter()
@@ -696,8 +759,13 @@ impl Trainer {
                 .filter(|_| !step.terminated[c])
             {
                 Some(k) => {
-                    rec.next_obs
-                        .extend(step.obs_row(k, od).iter().map(|&v| v as f32));
+                    let row = step.obs_row(k, od);
+                    match &self.obs_norm {
+                        Some(st) => rec
+                            .next_obs
+                            .extend(st.normalise(row).iter().map(|&v| v as f32)),
+                        None => rec.next_obs.extend(row.iter().map(|&v| v as f32)),
+                    }
                     rec.extra.next_h.extend(h_next.column(k).iter());
                     rec.extra.next_mbar.extend(mbar_next.column(k).iter());
                 }
@@ -851,6 +919,16 @@ pub type SmalRecord = StepRecord<SmalExtra>;
 
 /// SMAL's replay (ac) or rollout (pg) buffer.
 pub type SmalReplay = Replay<SmalExtra>;
+
+/// `x` minus its mean, over its standard deviation (at least 1e-8).
+fn standardised(x: &[f64]) -> Vec<f64> {
+    let n = x.len().max(1) as f64;
+    let mean = x.iter().sum::<f64>() / n;
+    let std = (x.iter().map(|a| (a - mean).powi(2)).sum::<f64>() / n)
+        .sqrt()
+        .max(1e-8);
+    x.iter().map(|a| (a - mean) / std).collect()
+}
 
 fn to_mat(data: &[f32], rows: usize, cols: usize) -> DMatrix<f32> {
     DMatrix::from_column_slice(rows, cols, &data[..rows * cols])

@@ -1,0 +1,222 @@
+//! Running normalisation of observations and rewards, as CleanRL's PPO gets it from
+//! Gymnasium's `NormalizeObservation` and `NormalizeReward` wrappers: a running mean and
+//! variance (Chan et al.'s parallel update, starting from a count of 1e-4), observations
+//! standardised and clipped to ±10, rewards divided by the running standard deviation of each
+//! agent's discounted return and clipped to ±10. The state is kept in checkpoints as f64 bits,
+//! so a resumed run normalises exactly as one run straight through.
+
+use serde::{Deserialize, Serialize};
+
+/// Clip of normalised observations and scaled rewards.
+pub const CLIP: f64 = 10.0;
+/// Added to variances before the square root.
+pub const EPS: f64 = 1e-8;
+
+/// A running mean and variance per coordinate.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RunningStats {
+    /// samples seen (starts at 1e-4 as Gymnasium's RunningMeanStd)
+    pub count: f64,
+    /// running mean, shape (dim,)
+    pub mean: Vec<f64>,
+    /// running population variance, shape (dim,)
+    pub var: Vec<f64>,
+}
+
+impl RunningStats {
+    /// Stats of `dim` coordinates: mean 0, variance 1, count 1e-4.
+    pub fn new(dim: usize) -> Self {
+        Self {
+            count: 1e-4,
+            mean: vec![0.0; dim],
+            var: vec![1.0; dim],
+        }
+    }
+
+    /// Adds a batch of `rows.len() / dim` samples, row-major (sample k is
+    /// `rows[k·dim .. (k+1)·dim]`).
+    pub fn update(&mut self, rows: &[f64]) {
+        let dim = self.mean.len();
+        if dim == 0 || rows.is_empty() {
+            return;
+        }
+        let n = (rows.len() / dim) as f64;
+        let total = self.count + n;
+        for i in 0..dim {
+            let col = rows.iter().skip(i).step_by(dim);
+            let bm = col.clone().sum::<f64>() / n;
+            let bv = col.map(|x| (x - bm) * (x - bm)).sum::<f64>() / n;
+            let delta = bm - self.mean[i];
+            let m2 = self.var[i] * self.count + bv * n + delta * delta * self.count * n / total;
+            self.mean[i] += delta * n / total;
+            self.var[i] = m2 / total;
+        }
+        self.count = total;
+    }
+
+    /// `x` standardised coordinate-wise (row-major samples) and clipped to ±[`CLIP`].
+    pub fn normalise(&self, x: &[f64]) -> Vec<f64> {
+        let dim = self.mean.len().max(1);
+        x.iter()
+            .enumerate()
+            .map(|(k, &v)| {
+                let i = k % dim;
+                ((v - self.mean[i]) / (self.var[i] + EPS).sqrt()).clamp(-CLIP, CLIP)
+            })
+            .collect()
+    }
+}
+
+/// Rewards divided by the running standard deviation of each agent's discounted return
+/// (Gymnasium's `NormalizeReward`, one return per agent slot).
+#[derive(Clone, Debug, PartialEq)]
+pub struct RewardScale {
+    /// discount of the return whose spread is tracked
+    pub gamma: f64,
+    /// each agent slot's running discounted return, shape (slots,)
+    pub ret: Vec<f64>,
+    /// stats of the returns
+    pub stats: RunningStats,
+}
+
+impl RewardScale {
+    /// A scaler for `slots` agent slots.
+    pub fn new(slots: usize, gamma: f64) -> Self {
+        Self {
+            gamma,
+            ret: vec![0.0; slots],
+            stats: RunningStats::new(1),
+        }
+    }
+
+    /// The scaled rewards of agents `slots` (their raw rewards `r`); `done[k]` resets agent
+    /// k's return after this step.
+    pub fn scale(&mut self, slots: &[usize], r: &[f64], done: &[bool]) -> Vec<f64> {
+        let mut rets = Vec::with_capacity(slots.len());
+        for (&s, &x) in slots.iter().zip(r) {
+            self.ret[s] = self.ret[s] * self.gamma + x;
+            rets.push(self.ret[s]);
+        }
+        self.stats.update(&rets);
+        let sd = (self.stats.var[0] + EPS).sqrt();
+        for (&s, &d) in slots.iter().zip(done) {
+            if d {
+                self.ret[s] = 0.0;
+            }
+        }
+        r.iter().map(|x| (x / sd).clamp(-CLIP, CLIP)).collect()
+    }
+}
+
+/// The normalisers' state as exact f64 bits (checkpoint metadata).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct NormState {
+    /// observation stats: count, then means, then variances (f64 bits)
+    pub obs: Option<Vec<u64>>,
+    /// reward scale: gamma, count, mean, var, then the returns (f64 bits)
+    pub reward: Option<Vec<u64>>,
+}
+
+fn bits(v: impl IntoIterator<Item = f64>) -> Vec<u64> {
+    v.into_iter().map(f64::to_bits).collect()
+}
+
+impl NormState {
+    /// Captures the normalisers.
+    pub fn capture(obs: Option<&RunningStats>, reward: Option<&RewardScale>) -> Self {
+        Self {
+            obs: obs.map(|s| {
+                bits(
+                    std::iter::once(s.count)
+                        .chain(s.mean.iter().copied())
+                        .chain(s.var.iter().copied()),
+                )
+            }),
+            reward: reward.map(|r| {
+                bits(
+                    [r.gamma, r.stats.count, r.stats.mean[0], r.stats.var[0]]
+                        .into_iter()
+                        .chain(r.ret.iter().copied()),
+                )
+            }),
+        }
+    }
+
+    /// Restores observation stats of `dim` coordinates; `None` when none were stored or the
+    /// size does not fit.
+    pub fn obs_stats(&self, dim: usize) -> Option<RunningStats> {
+        let v: Vec<f64> = self
+            .obs
+            .as_ref()?
+            .iter()
+            .map(|&b| f64::from_bits(b))
+            .collect();
+        (v.len() == 1 + 2 * dim).then(|| RunningStats {
+            count: v[0],
+            mean: v[1..1 + dim].to_vec(),
+            var: v[1 + dim..].to_vec(),
+        })
+    }
+
+    /// Restores the reward scale; `None` when none was stored.
+    pub fn reward_scale(&self) -> Option<RewardScale> {
+        let v: Vec<f64> = self
+            .reward
+            .as_ref()?
+            .iter()
+            .map(|&b| f64::from_bits(b))
+            .collect();
+        (v.len() >= 4).then(|| RewardScale {
+            gamma: v[0],
+            ret: v[4..].to_vec(),
+            stats: RunningStats {
+                count: v[1],
+                mean: vec![v[2]],
+                var: vec![v[3]],
+            },
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn batched_updates_match_the_plain_mean_and_variance() {
+        let xs: Vec<f64> = (0..40)
+            .map(|k| ((k * 7919) % 97) as f64 * 0.3 - 5.0)
+            .collect();
+        let mut s = RunningStats::new(2);
+        for chunk in xs.chunks(6) {
+            s.update(chunk);
+        }
+        for i in 0..2 {
+            let col: Vec<f64> = xs.iter().skip(i).step_by(2).copied().collect();
+            let m = col.iter().sum::<f64>() / col.len() as f64;
+            let v = col.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / col.len() as f64;
+            // the 1e-4 prior sample moves them only slightly
+            assert!(
+                (s.mean[i] - m).abs() < 1e-4 * (1.0 + m.abs()),
+                "{} {m}",
+                s.mean[i]
+            );
+            assert!((s.var[i] - v).abs() < 1e-3 * (1.0 + v), "{} {v}", s.var[i]);
+        }
+        let z = s.normalise(&[1e9, -1e9]);
+        assert_eq!(z, vec![CLIP, -CLIP]);
+    }
+
+    #[test]
+    fn reward_scale_resets_returns_and_round_trips() {
+        let mut r = RewardScale::new(3, 0.99);
+        let a = r.scale(&[0, 2], &[1.0, 2.0], &[false, true]);
+        assert_eq!(r.ret, vec![1.0, 0.0, 0.0]);
+        assert!(a[0] > 0.0 && a[1] > a[0]);
+        let obs = RunningStats::new(4);
+        let st = NormState::capture(Some(&obs), Some(&r));
+        assert_eq!(st.obs_stats(4), Some(obs));
+        assert_eq!(st.obs_stats(5), None);
+        assert_eq!(st.reward_scale(), Some(r));
+    }
+}
