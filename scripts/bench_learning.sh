@@ -1,43 +1,102 @@
 #!/usr/bin/env bash
-# A learning benchmark (not a test): one algorithm with its default config on one env for a
-# fixed budget and 3 seeds, against the random policy; keeps each run's episodes.csv and text
-# curve and prints the final returns.
-# Usage: scripts/bench_learning.sh [ENV] [STEPS] [ALGO] [OUT_DIR]   (ALGO: smal, maddpg, cmaddpg, ic3net, trpo)
-# The binary is $SMAL_BIN when set (no build), else built into ${CARGO_TARGET_DIR:-target}.
+# A learning benchmark (not a test): one algorithm on one env for a fixed budget and 3 seeds
+# (2 at a time, one thread each), then the deterministic policy of each run evaluated on 10
+# episodes, against the zero and random policies. Keeps each run's episodes.csv and text curve
+# and writes summary.txt and summary.json (env, algo, steps, seeds, final_mean, final_std and
+# the task metrics by name) into OUT_DIR.
+# Usage: scripts/bench_learning.sh ENV STEPS [ALGO] [OUT_DIR] [CONFIG.toml] [NAME]
+#   ALGO: smal (default), maddpg, cmaddpg, ic3net, trpo; CONFIG: a `smal train --config` file;
+#   NAME: the env's name in the summary (default ENV; e.g. ant1 for the single-agent ant).
+# Runs go to ${RUNS:-runs/bench}/NAME_ALGO/; an interrupted benchmark started again resumes
+# each unfinished run from its last checkpoint. The binary is $SMAL_BIN when set (no build).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 env="${1:-waterworld}"
 steps="${2:-100000}"
 algo="${3:-smal}"
-out="${4:-docs/results/${env}_${algo}}"
+name="${6:-$env}"
+out="${4:-docs/results/${name}_${algo}}"
+config="${5:-}"
 if [ -n "${SMAL_BIN:-}" ]; then
   smal="$SMAL_BIN"
 else
   cargo build --release --quiet
   smal="${CARGO_TARGET_DIR:-target}/release/smal"
 fi
-mkdir -p "$out"
-tmp=$(mktemp -d)
+runs="${RUNS:-runs/bench}/${name}_${algo}"
+mkdir -p "$out" "$runs"
+cfg_args=()
+[ -n "$config" ] && cfg_args=(--config "$config")
+one_seed() {
+  local seed=$1 dir
+  dir=$(ls -d "$runs"/"${env}"__"${algo}"__"${seed}"__* 2>/dev/null | head -1 || true)
+  if [ -n "$dir" ] && [ -f "$dir/done" ]; then return 0; fi
+  if [ -n "$dir" ]; then
+    RAYON_NUM_THREADS=1 $smal train --resume "$dir" --steps "$steps" > "$runs/log_$seed.txt" 2>&1
+  else
+    RAYON_NUM_THREADS=1 $smal train --env "$env" --algo "$algo" "${cfg_args[@]}" --steps "$steps" \
+      --seed "$seed" --out "$runs" > "$runs/log_$seed.txt" 2>&1
+    dir=$(ls -d "$runs"/"${env}"__"${algo}"__"${seed}"__* | head -1)
+  fi
+  $smal eval "$dir" --episodes 10 --seed 1000 --out "$dir/eval.csv" > "$runs/eval_$seed.txt"
+  touch "$dir/done"
+}
+one_seed 0 & one_seed 1 & wait
+one_seed 2
 for seed in 0 1 2; do
-  $smal train --env "$env" --algo "$algo" --steps "$steps" --seed "$seed" --out "$tmp" > "$tmp/log_$seed.txt" 2>&1
-  run=$(ls -d "$tmp"/"${env}"__"${algo}"__"${seed}"__* | head -1)
-  cp "$run/episodes.csv" "$out/episodes_seed$seed.csv"
-  sed -n '/^team return per episode/,/^ *+-/p' "$tmp/log_$seed.txt" > "$out/curve_seed$seed.txt"
+  dir=$(ls -d "$runs"/"${env}"__"${algo}"__"${seed}"__* | head -1)
+  cp "$dir/episodes.csv" "$out/episodes_seed$seed.csv"
+  cp "$dir/updates.csv" "$out/updates_seed$seed.csv"
+  cp "$dir/eval.csv" "$out/eval_seed$seed.csv"
+  sed -n '/^team return per episode/,/^ *+-/p' "$runs/log_$seed.txt" > "$out/curve_seed$seed.txt" || true
 done
-$smal rollout --env "$env" --policy random --episodes 20 --seed 0 > "$out/random.txt"
-python3 - "$out" "$steps" "$algo" "$env" <<'PY'
-import csv, sys, statistics as st
-out, steps, algo, env = sys.argv[1:5]
-lines = [f"{algo} (default config) on {env}, {steps} env steps per seed; team return",
-         "seed | episodes | first 10 | last 10"]
-finals = []
-for seed in range(3):
-    r = [float(x["team_return"]) for x in csv.DictReader(open(f"{out}/episodes_seed{seed}.csv"))]
-    finals.append(st.mean(r[-10:]))
-    lines.append(f"{seed} | {len(r)} | {st.mean(r[:10]):.1f} | {st.mean(r[-10:]):.1f}")
-lines.append(f"final (last 10 episodes, mean over seeds): {st.mean(finals):.1f} ± {st.pstdev(finals):.1f}")
-lines.append("random policy: " + open(f"{out}/random.txt").readline().strip())
+$smal rollout --env "$env" "${cfg_args[@]}" --policy random --episodes 20 --seed 0 --out "$out/random.csv" > "$out/random.txt"
+$smal rollout --env "$env" "${cfg_args[@]}" --policy zero --episodes 5 --seed 0 --out "$out/zero.csv" > "$out/zero.txt"
+python3 - "$out" "$steps" "$algo" "$name" "$env" <<'PY'
+import csv, json, sys, statistics as st
+out, steps, algo, name, env = sys.argv[1:6]
+def rows(p): return list(csv.DictReader(open(p)))
+def task(eps):
+    """task metrics of training episodes, by name"""
+    m = {}
+    L = [float(e["length"]) for e in eps]
+    if "reward/forward" in eps[0]:
+        # forward reward per step is the torso's x velocity (m/s) summed over agents
+        m["forward_speed_mps"] = st.mean(float(e["reward/forward"]) / max(1.0, float(e["length"])) for e in eps)
+    for k in eps[0]:
+        if k.startswith("reward/"):
+            m[k[7:] + "_per_episode"] = st.mean(float(e[k]) for e in eps)
+    m["episode_length"] = st.mean(L)
+    m["edges"] = st.mean(float(e["edges"]) for e in eps)
+    return m
+seeds, finals, per_seed = [0, 1, 2], [], []
+for s in seeds:
+    ev = [float(r["team_return"]) for r in rows(f"{out}/eval_seed{s}.csv")]
+    eps = rows(f"{out}/episodes_seed{s}.csv")
+    last = eps[-20:]
+    finals.append(st.mean(ev))
+    per_seed.append({"seed": s, "eval_return": st.mean(ev), "episodes": len(eps),
+                     "first10_train_return": st.mean(float(e["team_return"]) for e in eps[:10]),
+                     "last20_train_return": st.mean(float(e["team_return"]) for e in last),
+                     "task_last20": task(last)})
+def policy_return(txt):
+    return open(txt).readline().strip()
+summary = {"env": name, "env_id": env, "algo": algo, "steps": int(steps), "seeds": seeds,
+           "final_mean": st.mean(finals), "final_std": st.pstdev(finals),
+           "final": "mean over seeds of the deterministic policy's return on 10 evaluation episodes",
+           "task": {k: st.mean(p["task_last20"][k] for p in per_seed) for k in per_seed[0]["task_last20"]},
+           "per_seed": per_seed,
+           "random_policy": policy_return(f"{out}/random.txt"),
+           "zero_policy": policy_return(f"{out}/zero.txt")}
+json.dump(summary, open(f"{out}/summary.json", "w"), indent=1)
+lines = [f"{algo} on {name} ({env}), {steps} env steps per seed",
+         "seed | episodes | first 10 (train) | last 20 (train) | eval (10 episodes, deterministic)"]
+for p in per_seed:
+    lines.append(f"{p['seed']} | {p['episodes']} | {p['first10_train_return']:.1f} | {p['last20_train_return']:.1f} | {p['eval_return']:.1f}")
+lines.append(f"final (eval, mean over seeds): {summary['final_mean']:.1f} ± {summary['final_std']:.1f}")
+lines.append("task (last 20 training episodes, mean over seeds): " + ", ".join(f"{k} {v:.3f}" for k, v in summary["task"].items()))
+lines.append("random policy: " + summary["random_policy"])
+lines.append("zero policy: " + summary["zero_policy"])
 open(f"{out}/summary.txt", "w").write("\n".join(lines) + "\n")
 print("\n".join(lines))
 PY
-rm -rf "$tmp"

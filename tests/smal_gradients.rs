@@ -10,7 +10,7 @@ use smal::algos::smal::config::{
     Gate, GraphEncoder, Learner, MessageNorm, Mode, PgConfig, SmalConfig,
 };
 use smal::algos::smal::losses::{loss, Batch};
-use smal::algos::smal::networks::{build, Arch, Layout, Stores};
+use smal::algos::smal::networks::{build, Arch, Layout, PolicyHead, Stores};
 use smal::nn::gradcheck::{compare, STEP};
 use smal::nn::params::ParamStore;
 
@@ -280,6 +280,27 @@ fn shards_add_up_to_the_whole_batch() {
                     );
                 }
             }
+        }
+    }
+}
+
+/// `init_sigma` sets the policy's initial σ through the bias of its log-σ outputs; CleanRL's
+/// orthogonal init (gain 0.01 on π's output) keeps the input's effect on it small.
+#[test]
+fn the_policy_starts_at_init_sigma() {
+    for sigma in [1.0, 0.3] {
+        let cfg = SmalConfig {
+            init_sigma: sigma,
+            ..Default::default()
+        };
+        let mut rng = ChaCha8Rng::seed_from_u64(4);
+        let (arch, stores) = build::<f64, _>(&cfg, 6, 3, 4, &mut rng).unwrap();
+        let x = DMatrix::from_fn(arch.dims.pi_in(), 5, |r, c| ((r * 7 + c) as f64).sin());
+        let mut cache = Default::default();
+        let out = arch.pi.forward(&stores.agent, &x, &mut cache).unwrap().clone();
+        let head = PolicyHead::sample(&out, &DMatrix::zeros(3, 5), true).unwrap();
+        for &ls in head.dist.log_std.iter() {
+            assert!((ls.exp() - sigma).abs() < 0.05 * sigma, "σ {} vs {sigma}", ls.exp());
         }
     }
 }

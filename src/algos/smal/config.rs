@@ -100,6 +100,16 @@ pub enum Preset {
     Paper,
 }
 
+/// The hidden-layer activation of π and the critic.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Hidden {
+    /// max(x, 0) (A.2)
+    Relu,
+    /// tanh (CleanRL's PPO)
+    Tanh,
+}
+
 /// On-policy learner options (`[smal.pg]`).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -228,6 +238,14 @@ pub struct SmalConfig {
     /// standardise observations by running mean and variance (clipped to ±10); the stats are
     /// in checkpoints and evaluation uses them frozen
     pub obs_norm: bool,
+    /// hidden activation of π and the critic: `relu` (A.2) or `tanh` (CleanRL)
+    pub activation: Hidden,
+    /// orthogonal init of π and the critic with CleanRL's gains (√2 hidden, 0.01 on π's output,
+    /// 1 on the critic's); false: uniform fan-in init (A.2)
+    pub orthogonal_init: bool,
+    /// the policy's initial σ (every action dimension), set through the bias of π's log-σ
+    /// outputs; 0: whatever the init gives (about 0.1)
+    pub init_sigma: f64,
     /// `pg` learner: divide rewards by the running standard deviation of each agent's
     /// discounted return (clipped to ±10); episode metrics stay in raw rewards. The `ac`
     /// learner always learns from raw rewards (as SAC does: α is in reward units)
@@ -282,6 +300,9 @@ impl SmalConfig {
             log_every: 5_000,
             obs_norm: false,
             reward_scale: false,
+            activation: Hidden::Relu,
+            orthogonal_init: false,
+            init_sigma: 0.0,
         }
     }
 
@@ -299,6 +320,9 @@ impl SmalConfig {
             max_grad_norm: 0.5,
             obs_norm: true,
             reward_scale: true,
+            activation: Hidden::Tanh,
+            orthogonal_init: true,
+            init_sigma: 1.0,
             pg: PgConfig {
                 rollout: 2048,
                 gae_lambda: 0.95,
@@ -374,6 +398,16 @@ impl SmalConfig {
         }
         crate::algos::core::config::in_unit_interval(&[("gamma", self.gamma)])?;
         crate::algos::core::config::in_unit_interval(&[("tau", self.tau)])?;
+        let (lo, hi) = (
+            super::networks::LOG_STD_MIN.exp(),
+            super::networks::LOG_STD_MAX.exp(),
+        );
+        if self.init_sigma != 0.0 && !(self.init_sigma > lo && self.init_sigma < hi) {
+            return bad(
+                "init_sigma",
+                &format!("must be 0 or inside the policy's σ range ({lo:.4}, {hi:.4})"),
+            );
+        }
         if self.lambda < 0.0 || self.alpha < 0.0 || self.epsilon < 0.0 {
             return bad("lambda/alpha/epsilon", "must be ≥ 0");
         }

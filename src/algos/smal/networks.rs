@@ -18,6 +18,7 @@ use crate::nn::graph::{ChebConv, GraphCache, MeanAggregation, SpectralConv};
 use crate::nn::mlp::{Mlp, MlpCache};
 use crate::nn::params::ParamStore;
 use crate::nn::scalar::Scalar;
+use std::f64::consts::SQRT_2;
 
 /// log σ of the policy lies in [`LOG_STD_MIN`, `LOG_STD_MAX`] (a smooth tanh squash).
 pub const LOG_STD_MIN: f64 = -5.0;
@@ -250,15 +251,33 @@ pub fn build<T: Scalar, R: Rng>(
     };
     let hid = cfg.hidden;
     let (relu, id, tanh) = (Activation::Relu, Activation::Identity, Activation::Tanh);
+    let hidden = match cfg.activation {
+        super::config::Hidden::Relu => relu,
+        super::config::Hidden::Tanh => tanh,
+    };
     let mut agent = ParamStore::new();
-    let pi = Mlp::new(
-        &mut agent,
-        "pi",
-        &[dims.pi_in(), hid, hid, 2 * act_dim],
-        relu,
-        id,
-        rng,
-    )?;
+    let pi_widths = [dims.pi_in(), hid, hid, 2 * act_dim];
+    let pi = if cfg.orthogonal_init {
+        Mlp::new_orthogonal(
+            &mut agent,
+            "pi",
+            &pi_widths,
+            hidden,
+            id,
+            (SQRT_2, 0.01),
+            rng,
+        )?
+    } else {
+        Mlp::new(&mut agent, "pi", &pi_widths, hidden, id, rng)?
+    };
+    if cfg.init_sigma > 0.0 {
+        // log σ = lo + (hi − lo)·(tanh(raw) + 1)/2 at raw = the bias
+        let t = 2.0 * (cfg.init_sigma.ln() - LOG_STD_MIN) / (LOG_STD_MAX - LOG_STD_MIN) - 1.0;
+        let bias = pi.layers[pi.layers.len() - 1].bias;
+        for r in act_dim..2 * act_dim {
+            agent.value_mut(bias)[(r, 0)] = T::of_f64(t.atanh());
+        }
+    }
     let f = Mlp::new(
         &mut agent,
         "f",
@@ -298,14 +317,20 @@ pub fn build<T: Scalar, R: Rng>(
         ),
     };
     let mut critic = ParamStore::new();
-    let q = Mlp::new(
-        &mut critic,
-        "critic",
-        &[dims.critic_in(cfg.learner), hid, hid, 2],
-        relu,
-        id,
-        rng,
-    )?;
+    let q_widths = [dims.critic_in(cfg.learner), hid, hid, 2];
+    let q = if cfg.orthogonal_init {
+        Mlp::new_orthogonal(
+            &mut critic,
+            "critic",
+            &q_widths,
+            hidden,
+            id,
+            (SQRT_2, 1.0),
+            rng,
+        )?
+    } else {
+        Mlp::new(&mut critic, "critic", &q_widths, hidden, id, rng)?
+    };
     let target = critic.clone();
     Ok((
         Arch {
