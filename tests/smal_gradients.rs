@@ -297,10 +297,48 @@ fn the_policy_starts_at_init_sigma() {
         let (arch, stores) = build::<f64, _>(&cfg, 6, 3, 4, &mut rng).unwrap();
         let x = DMatrix::from_fn(arch.dims.pi_in(), 5, |r, c| ((r * 7 + c) as f64).sin());
         let mut cache = Default::default();
-        let out = arch.pi.forward(&stores.agent, &x, &mut cache).unwrap().clone();
+        let out = arch
+            .pi
+            .forward(&stores.agent, &x, &mut cache)
+            .unwrap()
+            .clone();
         let head = PolicyHead::sample(&out, &DMatrix::zeros(3, 5), true).unwrap();
         for &ls in head.dist.log_std.iter() {
-            assert!((ls.exp() - sigma).abs() < 0.05 * sigma, "σ {} vs {sigma}", ls.exp());
+            assert!(
+                (ls.exp() - sigma).abs() < 0.05 * sigma,
+                "σ {} vs {sigma}",
+                ls.exp()
+            );
         }
     }
+}
+
+/// With `state_dependent_std = false` only the bias of π's log-σ outputs learns: their weights
+/// are still 0 after training, while the mean's weights moved.
+#[test]
+fn a_state_independent_sigma_keeps_its_weights_at_zero() {
+    use smal::algos::core::{NullObserver, RunSpec};
+    use smal::algos::smal::Trainer;
+    let spec = RunSpec {
+        env: "signal".into(),
+        env_toml: "n_agents = 3\nepisode_len = 5".into(),
+        seed: 1,
+        steps: 400,
+        algo: SmalConfig {
+            hidden: 16,
+            pg: PgConfig {
+                rollout: 100,
+                ..Default::default()
+            },
+            ..Default::default()
+        },
+    };
+    let mut tr = Trainer::new(spec).unwrap();
+    let w = tr.arch.pi.layers[tr.arch.pi.layers.len() - 1].weight;
+    let before = tr.stores.agent.value(w).clone();
+    tr.run(&mut NullObserver).unwrap();
+    let after = tr.stores.agent.value(w);
+    let act = tr.arch.dims.act;
+    assert!(after.rows(act, act).iter().all(|&x| x == 0.0));
+    assert!(after.rows(0, act) != before.rows(0, act));
 }

@@ -243,6 +243,10 @@ pub struct SmalConfig {
     /// orthogonal init of π and the critic with CleanRL's gains (√2 hidden, 0.01 on π's output,
     /// 1 on the critic's); false: uniform fan-in init (A.2)
     pub orthogonal_init: bool,
+    /// log σ depends on the state (π's log-σ outputs, A.2); false: one learned log σ per action
+    /// dimension, whatever the input (CleanRL's `actor_logstd`), kept as the bias of those
+    /// outputs with their weights held at 0
+    pub state_dependent_std: bool,
     /// the policy's initial σ (every action dimension), set through the bias of π's log-σ
     /// outputs; 0: whatever the init gives (about 0.1)
     pub init_sigma: f64,
@@ -302,6 +306,7 @@ impl SmalConfig {
             reward_scale: false,
             activation: Hidden::Relu,
             orthogonal_init: false,
+            state_dependent_std: true,
             init_sigma: 0.0,
         }
     }
@@ -322,6 +327,7 @@ impl SmalConfig {
             reward_scale: true,
             activation: Hidden::Tanh,
             orthogonal_init: true,
+            state_dependent_std: false,
             init_sigma: 1.0,
             pg: PgConfig {
                 rollout: 2048,

@@ -270,6 +270,13 @@ pub fn build<T: Scalar, R: Rng>(
     } else {
         Mlp::new(&mut agent, "pi", &pi_widths, hidden, id, rng)?
     };
+    if !cfg.state_dependent_std {
+        let w = pi.layers[pi.layers.len() - 1].weight;
+        agent
+            .value_mut(w)
+            .rows_mut(act_dim, act_dim)
+            .fill(T::zero());
+    }
     if cfg.init_sigma > 0.0 {
         // log σ = lo + (hi − lo)·(tanh(raw) + 1)/2 at raw = the bias
         let t = 2.0 * (cfg.init_sigma.ln() - LOG_STD_MIN) / (LOG_STD_MAX - LOG_STD_MIN) - 1.0;
@@ -350,6 +357,20 @@ pub fn build<T: Scalar, R: Rng>(
             target,
         },
     ))
+}
+
+impl Arch {
+    /// With a state-independent σ (`state_dependent_std = false`), zeroes the gradient of the
+    /// weights of π's log-σ outputs, so only their bias (one log σ per action dimension)
+    /// learns; otherwise nothing.
+    pub fn hold_log_std_weights<T: Scalar>(&self, agent: &mut ParamStore<T>) {
+        if self.cfg.state_dependent_std {
+            return;
+        }
+        let act = self.dims.act;
+        let w = self.pi.layers[self.pi.layers.len() - 1].weight;
+        agent.grad_mut(w).rows_mut(act, act).fill(T::zero());
+    }
 }
 
 /// Copies rows of `src` into `dst` starting at row `at` (same column count).

@@ -577,6 +577,7 @@ impl Trainer {
             self.stores.graph.add_grads_from(&w.live.graph)?;
             self.stores.critic.add_grads_from(&w.live.critic)?;
         }
+        self.arch.hold_log_std_weights(&mut self.stores.agent);
         let clip = self.arch.cfg.max_grad_norm;
         if clip > 0.0 {
             clip_grad_norm(&mut self.stores.agent, clip)?;
