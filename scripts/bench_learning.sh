@@ -50,8 +50,10 @@ for seed in 0 1 2; do
   cp "$dir/eval.csv" "$out/eval_seed$seed.csv"
   sed -n '/^team return per episode/,/^ *+-/p' "$runs/log_$seed.txt" > "$out/curve_seed$seed.txt" || true
 done
-$smal rollout --env "$env" "${cfg_args[@]}" --policy random --episodes 20 --seed 0 --out "$out/random.csv" > "$out/random.txt"
-$smal rollout --env "$env" "${cfg_args[@]}" --policy zero --episodes 5 --seed 0 --out "$out/zero.csv" > "$out/zero.txt"
+tmp=$(mktemp -d)
+$smal rollout --env "$env" "${cfg_args[@]}" --policy random --episodes 20 --seed 0 --out "$tmp/random.csv" > "$out/random.txt"
+$smal rollout --env "$env" "${cfg_args[@]}" --policy zero --episodes 5 --seed 0 --out "$tmp/zero.csv" > "$out/zero.txt"
+rm -rf "$tmp"
 python3 - "$out" "$steps" "$algo" "$name" "$env" <<'PY'
 import csv, json, sys, statistics as st
 out, steps, algo, name, env = sys.argv[1:6]

@@ -291,6 +291,7 @@ fn the_policy_starts_at_init_sigma() {
     for sigma in [1.0, 0.3] {
         let cfg = SmalConfig {
             init_sigma: sigma,
+            orthogonal_init: true,
             ..Default::default()
         };
         let mut rng = ChaCha8Rng::seed_from_u64(4);
@@ -326,6 +327,7 @@ fn a_state_independent_sigma_keeps_its_weights_at_zero() {
         steps: 400,
         algo: SmalConfig {
             hidden: 16,
+            state_dependent_std: false,
             pg: PgConfig {
                 rollout: 100,
                 ..Default::default()

@@ -91,9 +91,9 @@ impl Default for GraphSchedule {
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Preset {
-    /// the learning defaults: the `pg` learner at the level of CleanRL's PPO (γ 0.99, lr 3e-4,
+    /// the learning defaults: the `pg` learner with CleanRL's PPO mechanics (γ 0.99, lr 3e-4,
     /// observation and reward normalisation, 2048-step rollouts in 32 minibatches × 10 epochs,
-    /// value clipping, learning-rate annealing, gradient-norm clip 0.5)
+    /// value clipping, learning-rate annealing, gradient-norm clip 0.5) on A.2's networks
     Default,
     /// the paper's appendix A.2 as written (γ 0.95, lr 1e-3, one full-batch step per epoch,
     /// no normalisation): the settings the paper's tables were made with
@@ -325,10 +325,8 @@ impl SmalConfig {
             max_grad_norm: 0.5,
             obs_norm: true,
             reward_scale: true,
-            activation: Hidden::Tanh,
-            orthogonal_init: true,
-            state_dependent_std: false,
-            init_sigma: 1.0,
+            // CleanRL's tanh / orthogonal / σ = 1 / state-independent σ measured worse on the
+            // single-agent ant (docs/results.md): A.2's network parametrisation stays
             pg: PgConfig {
                 rollout: 2048,
                 gae_lambda: 0.95,
