@@ -61,6 +61,7 @@ pub fn parse_file(text: &str) -> anyhow::Result<TrainFile> {
         .parse()
         .map_err(|e: toml::de::Error| anyhow::anyhow!("{}", e.message().trim()))?;
     let mut tables: Vec<&str> = registry::ALL.iter().map(|a| a.table()).collect();
+    tables.sort_unstable();
     tables.dedup();
     let mut file = TrainFile::default();
     for (key, value) in top {

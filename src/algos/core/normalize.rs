@@ -158,15 +158,16 @@ impl NormState {
         })
     }
 
-    /// Restores the reward scale; `None` when none was stored.
-    pub fn reward_scale(&self) -> Option<RewardScale> {
+    /// Restores the reward scale of `slots` agent slots; `None` when none was stored or the
+    /// slot count does not fit.
+    pub fn reward_scale(&self, slots: usize) -> Option<RewardScale> {
         let v: Vec<f64> = self
             .reward
             .as_ref()?
             .iter()
             .map(|&b| f64::from_bits(b))
             .collect();
-        (v.len() >= 4).then(|| RewardScale {
+        (v.len() == 4 + slots).then(|| RewardScale {
             gamma: v[0],
             ret: v[4..].to_vec(),
             stats: RunningStats {
@@ -217,6 +218,7 @@ mod tests {
         let st = NormState::capture(Some(&obs), Some(&r));
         assert_eq!(st.obs_stats(4), Some(obs));
         assert_eq!(st.obs_stats(5), None);
-        assert_eq!(st.reward_scale(), Some(r));
+        assert_eq!(st.reward_scale(3), Some(r));
+        assert_eq!(st.reward_scale(4), None);
     }
 }

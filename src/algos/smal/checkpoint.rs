@@ -264,14 +264,18 @@ pub fn restore(path: &Path) -> Result<Trainer> {
         );
     }
     if tr.reward_scale.is_some() {
-        tr.reward_scale = Some(
-            sm.norm
-                .reward_scale()
-                .ok_or_else(|| AlgoError::Checkpoint {
-                    path: path.to_path_buf(),
-                    message: "reward_scale is on but the checkpoint holds no reward scale".into(),
-                })?,
-        );
+        let slots = tr.env.spec().max_agents;
+        tr.reward_scale =
+            Some(
+                sm.norm
+                    .reward_scale(slots)
+                    .ok_or_else(|| AlgoError::Checkpoint {
+                        path: path.to_path_buf(),
+                        message: format!(
+                    "reward_scale is on but the checkpoint holds no reward scale of {slots} agents"
+                ),
+                    })?,
+            );
     }
     if sm.has_replay {
         let replay = SmalReplay::from_store(tr.replay.capacity, sm.replay_first_seq, &store)
