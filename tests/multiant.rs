@@ -433,6 +433,8 @@ fn a_wrong_agents_value_is_refused_naming_the_key() {
             "agents = \"one\"\nobs_neighbours = \"ring\"\n",
             "obs_neighbours",
         ),
+        ("agents = \"one\"\nobs_leg_mount = true\n", "obs_leg_mount"),
+        ("agents = \"one\"\nglobal_obs = true\n", "global_obs"),
     ] {
         let e = make("multiant", Some(text)).err().unwrap();
         assert!(
@@ -464,4 +466,69 @@ fn the_documented_single_agent_config_builds_ant_v5() {
         (spec.obs_dim, spec.act_dim, spec.max_agents, spec.max_steps),
         (105, 8, 1, 1000)
     );
+}
+
+#[test]
+fn leg_mount_names_each_leg_by_its_place_on_the_torso() {
+    let h = std::f64::consts::FRAC_1_SQRT_2;
+    let mut env = MultiAnt::new(MultiAntConfig {
+        obs_leg_mount: true,
+        ..MultiAntConfig::default()
+    })
+    .unwrap();
+    assert_eq!(env.spec().obs_dim, 44);
+    let step = env.reset(3).unwrap().clone();
+    let q = env.data().qpos().to_vec();
+    // legs at (+0.2, +0.2), (−0.2, +0.2), (−0.2, −0.2), (+0.2, −0.2)
+    for (k, want) in [[h, h], [-h, h], [-h, -h], [h, -h]].iter().enumerate() {
+        let o = step.obs_row(k, 44);
+        assert!((o[31] - want[0]).abs() < 1e-12 && (o[32] - want[1]).abs() < 1e-12);
+        // the torso entries follow, unchanged
+        assert_eq!(&o[33..38], &q[2..7]);
+    }
+    // a ring ant: leg i sits at angle 2πi/N + π/N
+    let n = 5;
+    let mut ring = MultiAnt::new(MultiAntConfig {
+        legs: Some(n),
+        obs_leg_mount: true,
+        ..MultiAntConfig::default()
+    })
+    .unwrap();
+    let dim = ring.spec().obs_dim;
+    let step = ring.reset(0).unwrap().clone();
+    for i in 0..n {
+        let t = 2.0 * std::f64::consts::PI * i as f64 / n as f64 + std::f64::consts::PI / n as f64;
+        let o = step.obs_row(i, dim);
+        assert!(
+            (o[dim - 13] - t.cos()).abs() < 1e-4,
+            "leg {i}: {:?}",
+            &o[dim - 13..dim - 11]
+        );
+        assert!((o[dim - 12] - t.sin()).abs() < 1e-4);
+    }
+}
+
+#[test]
+fn global_obs_gives_every_leg_the_whole_ant_then_its_own_joints() {
+    let cfg = |global_obs, agents| MultiAntConfig {
+        global_obs,
+        agents,
+        obs_leg_mount: global_obs,
+        ..MultiAntConfig::default()
+    };
+    let mut legs = MultiAnt::new(cfg(true, Agents::Legs)).unwrap();
+    let mut one = MultiAnt::new(cfg(false, Agents::One)).unwrap();
+    assert_eq!(legs.spec().obs_dim, 105 + 4 + 2);
+    let s = legs.reset(5).unwrap().clone();
+    let whole = one.reset(5).unwrap().obs.clone();
+    let (q, v) = (legs.data().qpos().to_vec(), legs.data().qvel().to_vec());
+    // leg k's hip and ankle: qpos 7 + 2k, 8 + 2k; qvel 6 + 2k, 7 + 2k
+    for k in 0..4 {
+        let o = s.obs_row(k, 111);
+        assert_eq!(&o[..105], &whole[..]);
+        assert_eq!(
+            &o[105..109],
+            &[q[8 + 2 * k], v[7 + 2 * k], q[7 + 2 * k], v[6 + 2 * k]]
+        );
+    }
 }

@@ -31,9 +31,10 @@ pub struct BenchFigure {
 pub trait Trainable: Algorithm + Sized + 'static {
     /// Its hyper-parameters.
     type Config: Clone + Serialize + DeserializeOwned;
-    /// Parses its config table for the registry name `name` (presets resolved, values
-    /// checked); unknown keys are errors that name the key.
-    fn config(name: &str, table: &toml::Table) -> Result<Self::Config>;
+    /// Parses its config table for the registry name `name` and the env `env` (its
+    /// `--env` argument, which picks the default preset where the algorithm has one per env;
+    /// presets resolved, values checked); unknown keys are errors that name the key.
+    fn config(name: &str, env: &str, table: &toml::Table) -> Result<Self::Config>;
     /// A fresh trainer; a bad config or an env the algorithm cannot run is an error here,
     /// before any file is written.
     fn fresh(spec: RunSpec<Self::Config>) -> Result<Self>;
@@ -51,9 +52,9 @@ pub trait AlgoKind: Sync {
     fn about(&self) -> &'static str;
     /// The config table it reads (`[smal]`, `[maddpg]`, …; `[algo]` is accepted too).
     fn table(&self) -> &'static str;
-    /// The config table `table` parsed and checked, as saved in a run's `config.toml` (every
-    /// key, presets resolved).
-    fn resolve(&self, table: &toml::Table) -> Result<toml::Table>;
+    /// The config table `table` for a run on `env` (its `--env` argument), parsed and
+    /// checked, as saved in a run's `config.toml` (every key, presets resolved).
+    fn resolve(&self, env: &str, table: &toml::Table) -> Result<toml::Table>;
     /// A fresh trainer for `spec` (its config a table that [`AlgoKind::resolve`] accepts).
     fn fresh(&self, spec: RunSpec<toml::Table>) -> Result<Box<dyn Algorithm>>;
     /// The trainer in a checkpoint.
@@ -108,11 +109,11 @@ impl<T: Trainable> AlgoKind for Entry<T> {
     fn table(&self) -> &'static str {
         self.table
     }
-    fn resolve(&self, table: &toml::Table) -> Result<toml::Table> {
-        to_table(&T::config(self.name, table)?, self.table)
+    fn resolve(&self, env: &str, table: &toml::Table) -> Result<toml::Table> {
+        to_table(&T::config(self.name, env, table)?, self.table)
     }
     fn fresh(&self, spec: RunSpec<toml::Table>) -> Result<Box<dyn Algorithm>> {
-        let algo = T::config(self.name, &spec.algo)?;
+        let algo = T::config(self.name, &spec.env, &spec.algo)?;
         let spec = RunSpec {
             env: spec.env,
             env_toml: spec.env_toml,

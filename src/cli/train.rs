@@ -161,7 +161,7 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
         None => toml::Table::new(),
     };
     let resolved = kind
-        .resolve(&table)
+        .resolve(&args.env, &table)
         .with_context(|| format!("config [{}]", kind.table()))?;
     let spec = RunSpec {
         env: args.env.clone(),

@@ -36,7 +36,7 @@ impl Algorithm for Trainer {
 impl Trainable for Trainer {
     type Config = Ic3netConfig;
 
-    fn config(_name: &str, table: &toml::Table) -> Result<Ic3netConfig> {
+    fn config(_name: &str, _env: &str, table: &toml::Table) -> Result<Ic3netConfig> {
         Ic3netConfig::from_table(table)
     }
     fn fresh(spec: RunSpec) -> Result<Self> {

@@ -49,7 +49,7 @@ impl Trainable for Trainer {
     /// The registry name decides `centralised` (`cmaddpg`: true), so run directories,
     /// `config.toml` and checkpoints always name the algorithm that ran; a table that says
     /// otherwise is refused.
-    fn config(name: &str, table: &toml::Table) -> Result<MaddpgConfig> {
+    fn config(name: &str, _env: &str, table: &toml::Table) -> Result<MaddpgConfig> {
         let mut cfg = MaddpgConfig::from_table(table)?;
         let centralised = name == "cmaddpg";
         if table.contains_key("centralised") && cfg.centralised != centralised {

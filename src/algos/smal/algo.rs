@@ -34,8 +34,8 @@ impl Algorithm for Trainer {
 impl Trainable for Trainer {
     type Config = SmalConfig;
 
-    fn config(_name: &str, table: &toml::Table) -> Result<SmalConfig> {
-        SmalConfig::from_table(table)
+    fn config(_name: &str, env: &str, table: &toml::Table) -> Result<SmalConfig> {
+        SmalConfig::from_table_for(table, env)
     }
     fn fresh(spec: RunSpec) -> Result<Self> {
         Trainer::new(spec)

@@ -98,6 +98,25 @@ pub enum Preset {
     /// the paper's appendix A.2 as written (γ 0.95, lr 1e-3, one full-batch step per epoch,
     /// no normalisation): the settings the paper's tables were made with
     Paper,
+    /// the learning defaults tuned for Waterworld (chosen by default for `--env waterworld`)
+    Waterworld,
+    /// the learning defaults tuned for Multi-Walker (chosen by default for `--env multiwalker`)
+    Multiwalker,
+    /// the learning defaults tuned for Multi-Ant (chosen by default for `--env multiant`)
+    Multiant,
+}
+
+impl Preset {
+    /// The preset a `[smal]` table without a `preset` key starts from on `env` (the `--env`
+    /// argument): the env's own preset for the three bundled tasks, else the learning defaults.
+    pub fn for_env(env: &str) -> Preset {
+        match env {
+            "waterworld" => Preset::Waterworld,
+            "multiwalker" => Preset::Multiwalker,
+            "multiant" => Preset::Multiant,
+            _ => Preset::Default,
+        }
+    }
 }
 
 /// The hidden-layer activation of π and the critic.
@@ -342,22 +361,55 @@ impl SmalConfig {
         }
     }
 
+    /// Waterworld's preset: the learning defaults (see `docs/results.md`, tuning record).
+    pub fn waterworld() -> Self {
+        Self {
+            preset: Preset::Waterworld,
+            ..Self::learning()
+        }
+    }
+
+    /// Multi-Walker's preset: the learning defaults (see `docs/results.md`, tuning record).
+    pub fn multiwalker() -> Self {
+        Self {
+            preset: Preset::Multiwalker,
+            ..Self::learning()
+        }
+    }
+
+    /// Multi-Ant's preset: the learning defaults (see `docs/results.md`, tuning record).
+    pub fn multiant() -> Self {
+        Self {
+            preset: Preset::Multiant,
+            ..Self::learning()
+        }
+    }
+
     /// The defaults of a preset.
     pub fn of_preset(p: Preset) -> Self {
         match p {
             Preset::Default => Self::learning(),
             Preset::Paper => Self::paper(),
+            Preset::Waterworld => Self::waterworld(),
+            Preset::Multiwalker => Self::multiwalker(),
+            Preset::Multiant => Self::multiant(),
         }
     }
 
-    /// Parses a `[smal]` table: the `preset` key picks the defaults, the other keys override
-    /// them (nested tables such as `[smal.pg]` merge key by key). Unknown keys and wrong types
-    /// are errors that name the key.
+    /// Parses a `[smal]` table: the `preset` key picks the defaults (the learning defaults
+    /// without one), the other keys override them (nested tables such as `[smal.pg]` merge key
+    /// by key). Unknown keys and wrong types are errors that name the key.
     pub fn from_table(table: &toml::Table) -> Result<Self, super::AlgoError> {
+        Self::from_table_for(table, "")
+    }
+
+    /// [`SmalConfig::from_table`] for a run on `env` (the `--env` argument): without a
+    /// `preset` key the table starts from [`Preset::for_env`].
+    pub fn from_table_for(table: &toml::Table, env: &str) -> Result<Self, super::AlgoError> {
         let cfg = crate::algos::core::config::from_table(
             table,
             "smal",
-            Preset::Default,
+            Preset::for_env(env),
             Self::of_preset,
         )?;
         cfg.validate()?;

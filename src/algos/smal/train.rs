@@ -55,7 +55,7 @@ pub struct GraphCounters {
 pub type Counters = crate::algos::core::Counters<GraphCounters>;
 
 /// The columns of SMAL's `updates.csv` between `step` and `sps`.
-pub const UPDATE_COLUMNS: [&str; 8] = [
+pub const UPDATE_COLUMNS: [&str; 9] = [
     "critic_loss",
     "actor_loss",
     "graph_loss",
@@ -64,6 +64,7 @@ pub const UPDATE_COLUMNS: [&str; 8] = [
     "value",
     "edges",
     "graph_step",
+    "graph_grad_norm",
 ];
 
 /// A SMAL learner bound to one env.
@@ -578,6 +579,9 @@ impl Trainer {
             self.stores.critic.add_grads_from(&w.live.critic)?;
         }
         self.arch.hold_log_std_weights(&mut self.stores.agent);
+        if shards[0].train_graph {
+            stats.graph_grad_norm = self.stores.graph.grad_norm() as f64;
+        }
         let clip = self.arch.cfg.max_grad_norm;
         if clip > 0.0 {
             clip_grad_norm(&mut self.stores.agent, clip)?;
@@ -609,6 +613,7 @@ impl Trainer {
             ("value", loss.value),
             ("edges", edges),
             ("graph_step", f64::from(u8::from(b.train_graph))),
+            ("graph_grad_norm", loss.graph_grad_norm),
         ]);
         let row = UpdateRow {
             update: self.counters.updates,

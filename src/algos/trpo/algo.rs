@@ -39,7 +39,7 @@ impl Algorithm for Trainer {
 impl Trainable for Trainer {
     type Config = TrpoConfig;
 
-    fn config(_name: &str, table: &toml::Table) -> Result<TrpoConfig> {
+    fn config(_name: &str, _env: &str, table: &toml::Table) -> Result<TrpoConfig> {
         TrpoConfig::from_table(table)
     }
     fn fresh(spec: RunSpec) -> Result<Self> {

@@ -73,6 +73,15 @@ pub struct MultiAntConfig {
     pub agent_obsk: usize,
     /// which legs count as neighbours in the observation: "auto", "all", "ring"; legs only
     pub obs_neighbours: ObsNeighbours,
+    /// append the leg's mount direction to its observation (2 dims, before the torso entries):
+    /// (cos θ, sin θ) of the hip's position in the torso frame at the reference pose. The
+    /// policy is shared by every leg, and MaMuJoCo's entries alone barely tell the legs apart;
+    /// this names each leg by its place on the body, for any number of legs. Legs only
+    pub obs_leg_mount: bool,
+    /// every leg observes the whole ant (MaMuJoCo's `agent_obsk = None`): Ant-v5's
+    /// observation (105 dims for the ant) followed by the leg's own ankle and hip qpos, qvel
+    /// (4) and, with `obs_leg_mount`, its mount (2); `agent_obsk` is then unused. Legs only
+    pub global_obs: bool,
     /// physics steps per env step (default 5: dt = 0.05 s)
     pub frame_skip: usize,
     /// episode length in env steps (default 500, A.2; Gymnasium uses 1000, so the single-agent
@@ -105,6 +114,8 @@ impl Default for MultiAntConfig {
             reward_mode: RewardMode::Local,
             agent_obsk: 1,
             obs_neighbours: ObsNeighbours::Auto,
+            obs_leg_mount: false,
+            global_obs: false,
             frame_skip: 5,
             max_steps: 500,
             healthy_reward: 1.0,
@@ -156,6 +167,17 @@ impl MultiAntConfig {
                     "obs_neighbours",
                     "applies to agents = \"legs\" only (one agent sees Ant-v5's observation)",
                 ));
+            }
+            for (key, set) in [
+                ("obs_leg_mount", self.obs_leg_mount),
+                ("global_obs", self.global_obs),
+            ] {
+                if set {
+                    return Err(bad(
+                        key,
+                        "applies to agents = \"legs\" only (one agent sees Ant-v5's observation)",
+                    ));
+                }
             }
         }
         if self.agent_obsk > 2 {

@@ -64,6 +64,8 @@ struct Leg {
     bodies: Vec<usize>,
     /// indices of the legs this one observes
     neighbours: Vec<usize>,
+    /// (cos θ, sin θ) of the hip's position in the torso frame at the reference pose
+    mount: [f64; 2],
 }
 
 /// The Multi-Ant env.
@@ -125,6 +127,8 @@ impl MultiAnt {
             ObsNeighbours::All => false,
             ObsNeighbours::Ring => true,
         };
+        let mut reference = crate::mujoco::Data::new(model.clone())?;
+        reference.forward()?;
         let mut legs = Vec::with_capacity(n);
         for (i, agent) in partition.agents.iter().enumerate() {
             if agent.joints.len() != 2 || agent.actuators.len() != 2 {
@@ -149,18 +153,25 @@ impl MultiAnt {
             } else {
                 (0..n).filter(|&j| j != i).collect()
             };
+            let hip_body = model.jnt_bodyid()[agent.joints[0]] as usize;
             legs.push(Leg {
                 hip: adr(agent.joints[0]),
                 ankle: adr(agent.joints[1]),
                 bodies: agent.bodies.clone(),
                 neighbours,
+                mount: mount_direction(&reference, torso, hip_body),
             });
         }
         let (partition, obs_dim) = match config.agents {
             Agents::Legs => {
                 let max_nb = legs.iter().map(|l| l.neighbours.len()).max().unwrap_or(0);
                 let max_bodies = legs.iter().map(|l| l.bodies.len()).max().unwrap_or(0);
-                let obs_dim = 4 + 6 * max_bodies + 6 + max_nb * config.agent_obsk.min(2) + 11;
+                let mount = if config.obs_leg_mount { 2 } else { 0 };
+                let obs_dim = if config.global_obs {
+                    model.nq() - 2 + model.nv() + 6 * (model.nbody() - 1) + 4 + mount
+                } else {
+                    4 + 6 * max_bodies + 6 + max_nb * config.agent_obsk.min(2) + mount + 11
+                };
                 (partition, obs_dim)
             }
             Agents::One => {
@@ -281,6 +292,7 @@ impl MultiAnt {
 
     fn observe(&mut self) {
         match self.config.agents {
+            Agents::Legs if self.config.global_obs => self.observe_legs_global(),
             Agents::Legs => self.observe_legs(),
             Agents::One => self.observe_one(),
         }
@@ -305,6 +317,32 @@ impl MultiAnt {
         obs.extend_from_slice(qvel);
         obs.extend(cfrc[6..].iter().map(|f| f.clamp(lo, hi)));
         debug_assert_eq!(obs.len(), self.spec.obs_dim);
+    }
+
+    /// Every leg sees Ant-v5's observation, then its own ankle and hip (qpos, qvel) and mount.
+    fn observe_legs_global(&mut self) {
+        let [lo, hi] = self.config.contact_force_range;
+        let d = &self.robot.data;
+        let (qpos, qvel, cfrc) = (d.qpos(), d.qvel(), d.cfrc_ext());
+        let x = self.root_adr.0;
+        let obs = &mut self.step.obs;
+        obs.clear();
+        for leg in &self.legs {
+            obs.extend_from_slice(&qpos[..x]);
+            obs.extend_from_slice(&qpos[x + 2..]);
+            obs.extend_from_slice(qvel);
+            obs.extend(cfrc[6..].iter().map(|f| f.clamp(lo, hi)));
+            obs.extend([
+                qpos[leg.ankle.0],
+                qvel[leg.ankle.1],
+                qpos[leg.hip.0],
+                qvel[leg.hip.1],
+            ]);
+            if self.config.obs_leg_mount {
+                obs.extend_from_slice(&leg.mount);
+            }
+        }
+        debug_assert_eq!(obs.len(), self.legs.len() * self.spec.obs_dim);
     }
 
     /// MaMuJoCo's per-leg observation, one row per leg.
@@ -337,6 +375,10 @@ impl MultiAnt {
                 obs.extend(leg.neighbours.iter().map(|&j| qpos[self.legs[j].ankle.0]));
             }
             // pad legs with fewer neighbours (a 3-leg ring is complete), then the torso
+            if self.config.obs_leg_mount {
+                obs.resize(start + obs_dim - 13, 0.0);
+                obs.extend_from_slice(&leg.mount);
+            }
             obs.resize(start + obs_dim - 11, 0.0);
             obs.extend_from_slice(&qpos[self.root_adr.0 + 2..self.root_adr.0 + 7]);
             obs.extend_from_slice(&qvel[self.root_adr.1..self.root_adr.1 + 6]);
@@ -460,4 +502,27 @@ impl MultiAgentEnv for MultiAnt {
     fn state_bytes(&self) -> Vec<u8> {
         self.robot.state_bytes(&self.rng)
     }
+}
+
+/// (cos θ, sin θ) of body `hip`'s position relative to the torso, in the torso's frame, of a
+/// data after `mj_forward` at the reference pose.
+fn mount_direction(d: &crate::mujoco::Data<Arc<Model>>, torso: usize, hip: usize) -> [f64; 2] {
+    let (xpos, q) = (d.xpos(), &d.xquat()[4 * torso..4 * torso + 4]);
+    let r: Vec<f64> = (0..3)
+        .map(|k| xpos[3 * hip + k] - xpos[3 * torso + k])
+        .collect();
+    // rotate the world-frame offset by the torso quaternion's inverse (w, −x, −y, −z)
+    let (w, x, y, z) = (q[0], -q[1], -q[2], -q[3]);
+    let (vx, vy, vz) = (r[0], r[1], r[2]);
+    let (tx, ty, tz) = (
+        2.0 * (y * vz - z * vy),
+        2.0 * (z * vx - x * vz),
+        2.0 * (x * vy - y * vx),
+    );
+    let local = [
+        vx + w * tx + (y * tz - z * ty),
+        vy + w * ty + (z * tx - x * tz),
+    ];
+    let norm = local[0].hypot(local[1]).max(1e-12);
+    [local[0] / norm, local[1] / norm]
 }
