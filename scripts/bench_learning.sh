@@ -3,7 +3,9 @@
 # (2 at a time, one thread each), then the deterministic policy of each run evaluated on 10
 # episodes, against the zero and random policies. Keeps each run's episodes.csv and text curve
 # and writes summary.txt and summary.json (env, algo, steps, seeds, final_mean, final_std and
-# the task metrics by name) into OUT_DIR.
+# the task metrics by name: the env's `task/<name>` columns, e.g. forward_speed, captures,
+# package_distance, of the last 20 training episodes under "task" and of the evaluation
+# episodes under "task_eval") into OUT_DIR.
 # Usage: scripts/bench_learning.sh ENV STEPS [ALGO] [OUT_DIR] [CONFIG.toml] [NAME]
 #   ALGO: smal (default), maddpg, cmaddpg, ic3net, trpo; CONFIG: a `smal train --config` file;
 #   NAME: the env's name in the summary (default ENV; e.g. ant1 for the single-agent ant).
@@ -58,6 +60,9 @@ python3 - "$out" "$steps" "$algo" "$name" "$env" <<'PY'
 import csv, json, sys, statistics as st
 out, steps, algo, name, env = sys.argv[1:6]
 def rows(p): return list(csv.DictReader(open(p)))
+def task_columns(eps):
+    """the env's task metrics (columns task/<name>), mean over the episodes, by name"""
+    return {k[5:]: st.mean(float(e[k]) for e in eps) for k in eps[0] if k.startswith("task/")}
 def task(eps):
     """task metrics of training episodes, by name"""
     m = {}
@@ -68,25 +73,33 @@ def task(eps):
     for k in eps[0]:
         if k.startswith("reward/"):
             m[k[7:] + "_per_episode"] = st.mean(float(e[k]) for e in eps)
+    m.update(task_columns(eps))
     m["episode_length"] = st.mean(L)
     m["edges"] = st.mean(float(e["edges"]) for e in eps)
     return m
 seeds, finals, per_seed = [0, 1, 2], [], []
 for s in seeds:
-    ev = [float(r["team_return"]) for r in rows(f"{out}/eval_seed{s}.csv")]
+    ev_rows = rows(f"{out}/eval_seed{s}.csv")
+    ev = [float(r["team_return"]) for r in ev_rows]
     eps = rows(f"{out}/episodes_seed{s}.csv")
     last = eps[-20:]
     finals.append(st.mean(ev))
     per_seed.append({"seed": s, "eval_return": st.mean(ev), "episodes": len(eps),
+                     "task_eval": task_columns(ev_rows),
                      "first10_train_return": st.mean(float(e["team_return"]) for e in eps[:10]),
                      "last20_train_return": st.mean(float(e["team_return"]) for e in last),
                      "task_last20": task(last)})
+def over_seeds(field):
+    """mean over seeds of each metric of per_seed[*][field] (over the seeds that have it)"""
+    keys = list(dict.fromkeys(k for p in per_seed for k in p[field]))
+    return {k: st.mean(p[field][k] for p in per_seed if k in p[field]) for k in keys}
 def policy_return(txt):
     return open(txt).readline().strip()
 summary = {"env": name, "env_id": env, "algo": algo, "steps": int(steps), "seeds": seeds,
            "final_mean": st.mean(finals), "final_std": st.pstdev(finals),
            "final": "mean over seeds of the deterministic policy's return on 10 evaluation episodes",
-           "task": {k: st.mean(p["task_last20"][k] for p in per_seed) for k in per_seed[0]["task_last20"]},
+           "task": over_seeds("task_last20"),
+           "task_eval": over_seeds("task_eval"),
            "per_seed": per_seed,
            "random_policy": policy_return(f"{out}/random.txt"),
            "zero_policy": policy_return(f"{out}/zero.txt")}
@@ -97,6 +110,8 @@ for p in per_seed:
     lines.append(f"{p['seed']} | {p['episodes']} | {p['first10_train_return']:.1f} | {p['last20_train_return']:.1f} | {p['eval_return']:.1f}")
 lines.append(f"final (eval, mean over seeds): {summary['final_mean']:.1f} ± {summary['final_std']:.1f}")
 lines.append("task (last 20 training episodes, mean over seeds): " + ", ".join(f"{k} {v:.3f}" for k, v in summary["task"].items()))
+if summary["task_eval"]:
+    lines.append("task (eval, mean over seeds): " + ", ".join(f"{k} {v:.3f}" for k, v in summary["task_eval"].items()))
 lines.append("random policy: " + summary["random_policy"])
 lines.append("zero policy: " + summary["zero_policy"])
 open(f"{out}/summary.txt", "w").write("\n".join(lines) + "\n")

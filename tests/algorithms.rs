@@ -2,7 +2,7 @@
 //! settings of its entry in [`CASES`], goes through the same checks.
 //!
 //! 1. `smal train` on every paper env (a run directory with `config.toml`, `episodes.csv` with
-//!    the env's `reward/<term>` columns, `updates.csv` with the algorithm's `update_columns()`
+//!    the env's `reward/<term>` and `task/<name>` columns, `updates.csv` with the algorithm's `update_columns()`
 //!    and a checkpoint), then `smal eval` on it.
 //! 2. A run interrupted and resumed (`smal train --resume`) equals a run straight through:
 //!    metrics bit for bit but the `sps` column, and the same final checkpoint file.
@@ -345,8 +345,8 @@ fn paper_envs(fixed: bool) -> [(&'static str, &'static str); 3] {
     ]
 }
 
-/// The header of `episodes.csv` for an env with these reward terms.
-fn episode_header(terms: &[String]) -> String {
+/// The header of `episodes.csv` for an env with these reward terms and task metrics.
+fn episode_header(terms: &[String], task: &[String]) -> String {
     let mut h = vec![
         "episode".to_string(),
         "step".into(),
@@ -355,6 +355,7 @@ fn episode_header(terms: &[String]) -> String {
         "agent_return".into(),
     ];
     h.extend(terms.iter().map(|t| format!("reward/{t}")));
+    h.extend(task.iter().map(|t| format!("task/{t}")));
     h.push("edges".into());
     h.join(",")
 }
@@ -440,15 +441,16 @@ fn smoke(kind: &dyn AlgoKind, c: &Case, v: &Variant, env: &str, env_table: &str)
         "{what}: {cfg}"
     );
 
-    // episodes.csv: the env's reward terms as columns, every row complete
-    let terms = smal::envs::registry::make(env, Some(env_table))
+    // episodes.csv: the env's reward terms and task metrics as columns, every row complete
+    let env_spec = smal::envs::registry::make(env, Some(env_table))
         .unwrap()
         .spec()
-        .reward_terms
         .clone();
+    let (terms, task) = (env_spec.reward_terms.clone(), env_spec.task_names());
     assert!(!terms.is_empty(), "{env} names its reward terms");
+    assert!(!task.is_empty(), "{env} names its task metrics");
     let episodes = read(&run.join("episodes.csv"));
-    let header = episode_header(&terms);
+    let header = episode_header(&terms, &task);
     assert_eq!(episodes.lines().next(), Some(header.as_str()), "{what}");
     assert!(episodes.lines().count() >= 2, "{what}: {episodes}");
     let width = header.split(',').count();
@@ -456,6 +458,29 @@ fn smoke(kind: &dyn AlgoKind, c: &Case, v: &Variant, env: &str, env_table: &str)
         episodes.lines().all(|l| l.split(',').count() == width),
         "{what}: {episodes}"
     );
+    // a mean metric is the sum / length: the torso's forward_speed · length · dt = distance
+    if env == "multiant" {
+        let f = |c: &str| -> Vec<f64> {
+            column(&episodes, c)
+                .iter()
+                .map(|v| v.parse().unwrap())
+                .collect()
+        };
+        let (speed, dist, len) = (f("task/forward_speed"), f("task/distance"), f("length"));
+        for k in 0..speed.len() {
+            let moved = speed[k] * len[k] * env_spec.dt;
+            assert!((moved - dist[k]).abs() < 1e-9, "{what}: row {k}");
+        }
+    }
+    // the log line shows the last episode's task metrics
+    let last_line = err
+        .lines()
+        .rev()
+        .find(|l| l.contains("steps/s"))
+        .unwrap_or("");
+    for t in &task {
+        assert!(last_line.contains(&format!(" {t} ")), "{what}: {last_line}");
+    }
 
     // updates.csv: update, step, the algorithm's named metrics, sps
     let tr = kind
@@ -505,11 +530,24 @@ fn smoke(kind: &dyn AlgoKind, c: &Case, v: &Variant, env: &str, env_table: &str)
         out.contains(&format!("{name} checkpoint")) && out.contains("return") && out.contains('±'),
         "eval {what}: {out}"
     );
+    let eval_csv = read(&run.join("eval_5.csv"));
     assert_eq!(
-        read(&run.join("eval_5.csv")).lines().count(),
+        eval_csv.lines().count(),
         1 + 2,
         "eval {what}: one row per episode"
     );
+    let task_cols: Vec<String> = task.iter().map(|t| format!("task/{t}")).collect();
+    assert_eq!(
+        eval_csv.lines().next(),
+        Some(format!("episode,length,team_return,{},edges", task_cols.join(",")).as_str()),
+        "eval {what}: the task metrics as columns"
+    );
+    for t in &task {
+        assert!(
+            out.contains(&format!("task/{t}:")),
+            "eval {what} prints {t}: {out}"
+        );
+    }
 }
 
 #[test]

@@ -34,6 +34,12 @@ fn episode(
     );
     assert!(first.obs.iter().all(|v| v.is_finite()), "{}", spec.name);
     assert!(first.alive.windows(2).all(|w| w[0] < w[1]));
+    assert_eq!(
+        first.task,
+        vec![0.0; spec.task_metrics.len()],
+        "{}: task metrics are zeros after reset",
+        spec.name
+    );
     let mut seen: Vec<u32> = first.alive.clone();
     let mut alive = first.alive.clone();
     let mut out = vec![(bits(&first.obs), vec![], env.state_bytes())];
@@ -55,6 +61,8 @@ fn episode(
         assert_eq!(s.terminated.len(), s.acted.len());
         assert_eq!(s.agent_terms.len(), s.acted.len() * spec.reward_terms.len());
         assert_eq!(s.terms.len(), spec.reward_terms.len());
+        assert_eq!(s.task.len(), spec.task_metrics.len(), "{name} t {t}");
+        assert!(s.task.iter().all(|v| v.is_finite()), "{name} t {t}");
         assert!(s.reward.iter().all(|r| r.is_finite()), "{name} t {t}");
         assert!((s.team_reward - s.reward.iter().sum::<f64>()).abs() < 1e-9);
         assert_eq!(s.obs.len(), s.alive.len() * spec.obs_dim, "{name} t {t}");
@@ -105,6 +113,10 @@ fn every_env_keeps_the_contract_over_random_and_zero_episodes() {
             "{name}"
         );
         assert!(spec.dt > 0.0 && spec.max_steps > 0);
+        assert!(
+            !spec.task_metrics.is_empty(),
+            "{name} names its task metrics"
+        );
         for seed in [1, 2] {
             episode(env.as_mut(), seed, false);
         }

@@ -1,6 +1,7 @@
 //! Multi-Ant: local rewards add up to Ant-v5's reward (recomputed here from the state), the
 //! observation index map, contact costs, the ring-ant generator, and the one-agent ant
-//! (`agents = "one"`: Ant-v5's spaces, the same physics and reward as the four legs).
+//! (`agents = "one"`: Ant-v5's spaces, the same physics and reward as the four legs), and the
+//! task metrics (forward_speed, distance) against the torso's displacement.
 
 mod common;
 
@@ -464,4 +465,103 @@ fn the_documented_single_agent_config_builds_ant_v5() {
         (spec.obs_dim, spec.act_dim, spec.max_agents, spec.max_steps),
         (105, 8, 1, 1000)
     );
+}
+
+// --- task metrics ---
+
+/// Runs one episode of random actions from `reset(seed)`; returns the sums over its steps of
+/// `task/forward_speed`, `task/distance` and `reward/forward`, its length, and the tracked
+/// body's x displacement read by `x` (m).
+fn task_episode<E: MultiAgentEnv>(
+    env: &mut E,
+    seed: u64,
+    x: impl Fn(&E) -> f64,
+) -> ([f64; 3], usize, f64) {
+    let spec = env.spec().clone();
+    assert_eq!(spec.task_names(), vec!["forward_speed", "distance"]);
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut n = env.reset(seed).unwrap().alive.len();
+    assert_eq!(env.last().task, vec![0.0, 0.0]);
+    let x0 = x(env);
+    let mut sums = [0.0; 3];
+    let mut len = 0;
+    loop {
+        let a: Vec<f64> = (0..n * spec.act_dim)
+            .map(|_| rng.random_range(-1.0..=1.0))
+            .collect();
+        let s = env.step(&a).unwrap();
+        assert!(!s.blowup);
+        sums[0] += s.task[0];
+        sums[1] += s.task[1];
+        sums[2] += s.terms[0];
+        len += 1;
+        if s.done() {
+            break;
+        }
+        n = s.alive.len();
+    }
+    (sums, len, x(env) - x0)
+}
+
+/// The episode values of the task metrics agree with the body's displacement and the forward
+/// reward: distance = Δx, forward_speed·length·dt = Δx, Σ reward/forward·dt = Δx.
+fn check_walking_metrics(
+    label: &str,
+    spec: &smal::envs::EnvSpec,
+    sums: [f64; 3],
+    len: usize,
+    moved: f64,
+) {
+    let task = spec.episode_task(&sums[..2], len);
+    let (speed, distance) = (task[0], task[1]);
+    let dt = spec.dt;
+    assert!(moved.abs() > 1e-3, "{label}: the body moved ({moved} m)");
+    assert!(
+        (distance - moved).abs() < 1e-9,
+        "{label}: distance {distance} vs Δx {moved}"
+    );
+    assert!(
+        (speed * len as f64 * dt - moved).abs() < 1e-9,
+        "{label}: forward_speed {speed} · {len} · {dt} vs Δx {moved}"
+    );
+    assert!(
+        (sums[2] * dt - moved).abs() < 1e-9,
+        "{label}: reward/forward·dt vs Δx"
+    );
+}
+
+#[test]
+fn forward_speed_and_distance_follow_the_torso() {
+    for cfg in [
+        MultiAntConfig {
+            max_steps: 120,
+            ..MultiAntConfig::default()
+        },
+        one(120),
+    ] {
+        let mut env = MultiAnt::new(cfg).unwrap();
+        let torso = env.torso();
+        let (sums, len, moved) = task_episode(&mut env, 11, |e| e.data().xpos()[3 * torso]);
+        check_walking_metrics(&env.spec().name, env.spec(), sums, len, moved);
+        // the rollout tool aggregates the same way
+        let eps = smal::envs::rollout::rollout(
+            &mut env,
+            &smal::envs::rollout::Policy::Random,
+            1,
+            3,
+            None,
+        )
+        .unwrap();
+        let ep = &eps[0];
+        let torso_x = env.data().xpos()[3 * torso];
+        env.reset(ep.seed).unwrap();
+        let moved = torso_x - env.data().xpos()[3 * torso];
+        assert!((ep.task[1] - moved).abs() < 1e-9, "rollout distance");
+        assert!((ep.task[0] * ep.steps as f64 * env.spec().dt - moved).abs() < 1e-9);
+    }
+    // the generic env on the same ant file, with the root body along forward_axis = x
+    let mut env = smal::envs::generic::Generic::open(common::ant_path().to_str().unwrap()).unwrap();
+    let root = env.root();
+    let (sums, len, moved) = task_episode(&mut env, 12, |e| e.data().xpos()[3 * root]);
+    check_walking_metrics("generic ant", env.spec(), sums, len, moved);
 }

@@ -1,5 +1,6 @@
 //! Multi-Walker: scripted scenes (package down, a fall), the collision set, the lidar, the
-//! tabled masses, the motor, observations, determinism and bad input
+//! tabled masses, the motor, observations, determinism, bad input and the task metrics
+//! (package_distance, falls, package_dropped)
 //! (`../shared/spec/environments.md` 2.2 and 7). Run with `cargo test --release --test
 //! multiwalker`.
 
@@ -69,6 +70,9 @@ fn package_touching_ground_ends_episode_with_terminate_reward() {
     assert!(!step.truncated && step.done());
     let sum: f64 = step.agent_terms.iter().sum();
     assert_eq!(step.team_reward, sum);
+    // task metrics: the package dropped, nobody fell
+    assert_eq!(step.task[TASK_PACKAGE_DROPPED], 1.0);
+    assert_eq!(step.task[TASK_FALLS], 0.0);
     assert!(matches!(env.step(&[]), Err(EnvError::NotRunning)));
 }
 
@@ -99,6 +103,8 @@ fn fallen_walker_leaves_and_its_penalty_is_paid_once() {
         assert_eq!(term(&step, r1, "fall"), config.fall_reward);
         assert_eq!(term(&step, r1, "terminate"), config.terminate_reward);
         assert!(step.terminated[r1]);
+        assert_eq!(step.task[TASK_FALLS], 1.0);
+        assert_eq!(step.task[TASK_PACKAGE_DROPPED], 0.0);
         assert_eq!(step.left, vec![1]);
         assert_eq!(step.alive, vec![0, 2, 3]);
         assert_eq!(step.obs.len(), 3 * OBS_DIM);
@@ -150,6 +156,58 @@ fn hulls_touching_each_other_both_fall() {
     let step = env.step(&zeros(&env)).unwrap();
     assert_eq!(step.left, vec![0, 1]);
     assert_eq!(step.alive, vec![2, 3]);
+    assert_eq!(step.task[TASK_FALLS], 2.0, "two walkers fell");
+}
+
+#[test]
+fn task_metrics_follow_the_package_and_count_falls_once() {
+    let config = MultiWalkerConfig {
+        max_cycles: 150,
+        ..Default::default()
+    };
+    let mut env = env_with(config);
+    assert_eq!(
+        env.spec().task_names(),
+        vec!["package_distance", "falls", "package_dropped"]
+    );
+    let mut rng = ChaCha8Rng::seed_from_u64(21);
+    let (mut moved_total, mut fell_total) = (0.0, 0.0);
+    for seed in [1, 2, 3] {
+        let step = env.reset(seed).unwrap();
+        assert_eq!(step.task, vec![0.0; 3]);
+        let (x0, _, _) = env.package_pose();
+        let mut sums = [0.0; 3];
+        let mut len = 0;
+        loop {
+            let a = random_actions(&env, &mut rng);
+            let step = env.step(&a).unwrap();
+            assert!(!step.blowup);
+            for (s, v) in sums.iter_mut().zip(&step.task) {
+                *s += v;
+            }
+            len += 1;
+            if step.done() {
+                break;
+            }
+        }
+        let task = env.spec().episode_task(&sums, len);
+        let (x1, _, _) = env.package_pose();
+        // package_distance is the package body's x moved since reset
+        assert!(
+            (task[TASK_PACKAGE_DISTANCE] - (x1 - x0)).abs() < 1e-9,
+            "seed {seed}: {} vs {}",
+            task[TASK_PACKAGE_DISTANCE],
+            x1 - x0
+        );
+        // falls: each walker that fell, once
+        let fallen = (0..4).filter(|&i| env.has_fallen(i)).count();
+        assert_eq!(task[TASK_FALLS], fallen as f64, "seed {seed}");
+        assert!(task[TASK_PACKAGE_DROPPED] == 0.0 || task[TASK_PACKAGE_DROPPED] == 1.0);
+        moved_total += (x1 - x0).abs();
+        fell_total += task[TASK_FALLS];
+    }
+    assert!(moved_total > 1e-3, "the package moved");
+    assert!(fell_total > 0.0, "random walkers fall");
 }
 
 #[test]

@@ -1,9 +1,13 @@
 //! Waterworld (spec 1.2 of `../shared/spec/environments.md`): sensors, capture, poison,
-//! thrust, reflections, spawning, determinism, variable N, config and action errors.
+//! thrust, reflections, spawning, determinism, variable N, config and action errors, and the
+//! task metrics (captures, poison hits).
 
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use smal::envs::waterworld::{ObjectKind, ScheduleEntry, Waterworld, WaterworldConfig};
+use smal::envs::rollout::{rollout, Policy};
+use smal::envs::waterworld::{
+    ObjectKind, ScheduleEntry, Waterworld, WaterworldConfig, TASK_CAPTURES, TASK_POISON_HITS,
+};
 use smal::envs::{EnvError, MultiAgentEnv};
 use std::f64::consts::PI;
 
@@ -203,6 +207,9 @@ fn capture_needs_n_coop_pursuers() {
             let moved = env.positions(ObjectKind::Food)[0] != food_at;
             assert_eq!(moved, captured, "a captured item respawns, else it stays");
             assert_eq!(env.metrics().captures, usize::from(captured));
+            // one capture however many pursuers took part
+            assert_eq!(step.task[TASK_CAPTURES], f64::from(u8::from(captured)));
+            assert_eq!(step.task[TASK_POISON_HITS], 0.0);
             assert_eq!(
                 step.terms[0],
                 10.0 * (captured as usize * overlapping) as f64
@@ -223,10 +230,83 @@ fn poison_hit_pays_once_and_respawns() {
     assert_eq!(step.obs_row(1, OBS)[OBS - 1], 0.0);
     assert_ne!(env.positions(ObjectKind::Poison)[0], at);
     assert_eq!(env.metrics().poison_hits, 1);
+    assert_eq!(step.task[TASK_POISON_HITS], 1.0);
+    assert_eq!(step.task[TASK_CAPTURES], 0.0);
     // the next step has no hit
     let step = env.step(&[0.0; 8]).unwrap();
     assert_eq!(step.agent_terms[T_POISON], 0.0);
     assert_eq!(step.obs_row(0, OBS)[OBS - 1], 0.0);
+}
+
+#[test]
+fn task_metrics_count_each_capture_once_and_every_poison_hit() {
+    // one pursuer capturing alone: each capture pays food_reward exactly once, so the food term
+    // counts the captures; every poison hit pays poison_reward
+    let cfg = WaterworldConfig {
+        n_pursuers: 1,
+        n_coop: 1,
+        n_evaders: 20,
+        n_poisons: 20,
+        max_cycles: 200,
+        ..Default::default()
+    };
+    let mut env = Waterworld::new(cfg.clone()).unwrap();
+    assert_eq!(env.spec().task_names(), vec!["captures", "poison_hits"]);
+    let eps = rollout(&mut env, &Policy::Random, 3, 4, None).unwrap();
+    let (mut captures, mut hits) = (0.0, 0.0);
+    for e in &eps {
+        let (c, h) = (e.task[TASK_CAPTURES], e.task[TASK_POISON_HITS]);
+        assert_eq!((c.fract(), h.fract()), (0.0, 0.0), "counts");
+        assert!(
+            (e.term_returns[T_FOOD] - cfg.food_reward * c).abs() < 1e-9,
+            "{e:?}"
+        );
+        assert!(
+            (e.term_returns[T_POISON] - cfg.poison_reward * h).abs() < 1e-9,
+            "{e:?}"
+        );
+        captures += c;
+        hits += h;
+    }
+    assert!(
+        captures > 0.0 && hits > 0.0,
+        "{captures} captures, {hits} hits"
+    );
+
+    // 4 pursuers with mixed rewards: a capture pays every one of its ≥ n_coop pursuers, so
+    // the food term is at least n_coop · food_reward per capture (the scripted scenes of
+    // `capture_needs_n_coop_pursuers` count one capture for several pursuers); the per-step
+    // counts are the env's own
+    let cfg = WaterworldConfig {
+        n_coop: 1,
+        n_evaders: 20,
+        n_poisons: 20,
+        local_ratio: 0.5,
+        ..Default::default()
+    };
+    let mut env = Waterworld::new(cfg.clone()).unwrap();
+    env.reset(8).unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(8);
+    let (mut food, mut poison, mut captures, mut hits) = (0.0, 0.0, 0.0, 0.0);
+    loop {
+        let a = random_actions(&mut rng, 4, 1.0);
+        let step = env.step(&a).unwrap().clone();
+        assert_eq!(step.task[TASK_CAPTURES], env.metrics().captures as f64);
+        assert_eq!(
+            step.task[TASK_POISON_HITS],
+            env.metrics().poison_hits as f64
+        );
+        food += step.terms[T_FOOD];
+        poison += step.terms[T_POISON];
+        captures += step.task[TASK_CAPTURES];
+        hits += step.task[TASK_POISON_HITS];
+        if step.done() {
+            break;
+        }
+    }
+    assert!(captures > 0.0, "some captures in 500 steps");
+    assert!(food >= cfg.n_coop as f64 * cfg.food_reward * captures - 1e-9);
+    assert!((poison - cfg.poison_reward * hits).abs() < 1e-9);
 }
 
 #[test]

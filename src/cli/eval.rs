@@ -1,7 +1,8 @@
 //! `smal eval`: the deterministic policy (mean action, deterministic gate) of a checkpoint or
 //! of a run directory's newest checkpoint, of whichever algorithm wrote it (SMAL, MADDPG,
-//! C-MADDPG, IC3Net or PS-TRPO); mean ± std of the team return and the edge count (0 without a
-//! graph), and a per-episode CSV.
+//! C-MADDPG, IC3Net or PS-TRPO); mean ± std of the team return, of each task metric and of the
+//! edge count (0 without a graph), and a per-episode CSV
+//! `episode,length,team_return,task/<name>…,edges`.
 
 use super::outln;
 use crate::algos::core::evaluate;
@@ -43,15 +44,24 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
             .unwrap_or(std::path::Path::new("."))
             .join(format!("eval_{}.csv", args.seed))
     });
-    let mut csv = String::from("episode,length,team_return,edges\n");
-    for (k, ((r, e), l)) in ev
+    let mut csv = String::from("episode,length,team_return");
+    for name in &ev.task_names {
+        csv.push_str(&format!(",task/{name}"));
+    }
+    csv.push_str(",edges\n");
+    for (k, (((r, e), l), task)) in ev
         .returns
         .iter()
         .zip(&ev.edges)
         .zip(&ev.lengths)
+        .zip(&ev.task)
         .enumerate()
     {
-        csv.push_str(&format!("{k},{l},{r:?},{e:?}\n"));
+        csv.push_str(&format!("{k},{l},{r:?}"));
+        for v in task {
+            csv.push_str(&format!(",{v:?}"));
+        }
+        csv.push_str(&format!(",{e:?}\n"));
     }
     crate::record::atomic_write(&out, csv.as_bytes())?;
     outln!("{algo} checkpoint {} (step {step})", ckpt.display());
@@ -63,6 +73,9 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
         ev.edges_std,
         args.episodes
     );
+    for ((name, m), sd) in ev.task_names.iter().zip(&ev.task_mean).zip(&ev.task_std) {
+        outln!("  task/{name}: {m:.4} ± {sd:.4}");
+    }
     outln!("per-episode CSV {}", out.display());
     Ok(())
 }

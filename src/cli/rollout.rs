@@ -86,6 +86,11 @@ pub fn run(args: &RolloutArgs) -> anyhow::Result<()> {
         let (tm, ts) = mean_std(&v);
         super::outln!("  reward/{t}: {tm:.3} ± {ts:.3}");
     }
+    for (k, m) in spec.task_metrics.iter().enumerate() {
+        let v: Vec<f64> = episodes.iter().map(|e| e.task[k]).collect();
+        let (tm, ts) = mean_std(&v);
+        super::outln!("  task/{} ({}): {tm:.3} ± {ts:.3}", m.name, m.unit);
+    }
     super::outln!(
         "  spaces: up to {} agents, obs {}, act {} in [-1, 1], dt {} s, max_steps {}",
         spec.max_agents,

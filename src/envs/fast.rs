@@ -12,9 +12,12 @@
 //!   Alone, the helper's best action is 0; with shared rewards it is ≈ 1, and the team return
 //!   is higher. Observation `[1]` (helper) or `[−1]` (receiver); action size 1.
 //!
-//! Both have fixed agents (ids 0..n), `episode_len` steps and one reward term (`task`).
+//! Both have fixed agents (ids 0..n), `episode_len` steps and one reward term (`task`), and
+//! one task metric, a mean over the episode's steps: `listener_error` (signal: the listeners'
+//! mean |a − 0.8 g| of the clipped first action entry; 0 is perfect) or `helper_action`
+//! (share: the helper's clipped action; ≈ 1 is the team optimum).
 
-use super::{check_actions, AgentId, EnvError, EnvSpec, MultiAgentEnv, Result, Step};
+use super::{check_actions, AgentId, EnvError, EnvSpec, MultiAgentEnv, Result, Step, TaskMetric};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
@@ -75,9 +78,9 @@ impl Fast {
                 message: "must be ≥ 1".into(),
             });
         }
-        let (name, obs_dim) = match task {
-            Task::Signal => ("signal", 2),
-            Task::Share => ("share", 1),
+        let (name, obs_dim, metric) = match task {
+            Task::Signal => ("signal", 2, "listener_error"),
+            Task::Share => ("share", 1, "helper_action"),
         };
         let spec = EnvSpec {
             name: name.into(),
@@ -87,6 +90,7 @@ impl Fast {
             dt: 1.0,
             max_steps: cfg.episode_len,
             reward_terms: vec!["task".into()],
+            task_metrics: vec![TaskMetric::mean(metric, "action units")],
             state_dim: 1,
             fixed_agents: true,
         };
@@ -133,7 +137,7 @@ impl MultiAgentEnv for Fast {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         self.seed = seed;
         self.goal = if rng.random_bool(0.5) { 1.0 } else { -1.0 };
-        self.step.clear(1);
+        self.step.clear(1, 1);
         self.step.t = 0;
         self.step.alive = (0..self.cfg.n_agents as AgentId).collect();
         self.write_obs();
@@ -148,7 +152,7 @@ impl MultiAgentEnv for Fast {
         let mut a = actions.to_vec();
         let alive = self.step.alive.clone();
         let clipped = check_actions(&mut a, &alive, 1)?;
-        self.step.clear(1);
+        self.step.clear(1, 1);
         self.step.clipped_actions = clipped;
         self.step.t += 1;
         let n = self.cfg.n_agents;
@@ -173,6 +177,16 @@ impl MultiAgentEnv for Fast {
                 .collect(),
         };
         self.step.agent_terms = rewards;
+        self.step.task[0] = match self.task {
+            Task::Signal => {
+                a[1..]
+                    .iter()
+                    .map(|x| (x - 0.8 * self.goal).abs())
+                    .sum::<f64>()
+                    / (n - 1) as f64
+            }
+            Task::Share => a[0],
+        };
         self.step.finish_rewards(1);
         let end = self.step.t >= self.cfg.episode_len;
         self.step.terminated = vec![false; n];

@@ -13,8 +13,12 @@
 //! - **Reward**: the root body's forward velocity (Δ xpos along `forward_axis` / dt) plus the
 //!   healthy term (with `healthy_z_range` set) split equally, minus the agent's own control cost
 //!   `ctrl_cost_weight·Σa²`. Terms `forward`, `healthy`, `ctrl`. Unhealthy ends the episode.
+//! - **Task metrics**: Multi-Ant's ([`super::multiant::task_metrics`], shared by the robot
+//!   envs) for the root body along `forward_axis`: `forward_speed`, its mean velocity over the
+//!   episode, m/s (per step Δxpos/dt, averaged), and `distance`, its displacement, m (per step
+//!   Δxpos, summed); 0 on a blow-up step.
 
-use super::robot::Robot;
+use super::robot::{Robot, N_TASK, TASK_DISTANCE, TASK_FORWARD_SPEED};
 use super::{check_actions, AgentId, EnvError, EnvSpec, MultiAgentEnv, Result, Step};
 use crate::agents::{Neighbours, Partition, Sidecar};
 use crate::models::Source;
@@ -167,6 +171,7 @@ impl Generic {
             dt: robot.dt(),
             max_steps: sidecar.max_steps,
             reward_terms: REWARD_TERMS.iter().map(|s| s.to_string()).collect(),
+            task_metrics: super::robot::task_metrics(),
             state_dim: model.nq() + model.nv(),
             fixed_agents: true,
         };
@@ -196,6 +201,16 @@ impl Generic {
     /// The agent partition.
     pub fn partition(&self) -> &Partition {
         &self.robot.partition
+    }
+
+    /// The simulation state (for tests and experiments).
+    pub fn data(&self) -> &crate::mujoco::Data<Arc<Model>> {
+        &self.robot.data
+    }
+
+    /// The root body id (whose position `forward_speed` and `distance` follow).
+    pub fn root(&self) -> usize {
+        self.root
     }
 
     fn root_pos(&self, axis: usize) -> f64 {
@@ -241,7 +256,7 @@ impl MultiAgentEnv for Generic {
     fn reset(&mut self, seed: u64) -> Result<&Step> {
         self.rng = ChaCha8Rng::seed_from_u64(seed);
         self.robot.reset(&mut self.rng, self.sidecar.reset_noise)?;
-        self.step.clear(REWARD_TERMS.len());
+        self.step.clear(REWARD_TERMS.len(), N_TASK);
         self.step.t = 0;
         self.step.alive.clear();
         self.step.alive.extend(0..self.own_qpos.len() as AgentId);
@@ -260,7 +275,7 @@ impl MultiAgentEnv for Generic {
         self.actions.extend_from_slice(actions);
         let clipped = check_actions(&mut self.actions, &self.step.alive, act_dim)?;
         let n_terms = REWARD_TERMS.len();
-        self.step.clear(n_terms);
+        self.step.clear(n_terms, N_TASK);
         self.step.clipped_actions = clipped;
         self.step.t += 1;
         self.step.acted.extend(0..n as AgentId);
@@ -271,7 +286,8 @@ impl MultiAgentEnv for Generic {
 
         // --- rewards ---
         let healthy = self.healthy();
-        let forward = (self.root_pos(self.axis) - before) / self.spec.dt;
+        let moved = self.root_pos(self.axis) - before;
+        let forward = moved / self.spec.dt;
         let healthy_r = match (self.sidecar.healthy_z_range, healthy) {
             (Some(_), true) => self.sidecar.healthy_reward,
             _ => 0.0,
@@ -286,6 +302,10 @@ impl MultiAgentEnv for Generic {
                 [forward / nf, healthy_r / nf, ctrl]
             };
             self.step.agent_terms.extend_from_slice(&row);
+        }
+        if !blowup {
+            self.step.task[TASK_FORWARD_SPEED] = forward;
+            self.step.task[TASK_DISTANCE] = moved;
         }
         self.step.finish_rewards(n_terms);
 

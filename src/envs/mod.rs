@@ -3,8 +3,10 @@
 //! Every env implements [`MultiAgentEnv`]: stable agent ids (`u32`, never reused within an
 //! episode) and an alive set that may change mid-episode; one continuous box observation and
 //! action space per agent (every action box is [−1, 1]); `reset(seed)` and `step(actions)` that
-//! fill one reused [`Step`] (no allocation per step in steady state); named reward terms; and
-//! join/leave events. The episode is a pure function of (config, seed, actions).
+//! fill one reused [`Step`] (no allocation per step in steady state); named reward terms; named
+//! task metrics ([`TaskMetric`]: what the task itself achieved, such as food captured or metres
+//! walked, apart from the reward); and join/leave events. The episode is a pure function of
+//! (config, seed, actions).
 //!
 //! Conventions (`../shared/spec/environments.md` section 0):
 //! - actions are one row per alive agent, in alive order, row-major, shape (n_alive, act_dim);
@@ -79,6 +81,50 @@ pub enum EnvError {
 /// Result type of the environments.
 pub type Result<T> = std::result::Result<T, EnvError>;
 
+/// How the per-step values of a task metric ([`Step::task`]) make the episode's value.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Aggregate {
+    /// Σ over the episode's steps (a count, a distance)
+    Sum,
+    /// Σ over the episode's steps / episode length (a mean speed)
+    Mean,
+}
+
+/// A task metric: a per-step quantity of the task itself (not a reward), aggregated over an
+/// episode into one number, the `task/<name>` column of `episodes.csv`. The per-step values
+/// carry everything the aggregate needs, so no env state is read at episode end (trainers
+/// reset envs as soon as an episode ends).
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct TaskMetric {
+    /// name, without the `task/` prefix (`captures`, `forward_speed`, …)
+    pub name: String,
+    /// unit of the episode's value (`m/s`, `m`, `count`, …)
+    pub unit: String,
+    /// how the per-step values aggregate over the episode
+    pub aggregate: Aggregate,
+}
+
+impl TaskMetric {
+    /// A metric summed over the episode's steps.
+    pub fn sum(name: &str, unit: &str) -> Self {
+        Self {
+            name: name.into(),
+            unit: unit.into(),
+            aggregate: Aggregate::Sum,
+        }
+    }
+
+    /// A metric averaged over the episode's steps.
+    pub fn mean(name: &str, unit: &str) -> Self {
+        Self {
+            name: name.into(),
+            unit: unit.into(),
+            aggregate: Aggregate::Mean,
+        }
+    }
+}
+
 /// What an env is, independent of its state.
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
 pub struct EnvSpec {
@@ -96,11 +142,33 @@ pub struct EnvSpec {
     pub max_steps: usize,
     /// names of the reward terms, without the `reward/` prefix, in the order of [`Step::terms`]
     pub reward_terms: Vec<String>,
+    /// the task metrics, in the order of [`Step::task`] (may be empty)
+    pub task_metrics: Vec<TaskMetric>,
     /// size of the centralised state ([`MultiAgentEnv::state`])
     pub state_dim: usize,
     /// every episode starts with all `max_agents` agents and none leaves or joins before the
     /// episode ends for all of them (what C-MADDPG and centralised TRPO need)
     pub fixed_agents: bool,
+}
+
+impl EnvSpec {
+    /// Names of the task metrics, without the `task/` prefix, in [`Step::task`] order.
+    pub fn task_names(&self) -> Vec<String> {
+        self.task_metrics.iter().map(|m| m.name.clone()).collect()
+    }
+
+    /// The episode's task metrics from the sums over its steps of [`Step::task`] (shape
+    /// (n_task,)) and its length in env steps: the sum itself, or sum / length for a mean.
+    pub fn episode_task(&self, sums: &[f64], length: usize) -> Vec<f64> {
+        self.task_metrics
+            .iter()
+            .zip(sums)
+            .map(|(m, &s)| match m.aggregate {
+                Aggregate::Sum => s,
+                Aggregate::Mean => s / length.max(1) as f64,
+            })
+            .collect()
+    }
 }
 
 /// The result of `reset` or `step`, owned and reused by the env.
@@ -120,6 +188,9 @@ pub struct Step {
     pub terms: Vec<f64>,
     /// Σ `reward`
     pub team_reward: f64,
+    /// this step's value of each task metric, shape (n_task,) in [`EnvSpec::task_metrics`]
+    /// order (units there); zeros after reset and on a blow-up step
+    pub task: Vec<f64>,
     /// the episode was cut: max_steps reached, or the physics blew up
     pub truncated: bool,
     /// agents alive now, in id order
@@ -147,14 +218,17 @@ impl Step {
         &self.obs[k * obs_dim..(k + 1) * obs_dim]
     }
 
-    /// Clears the per-step fields, keeping the buffers.
-    pub fn clear(&mut self, n_terms: usize) {
+    /// Clears the per-step fields, keeping the buffers; `terms` and `task` become zeros of
+    /// length `n_terms` and `n_task`.
+    pub fn clear(&mut self, n_terms: usize, n_task: usize) {
         self.acted.clear();
         self.reward.clear();
         self.terminated.clear();
         self.agent_terms.clear();
         self.terms.clear();
         self.terms.resize(n_terms, 0.0);
+        self.task.clear();
+        self.task.resize(n_task, 0.0);
         self.team_reward = 0.0;
         self.truncated = false;
         self.left.clear();

@@ -3,12 +3,32 @@
 //! blow-up detection. Observations and rewards are the envs' own.
 
 use crate::agents::Partition;
-use crate::envs::{EnvError, Result};
+use crate::envs::{EnvError, Result, TaskMetric};
 use crate::mujoco::{Data, MjError, Model, ObjType};
 use rand::RngExt;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 use std::sync::Arc;
+
+/// Index of `forward_speed` (the torso's velocity along the forward axis over the step,
+/// Δx/dt, m/s) in [`crate::envs::Step::task`].
+pub const TASK_FORWARD_SPEED: usize = 0;
+/// Index of `distance` (the torso's displacement along the forward axis in the step, m) in
+/// [`crate::envs::Step::task`].
+pub const TASK_DISTANCE: usize = 1;
+/// Number of task metrics of a robot env.
+pub const N_TASK: usize = 2;
+
+/// The task metrics of a robot walking along an axis (Multi-Ant, the generic env), in
+/// [`crate::envs::Step::task`] order: `forward_speed` (m/s, the mean over the episode's steps
+/// of Δx/dt, so it equals the torso's displacement / (length·dt)) and `distance` (m, the sum
+/// of Δx, the torso's displacement over the episode).
+pub fn task_metrics() -> Vec<TaskMetric> {
+    vec![
+        TaskMetric::mean("forward_speed", "m/s"),
+        TaskMetric::sum("distance", "m"),
+    ]
+}
 
 /// A robot in MuJoCo, split into agents.
 pub struct Robot {

@@ -1,8 +1,11 @@
 //! Driving an env with a fixed policy and recording every step: the engine of `smal rollout`.
 //!
 //! The CSV has one row per step and acting agent:
-//! `episode,t,agent,a0..a{act_dim−1},reward,<each reward term>,terminated,truncated`, with `t`
-//! counting from 1. The same file can be read back as a recorded action sequence
+//!
+//! `episode,t,agent,a0..a{act_dim−1},reward,reward/<term>…,task/<name>…,terminated,truncated`,
+//! with `t` counting from 1. The reward terms are the agent's; the task metrics are the step's
+//! values ([`super::Step::task`]), the same on every agent row of a step (sum them over one row
+//! per step, not over agents). The same file can be read back as a recorded action sequence
 //! ([`Policy::from_csv`]), so any env can be replayed against a reference implementation.
 
 use super::vec::copy_seed;
@@ -102,6 +105,9 @@ pub struct Episode {
     pub team_return: f64,
     /// Σ over steps of each reward term, in `EnvSpec::reward_terms` order
     pub term_returns: Vec<f64>,
+    /// the episode's task metrics (sum or mean over steps, [`super::EnvSpec::episode_task`]),
+    /// in `EnvSpec::task_metrics` order, units there
+    pub task: Vec<f64>,
     /// whether it ended by truncation (else by termination)
     pub truncated: bool,
 }
@@ -129,12 +135,16 @@ pub fn rollout(
         for t in &spec.reward_terms {
             header.push_str(&format!(",reward/{t}"));
         }
+        for m in &spec.task_metrics {
+            header.push_str(&format!(",task/{}", m.name));
+        }
         header.push_str(",terminated,truncated");
         writeln!(w, "{header}").map_err(io)?;
     }
     let mut result = Vec::with_capacity(episodes);
     let mut actions = Vec::new();
     let n_terms = spec.reward_terms.len();
+    let mut task_sums = vec![0.0; spec.task_metrics.len()];
     for e in 0..episodes {
         let ep_seed = copy_seed(seed, e as u64);
         let mut rng = ChaCha8Rng::seed_from_u64(copy_seed(ep_seed, 0x5EED));
@@ -145,8 +155,10 @@ pub fn rollout(
             steps: 0,
             team_return: 0.0,
             term_returns: vec![0.0; n_terms],
+            task: Vec::new(),
             truncated: false,
         };
+        task_sums.fill(0.0);
         loop {
             let t = ep.steps + 1;
             actions.clear();
@@ -184,6 +196,9 @@ pub fn rollout(
             for (acc, v) in ep.term_returns.iter_mut().zip(&step.terms) {
                 *acc += v;
             }
+            for (acc, v) in task_sums.iter_mut().zip(&step.task) {
+                *acc += v;
+            }
             if let Some(w) = out.as_deref_mut() {
                 for (k, &id) in step.acted.iter().enumerate() {
                     let mut line = format!("{e},{t},{id}");
@@ -195,6 +210,9 @@ pub fn rollout(
                     for v in &step.agent_terms[k * n_terms..(k + 1) * n_terms] {
                         line.push_str(&format!(",{v}"));
                     }
+                    for v in &step.task {
+                        line.push_str(&format!(",{v}"));
+                    }
                     line.push_str(&format!(
                         ",{},{}",
                         step.terminated[k] as u8, step.truncated as u8
@@ -204,6 +222,7 @@ pub fn rollout(
             }
             if step.done() {
                 ep.truncated = step.truncated;
+                ep.task = spec.episode_task(&task_sums, ep.steps);
                 break;
             }
             alive.clone_from(&step.alive);

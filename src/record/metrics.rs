@@ -36,7 +36,8 @@ impl CsvWriter {
             return Err(RecordError::Format {
                 path: path.to_path_buf(),
                 message: format!(
-                    "header {head:?} differs from this build's {:?}",
+                    "header {head:?} differs from this build's {:?} (a run written by another \
+                     version of smal cannot be resumed: start a fresh run)",
                     header.join(",")
                 ),
             });

@@ -9,6 +9,8 @@ pub trait Algorithm {
     fn name(&self) -> &'static str;
     /// The env's reward-term names (columns `reward/<term>` of `episodes.csv`).
     fn reward_terms(&self) -> Vec<String>;
+    /// The env's task-metric names (columns `task/<name>` of `episodes.csv`).
+    fn task_metrics(&self) -> Vec<String>;
     /// The named scalars of each update, in order (the middle columns of `updates.csv`).
     fn update_columns(&self) -> Vec<&'static str>;
     /// A plain log line every this many env steps.
@@ -45,6 +47,9 @@ macro_rules! common_algorithm_methods {
     ($columns:expr) => {
         fn reward_terms(&self) -> Vec<String> {
             self.env.spec().reward_terms.clone()
+        }
+        fn task_metrics(&self) -> Vec<String> {
+            self.env.spec().task_names()
         }
         fn update_columns(&self) -> Vec<&'static str> {
             $columns.to_vec()

@@ -18,6 +18,10 @@ pub struct EpisodeRow {
     pub agent_return: f64,
     /// Σ over agents and steps of each reward term (the env's `reward_terms` order)
     pub terms: Vec<f64>,
+    /// the episode's task metrics (the env's `task_metrics` order, units there): each the
+    /// sum or the mean over steps of [`crate::envs::Step::task`]
+    /// ([`crate::envs::EnvSpec::episode_task`])
+    pub task: Vec<f64>,
     /// mean over steps of the number of non-zero edges (0 without a graph)
     pub edges: f64,
 }

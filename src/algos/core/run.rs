@@ -71,13 +71,15 @@ pub fn steps_per_second(last: &mut Option<(std::time::Instant, u64)>, step: u64)
     sps
 }
 
-/// Columns of `episodes.csv` for an env with these reward terms.
-pub fn episode_header(terms: &[String]) -> Vec<String> {
+/// Columns of `episodes.csv` for an env with these reward terms and task metrics:
+/// `episode,step,length,team_return,agent_return,reward/<term>…,task/<name>…,edges`.
+pub fn episode_header(terms: &[String], task: &[String]) -> Vec<String> {
     let mut h: Vec<String> = ["episode", "step", "length", "team_return", "agent_return"]
         .iter()
         .map(|s| s.to_string())
         .collect();
     h.extend(terms.iter().map(|t| format!("reward/{t}")));
+    h.extend(task.iter().map(|t| format!("task/{t}")));
     h.push("edges".into());
     h
 }
@@ -161,6 +163,8 @@ struct RunFiles<'p> {
     last_ep: Option<EpisodeRow>,
     last_sps: f64,
     log_every: u64,
+    /// the env's task-metric names, for the log line
+    task_names: Vec<String>,
 }
 
 impl Observer for RunFiles<'_> {
@@ -173,6 +177,7 @@ impl Observer for RunFiles<'_> {
             fmt_f64(r.agent_return),
         ];
         row.extend(r.terms.iter().map(|&t| fmt_f64(t)));
+        row.extend(r.task.iter().map(|&t| fmt_f64(t)));
         row.push(fmt_f64(r.edges));
         self.episodes.row(&row)?;
         self.last_ep = Some(r.clone());
@@ -223,16 +228,28 @@ impl Observer for RunFiles<'_> {
                 .last_ep
                 .as_ref()
                 .map_or("no episode yet".to_string(), |e| {
-                    format!(
-                        "episode {} team return {:.3} edges {:.2}",
-                        e.episode, e.team_return, e.edges
-                    )
+                    let mut text =
+                        format!("episode {} team return {:.3}", e.episode, e.team_return);
+                    for (name, v) in self.task_names.iter().zip(&e.task) {
+                        text.push_str(&format!(" {name} {}", fmt_task(*v)));
+                    }
+                    text.push_str(&format!(" edges {:.2}", e.edges));
+                    text
                 });
             self.progress.line(&format!(
                 "step {step}/{total}  {:.0} steps/s  {ep}",
                 self.last_sps
             ));
         }
+    }
+}
+
+/// A task metric for a log line: a whole number (a count) as such, else with 3 decimals.
+pub fn fmt_task(v: f64) -> String {
+    if v.fract() == 0.0 && v.abs() < 1e15 {
+        format!("{v:.0}")
+    } else {
+        format!("{v:.3}")
     }
 }
 
@@ -244,8 +261,11 @@ pub fn drive(
     resumed: bool,
     progress: &mut dyn Progress,
 ) -> Result<()> {
-    let terms = tr.reward_terms();
-    let (eh, uh) = (episode_header(&terms), update_header(&tr.update_columns()));
+    let (terms, task_names) = (tr.reward_terms(), tr.task_metrics());
+    let (eh, uh) = (
+        episode_header(&terms, &task_names),
+        update_header(&tr.update_columns()),
+    );
     let (ep_path, up_path) = (dir.join("episodes.csv"), dir.join("updates.csv"));
     let (episodes, updates) = if resumed {
         let s = tr.counters().step;
@@ -267,6 +287,7 @@ pub fn drive(
         last_ep: None,
         last_sps: 0.0,
         log_every: tr.log_every(),
+        task_names,
     };
     tr.train(&mut files)
 }

@@ -191,6 +191,7 @@ impl Trainer {
         let mut rewards: Vec<Vec<f64>> = Vec::new();
         let mut ended: Vec<Vec<bool>> = Vec::new();
         let (mut team, mut terms, mut links) = (0.0, vec![0.0; n_terms], 0.0);
+        let mut task = vec![0.0; self.env.spec().task_metrics.len()];
         let mut seen = std::collections::BTreeSet::new();
         let log_std: Vec<f64> = (0..ad)
             .map(|r| self.params.value(self.net.log_std)[(r, 0)] as f64)
@@ -256,6 +257,9 @@ impl Trainer {
             }
             team += step.team_reward;
             for (a, b) in terms.iter_mut().zip(&step.terms) {
+                *a += b;
+            }
+            for (a, b) in task.iter_mut().zip(&step.task) {
                 *a += b;
             }
             seen.extend(step.acted.iter().copied());
@@ -343,6 +347,7 @@ impl Trainer {
             team_return: team,
             agent_return: team / agents,
             terms,
+            task: self.env.spec().episode_task(&task, t_len),
             edges: links / t_len.max(1) as f64,
         };
         Ok(Collected { seq, row, cut })

@@ -404,6 +404,7 @@ impl Trainer {
             ))),
             ou: vec![0.0; d.slots * d.act],
             terms: vec![0.0; self.env.spec().reward_terms.len()],
+            task: vec![0.0; self.env.spec().task_metrics.len()],
             ..Default::default()
         };
         self.counters.episode += 1;
@@ -547,6 +548,9 @@ impl Trainer {
         for (s, t) in self.ep.terms.iter_mut().zip(&step.terms) {
             *s += t;
         }
+        for (s, t) in self.ep.task.iter_mut().zip(&step.task) {
+            *s += t;
+        }
         self.ep.agents_seen.extend(acted.iter().copied());
         Ok((rec, step.done()))
     }
@@ -561,6 +565,7 @@ impl Trainer {
             team_return: self.ep.team_return,
             agent_return: self.ep.team_return / agents,
             terms: self.ep.terms.clone(),
+            task: self.env.spec().episode_task(&self.ep.task, self.ep.t),
             edges: 0.0,
         }
     }
@@ -725,6 +730,8 @@ struct Episode {
     t: usize,
     team_return: f64,
     terms: Vec<f64>,
+    /// Σ over steps of each task metric ([`crate::envs::Step::task`]), shape (n_task,)
+    task: Vec<f64>,
     agents_seen: std::collections::BTreeSet<AgentId>,
 }
 

@@ -634,6 +634,7 @@ impl Trainer {
             ))),
             ids,
             terms: vec![0.0; self.env.spec().reward_terms.len()],
+            task: vec![0.0; self.env.spec().task_metrics.len()],
             ..Default::default()
         };
         self.ep.h = self.random_state(d.h, n);
@@ -787,6 +788,9 @@ impl Trainer {
         for (s, t) in self.ep.terms.iter_mut().zip(&step.terms) {
             *s += t;
         }
+        for (s, t) in self.ep.task.iter_mut().zip(&step.task) {
+            *s += t;
+        }
         self.ep.edges += self.arch.edge_count(&v_acted) as f64;
         self.ep.agents_seen.extend(acted.iter().copied());
         self.ep.h = h_next;
@@ -805,6 +809,7 @@ impl Trainer {
             team_return: self.ep.team_return,
             agent_return: self.ep.team_return / agents,
             terms: self.ep.terms.clone(),
+            task: self.env.spec().episode_task(&self.ep.task, self.ep.t),
             edges: self.ep.edges / self.ep.t.max(1) as f64,
         }
     }
@@ -878,6 +883,8 @@ struct Episode {
     t: usize,
     team_return: f64,
     terms: Vec<f64>,
+    /// Σ over steps of each task metric ([`crate::envs::Step::task`]), shape (n_task,)
+    task: Vec<f64>,
     edges: f64,
     agents_seen: std::collections::BTreeSet<AgentId>,
 }

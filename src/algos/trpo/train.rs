@@ -374,6 +374,7 @@ impl Trainer {
         self.ep = Episode {
             running: true,
             terms: vec![0.0; self.env.spec().reward_terms.len()],
+            task: vec![0.0; self.env.spec().task_metrics.len()],
             first_alive: alive,
             ..Default::default()
         };
@@ -458,6 +459,9 @@ impl Trainer {
         for (s, t) in self.ep.terms.iter_mut().zip(&step.terms) {
             *s += t;
         }
+        for (s, t) in self.ep.task.iter_mut().zip(&step.task) {
+            *s += t;
+        }
         self.ep.agents_seen.extend(acted.iter().copied());
         Ok((acted.len(), ended))
     }
@@ -472,6 +476,7 @@ impl Trainer {
             team_return: self.ep.team_return,
             agent_return: self.ep.team_return / agents,
             terms: self.ep.terms.clone(),
+            task: self.env.spec().episode_task(&self.ep.task, self.ep.t),
             edges: 0.0,
         }
     }
@@ -675,6 +680,8 @@ struct Episode {
     t: usize,
     team_return: f64,
     terms: Vec<f64>,
+    /// Σ over steps of each task metric ([`crate::envs::Step::task`]), shape (n_task,)
+    task: Vec<f64>,
     agents_seen: BTreeSet<AgentId>,
     /// the alive set at the start (centralised checks it never changes)
     first_alive: Vec<AgentId>,

@@ -20,6 +20,11 @@
 //! `ctrl`, `contact`. Unhealthy (torso z outside [0.2, 1.0] or a non-finite state) ends the
 //! episode for every leg; 500 steps truncate it.
 //!
+//! Task metrics (in this order): `forward_speed`, the torso's mean x velocity over the episode,
+//! m/s (per step Δx_torso/dt, averaged over the steps, so it equals the torso's x displacement
+//! / (length·dt)), and `distance`, the torso's x displacement, m (per step Δx_torso, summed). A
+//! blow-up step counts 0 for both, like its rewards.
+//!
 //! `agents = "one"` puts one agent on the same physics: it owns every actuator, in the model's
 //! actuator order (for `models/ant.xml` Ant-v5's: hip_4, ankle_4, hip_1, ankle_1, hip_2,
 //! ankle_2, hip_3, ankle_3), observes Ant-v5's default observation
@@ -52,6 +57,9 @@ use std::sync::Arc;
 
 /// Names of the reward terms, in `Step::terms` order.
 pub const REWARD_TERMS: [&str; 4] = ["forward", "healthy", "ctrl", "contact"];
+
+use super::robot::N_TASK;
+pub use super::robot::{task_metrics, TASK_DISTANCE, TASK_FORWARD_SPEED};
 
 /// Indices of one leg in the model.
 #[derive(Clone, Debug)]
@@ -209,6 +217,7 @@ impl MultiAnt {
             dt: robot.dt(),
             max_steps: config.max_steps,
             reward_terms: REWARD_TERMS.iter().map(|s| s.to_string()).collect(),
+            task_metrics: task_metrics(),
             state_dim: model.nq() + model.nv(),
             fixed_agents: true,
         };
@@ -356,7 +365,7 @@ impl MultiAgentEnv for MultiAnt {
         // cfrc_ext as after a step, so the first observation has the same meaning
         self.robot.data.rne_post_constraint()?;
         let n_terms = REWARD_TERMS.len();
-        self.step.clear(n_terms);
+        self.step.clear(n_terms, N_TASK);
         self.step.t = 0;
         self.step.alive.clear();
         self.step
@@ -377,7 +386,7 @@ impl MultiAgentEnv for MultiAnt {
         self.actions.extend_from_slice(actions);
         let clipped = check_actions(&mut self.actions, &self.step.alive, act_dim)?;
         let n_terms = REWARD_TERMS.len();
-        self.step.clear(n_terms);
+        self.step.clear(n_terms, N_TASK);
         self.step.clipped_actions = clipped;
         self.step.t += 1;
         self.step.acted.extend(0..n as AgentId);
@@ -389,7 +398,8 @@ impl MultiAgentEnv for MultiAnt {
         // --- rewards ---
         let healthy = self.healthy();
         let dt = self.spec.dt;
-        let forward = (self.torso_x() - x_before) / dt;
+        let moved = self.torso_x() - x_before;
+        let forward = moved / dt;
         let healthy_r = if healthy {
             self.config.healthy_reward
         } else {
@@ -418,6 +428,9 @@ impl MultiAgentEnv for MultiAnt {
         if blowup {
             // the state is meaningless (MuJoCo may have reset it): no reward, cut the episode
             self.step.agent_terms.iter_mut().for_each(|v| *v = 0.0);
+        } else {
+            self.step.task[TASK_FORWARD_SPEED] = forward;
+            self.step.task[TASK_DISTANCE] = moved;
         }
         self.step.finish_rewards(n_terms);
 

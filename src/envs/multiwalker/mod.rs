@@ -13,6 +13,13 @@
 //! Reward terms (per agent, summing to its reward): `forward` (package progress, 130/30 per
 //! metre × forward_reward), `angle` (change of −5|hull angle|), `fall`, `terminate`.
 //!
+//! Task metrics (in this order, each summed over the episode): `package_distance`, the
+//! package's forward x displacement, m (per step the same Δx the `forward` term pays for, so
+//! the episode's value is its x at the end minus its x at reset); `falls`, walkers that fell
+//! (hull on the terrain or on another hull; each walker falls at most once); `package_dropped`,
+//! 1 if the package touched the terrain (which ends the episode), else 0. A blow-up step counts
+//! nothing, like its rewards.
+//!
 //! A neighbour (observation entries 24–27) exists while it is in the scene: a fallen walker
 //! that is not removed still counts, as in PettingZoo; [`MultiAgentEnv::neighbours`] lists
 //! only pairs of acting walkers.
@@ -47,7 +54,7 @@ pub use config::{MultiWalkerConfig, TerrainMode};
 pub use model::{build_model, walker_mjcf, write_terrain};
 
 use crate::envs::{
-    check_actions, push_f64s, AgentId, EnvError, EnvSpec, MultiAgentEnv, Result, Step,
+    check_actions, push_f64s, AgentId, EnvError, EnvSpec, MultiAgentEnv, Result, Step, TaskMetric,
 };
 use crate::mujoco::{sys, Data, Model, ObjType};
 use constants::*;
@@ -61,6 +68,25 @@ use std::time::Instant;
 /// Names of the reward terms, in the order of [`Step::terms`].
 pub const REWARD_TERMS: [&str; 4] = ["forward", "angle", "fall", "terminate"];
 const N_TERMS: usize = REWARD_TERMS.len();
+
+/// Index of `package_distance` (the package's x displacement in the step, m) in [`Step::task`].
+pub const TASK_PACKAGE_DISTANCE: usize = 0;
+/// Index of `falls` (walkers that fell in the step, count) in [`Step::task`].
+pub const TASK_FALLS: usize = 1;
+/// Index of `package_dropped` (1 if the package touched the terrain in the step) in
+/// [`Step::task`].
+pub const TASK_PACKAGE_DROPPED: usize = 2;
+const N_TASK: usize = 3;
+
+/// The task metrics, in [`Step::task`] order, each summed over the episode:
+/// `package_distance` (m), `falls` (count), `package_dropped` (0 or 1).
+pub fn task_metrics() -> Vec<TaskMetric> {
+    vec![
+        TaskMetric::sum("package_distance", "m"),
+        TaskMetric::sum("falls", "count"),
+        TaskMetric::sum("package_dropped", "0/1"),
+    ]
+}
 
 /// What a geom is, for contact classification.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -290,6 +316,7 @@ impl MultiWalker {
             dt: ENV_DT,
             max_steps: config.max_cycles,
             reward_terms: REWARD_TERMS.iter().map(|s| s.to_string()).collect(),
+            task_metrics: task_metrics(),
             state_dim: OWN_DIM * n + 3,
             // a fallen walker leaves unless a fall ends the whole episode
             fixed_agents: config.terminate_on_fall,
@@ -549,7 +576,7 @@ impl MultiWalker {
         }
         self.prev_package_x = mean_x;
         // --- result ---
-        self.step.clear(N_TERMS);
+        self.step.clear(N_TERMS, N_TASK);
         self.step.t = 0;
         self.refresh();
         self.running = true;
@@ -748,7 +775,7 @@ impl MultiWalker {
         let mut acted = std::mem::take(&mut self.step.acted);
         acted.clear();
         acted.extend_from_slice(&self.step.alive);
-        self.step.clear(N_TERMS);
+        self.step.clear(N_TERMS, N_TASK);
         self.step.acted = acted;
         self.step.clipped_actions = clipped;
         // --- physics: motor, substep, contacts ---
@@ -806,9 +833,14 @@ impl MultiWalker {
         // --- rewards ---
         let c = &self.config;
         let (pkg_x, _, _) = self.package_pose();
-        let forward = c.forward_reward * FORWARD_SHAPING * (pkg_x - self.prev_package_x);
+        let moved = pkg_x - self.prev_package_x;
+        let forward = c.forward_reward * FORWARD_SHAPING * moved;
         self.prev_package_x = pkg_x;
-        let any_fell = self.fell_now.iter().any(|&f| f);
+        let n_fell = self.fell_now.iter().filter(|&&f| f).count();
+        self.step.task[TASK_PACKAGE_DISTANCE] = moved;
+        self.step.task[TASK_FALLS] = n_fell as f64;
+        self.step.task[TASK_PACKAGE_DROPPED] = f64::from(u8::from(self.game_over));
+        let any_fell = n_fell > 0;
         let failed = self.game_over || pkg_x < 0.0 || (c.terminate_on_fall && any_fell);
         let success = pkg_x > (c.terrain_length as f64 - SUCCESS_MARGIN as f64) * TERRAIN_STEP;
         let ended = failed || success;

@@ -27,6 +27,11 @@
 //! `x_i = (food_reward·F_i, encounter_reward·E_i, poison_reward·P_i, thrust_penalty·‖a_i‖)`
 //! each term of agent i is `lr·x_ik + (1 − lr)·mean_j x_jk` (mean over the pursuers that acted),
 //! so the terms sum to `r_i = lr·(b_i + p_i) + (1 − lr)·mean_j(b_j + p_j)` of the spec.
+//!
+//! Task metrics (in this order, both summed over the episode): `captures`, food items captured
+//! (one per item caught, however many pursuers took part), and `poison_hits`, poison contacts
+//! (one per pursuer and item), so `reward/poison = poison_reward · poison_hits` and, with
+//! `n_coop = 1` and one pursuer, `reward/food = food_reward · captures`.
 
 pub mod config;
 pub mod physics;
@@ -35,13 +40,31 @@ pub mod sensors;
 pub use config::{ScheduleEntry, WaterworldConfig};
 
 use crate::envs::Step;
-use crate::envs::{check_actions, push_f64s, AgentId, EnvError, EnvSpec, MultiAgentEnv, Result};
+use crate::envs::{
+    check_actions, push_f64s, AgentId, EnvError, EnvSpec, MultiAgentEnv, Result, TaskMetric,
+};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use sensors::{Channel, Rays};
 
 /// The names of the reward terms, in [`Step::terms`] order.
 pub const REWARD_TERMS: [&str; 4] = ["food", "encounter", "poison", "thrust"];
+
+/// Index of `captures` (food items captured in the step, count) in [`Step::task`].
+pub const TASK_CAPTURES: usize = 0;
+/// Index of `poison_hits` (pursuer × poison contacts in the step, count) in [`Step::task`].
+pub const TASK_POISON_HITS: usize = 1;
+/// Number of task metrics.
+const N_TASK: usize = 2;
+
+/// The task metrics, in [`Step::task`] order: `captures` and `poison_hits`, counts summed over
+/// the episode.
+pub fn task_metrics() -> Vec<TaskMetric> {
+    vec![
+        TaskMetric::sum("captures", "count"),
+        TaskMetric::sum("poison_hits", "count"),
+    ]
+}
 
 /// Action size per pursuer (an acceleration in x and y).
 pub const ACT_DIM: usize = 2;
@@ -137,6 +160,7 @@ impl Waterworld {
             dt: 1.0 / config.fps,
             max_steps: config.max_cycles,
             reward_terms: REWARD_TERMS.iter().map(|s| s.to_string()).collect(),
+            task_metrics: task_metrics(),
             state_dim: 4 * max_agents
                 + 4 * (config.n_evaders + config.n_poisons)
                 + 2 * config.n_obstacles,
@@ -150,6 +174,7 @@ impl Waterworld {
             terminated: Vec::with_capacity(cap),
             agent_terms: Vec::with_capacity(cap * REWARD_TERMS.len()),
             terms: vec![0.0; REWARD_TERMS.len()],
+            task: vec![0.0; N_TASK],
             alive: Vec::with_capacity(cap),
             obs: Vec::with_capacity(cap * spec.obs_dim),
             left: Vec::with_capacity(cap),
@@ -525,7 +550,7 @@ impl MultiAgentEnv for Waterworld {
             self.q_pos.push(p);
             self.q_vel.push(v);
         }
-        self.step.clear(REWARD_TERMS.len());
+        self.step.clear(REWARD_TERMS.len(), N_TASK);
         self.step.t = 0;
         self.observe();
         self.running = true;
@@ -541,7 +566,7 @@ impl MultiAgentEnv for Waterworld {
         self.actions.extend_from_slice(actions);
         let clipped = check_actions(&mut self.actions, &self.ids, ACT_DIM)?;
         let n_terms = REWARD_TERMS.len();
-        self.step.clear(n_terms);
+        self.step.clear(n_terms, N_TASK);
         self.step.clipped_actions = clipped;
         self.step.acted.extend_from_slice(&self.ids);
         self.metrics.many_reflections = 0;
@@ -578,6 +603,8 @@ impl MultiAgentEnv for Waterworld {
             self.contacts(s + 1 == substeps)?;
         }
         self.metrics.many_reflections_total += self.metrics.many_reflections;
+        self.step.task[TASK_CAPTURES] = self.metrics.captures as f64;
+        self.step.task[TASK_POISON_HITS] = self.metrics.poison_hits as f64;
 
         // --- rewards: local terms, mixed with the mean by local_ratio ---
         let n = self.ids.len();
