@@ -532,6 +532,7 @@ fn global_obs_gives_every_leg_the_whole_ant_then_its_own_joints() {
             &[q[8 + 2 * k], v[7 + 2 * k], q[7 + 2 * k], v[6 + 2 * k]]
         );
     }
+}
 
 // --- task metrics ---
 
