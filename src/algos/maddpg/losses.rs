@@ -49,10 +49,23 @@ fn input_grad_rows<T: Scalar>(
     g
 }
 
+/// The range of the Gaussian head's log σ: its raw output is clamped into it (and gets no
+/// gradient outside). The official code leaves log σ free; on Multi-Walker it grew past 3
+/// (σ ≈ 20, actions far outside the box the env clips to) within 12 000 env steps, the critics
+/// extrapolated on those actions and diverged to NaN by 17 000.
+pub const LOG_STD_RANGE: (f64, f64) = (-5.0, 0.5);
+
+/// log σ of a Gaussian head output, clamped into [`LOG_STD_RANGE`].
+#[inline]
+fn clamped_log_std<T: Scalar>(raw: T) -> T {
+    raw.max(T::of_f64(LOG_STD_RANGE.0))
+        .min(T::of_f64(LOG_STD_RANGE.1))
+}
+
 /// The action of an actor head. `p` (head, B) is the actor's output, `eps` (group_act, B) the
 /// standard normal noise of the gaussian mode (ignored by tanh); returns (group_act, B).
 ///
-/// gaussian: `a = p[..d] + e^{p[d..]}·ε` (or `p[..d]` when `deterministic`); tanh:
+/// gaussian: `a = p[..d] + e^{clamp(p[d..])}·ε` (or `p[..d]` when `deterministic`); tanh:
 /// `a = tanh(p)`.
 pub fn head_action<T: Scalar>(
     mode: ActorMode,
@@ -67,7 +80,8 @@ pub fn head_action<T: Scalar>(
             if !deterministic {
                 for c in 0..p.ncols() {
                     for r in 0..d {
-                        a[(r, c)] = normal_rsample(p[(r, c)], p[(d + r, c)], eps[(r, c)]);
+                        let ls = clamped_log_std(p[(d + r, c)]);
+                        a[(r, c)] = normal_rsample(p[(r, c)], ls, eps[(r, c)]);
                     }
                 }
             }
@@ -92,8 +106,13 @@ pub fn head_backward<T: Scalar>(
             for c in 0..p.ncols() {
                 for r in 0..d {
                     dp[(r, c)] = da[(r, c)];
-                    dp[(d + r, c)] =
-                        normal_rsample_grad_log_std(da[(r, c)], p[(d + r, c)], eps[(r, c)]);
+                    let raw = p[(d + r, c)];
+                    let ls = clamped_log_std(raw);
+                    dp[(d + r, c)] = if ls == raw {
+                        normal_rsample_grad_log_std(da[(r, c)], ls, eps[(r, c)])
+                    } else {
+                        T::zero()
+                    };
                 }
             }
             dp
@@ -245,7 +264,7 @@ pub fn actor_loss<T: Scalar>(
             let c0 = T::of_f64(HALF_LN_2PI_E);
             let mut e = T::zero();
             for c in 0..b {
-                let s = (0..d).fold(T::zero(), |s, r| s + p[(d + r, c)] + c0);
+                let s = (0..d).fold(T::zero(), |s, r| s + clamped_log_std(p[(d + r, c)]) + c0);
                 e += mask[(0, c)] * s;
             }
             (e / n).as_f64()
