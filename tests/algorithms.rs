@@ -933,6 +933,37 @@ fn presets_are_resolved_under_the_tables_keys() {
 }
 
 #[test]
+fn smal_starts_from_the_envs_preset_unless_the_table_names_one() {
+    use smal::algos::smal::config::{Preset, SmalConfig};
+    let table = |text: &str| text.parse::<toml::Table>().unwrap();
+    for (env, want) in [
+        ("waterworld", Preset::Waterworld),
+        ("multiwalker", Preset::Multiwalker),
+        ("multiant", Preset::Multiant),
+        ("signal", Preset::Default),
+        ("models/ant.xml", Preset::Default),
+    ] {
+        let c = SmalConfig::from_table_for(&table(""), env).unwrap();
+        assert_eq!(c.preset, want, "{env}");
+        // a table's own preset wins, and its keys still override
+        let c = SmalConfig::from_table_for(&table("preset = \"paper\"\nhidden = 8"), env).unwrap();
+        assert_eq!(
+            (c.preset, c.hidden, c.gamma),
+            (Preset::Paper, 8, 0.95),
+            "{env}"
+        );
+    }
+    // the CLI saves the env's preset in the run's config.toml
+    let tmp = tempfile::tempdir().unwrap();
+    common::write(tmp.path(), "c.toml", "[smal]\nhidden = 8\n");
+    let (ok, out, err) = train(tmp.path(), "smal", "waterworld", 16, 0, "runs");
+    assert!(
+        ok && out.contains("preset = \"waterworld\""),
+        "{out}\n{err}"
+    );
+}
+
+#[test]
 fn cmaddpg_team_reward_beats_random_and_maddpg_on_share() {
     let r = random_return("share");
     let (c, _) = trained("cmaddpg", "share", MADDPG_LEARN, 3000);
