@@ -16,7 +16,8 @@
 //! | [`envs`] | the multi-agent environments on one contract |
 //! | [`bench`](mod@bench) | the measurements behind `smal bench` |
 //! | [`algos`] | SMAL and the baselines (MADDPG, C-MADDPG, IC3Net, PS-TRPO); `algos::core` holds what they share (errors, rows, the run driver, evaluation), `algos::registry` lists them |
-//! | [`record`] | run directories, metrics CSV files, atomic writes |
+//! | [`record`] | run directories, metrics CSV files, atomic writes, the `done` marker and training lock |
+//! | [`sweep`] | sweep files expanded into runs, run here or as a Slurm job array, results gathered |
 //! | [`cli`] | the `smal` command line (the only place that uses `anyhow`) |
 //!
 //! Data flows from a model file (a path, or a bundled name) through [`mujoco::Model::load`] to
@@ -34,3 +35,4 @@ pub mod models;
 pub mod mujoco;
 pub mod nn;
 pub mod record;
+pub mod sweep;

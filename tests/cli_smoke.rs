@@ -246,3 +246,96 @@ fn rollout_on_an_unknown_env_lists_the_valid_names() {
         "{stderr}"
     );
 }
+
+#[test]
+fn sweep_lists_trains_collects_and_writes_a_slurm_script() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(
+        dir.path().join("tiny.toml"),
+        "steps = 60\n[env]\nn_agents = 2\nepisode_len = 4\n\
+         [smal]\nhidden = 8\nh_dim = 2\nm_dim = 2\ng_dim = 2\nwarmup = 10\nupdate_every = 10\n\
+         batch = 4\nbuffer = 200\ncheckpoint_every = 20\npg = { rollout = 20 }\n\
+         [axes]\nenv = \"signal\"\nseeds = [0, 1]\n\
+         [slurm]\ntime = \"00:05:00\"\ncpus_per_task = 1\nextra = [\"--account=smal\"]\n",
+    )
+    .unwrap();
+    let (a, b) = ("signal__smal__seed=0", "signal__smal__seed=1");
+    // --dry-run lists the runs and writes nothing
+    let out = smal(dir.path(), &["sweep", "tiny.toml", "--dry-run"]);
+    let (stdout, stderr) = text(&out);
+    assert!(out.status.success(), "{stderr}");
+    assert!(
+        stdout.contains(&format!("pending  {a}")) && stdout.contains(b),
+        "{stdout}"
+    );
+    assert!(stdout.contains("smal train --run-dir"), "{stdout}");
+    assert!(!dir.path().join("runs").exists());
+    // --slurm writes the job array script
+    let out = smal(dir.path(), &["sweep", "tiny.toml", "--slurm"]);
+    let (stdout, stderr) = text(&out);
+    assert!(out.status.success(), "{stderr}");
+    let sweep_dir = dir.path().join("runs/sweeps/tiny");
+    let script = std::fs::read_to_string(sweep_dir.join("sweep.sbatch")).unwrap();
+    assert!(stdout.contains("2 in its array"), "{stdout}");
+    for want in [
+        "#SBATCH --array=0-1\n",
+        "#SBATCH --cpus-per-task=1\n",
+        "#SBATCH --time=00:05:00\n",
+        "#SBATCH --account=smal\n",
+        &format!("0) RUN={a};"),
+        "train --run-dir \"$DIR\"",
+    ] {
+        assert!(script.contains(want), "{want:?} not in\n{script}");
+    }
+    // trained here: every run done, the tables written
+    let out = smal(dir.path(), &["sweep", "tiny.toml", "--jobs", "2"]);
+    let (stdout, stderr) = text(&out);
+    assert!(out.status.success(), "{stderr}");
+    assert!(
+        stderr.contains("runs: 2 done, 0 running, 0 left"),
+        "{stderr}"
+    );
+    assert!(stderr.contains("env steps 120/120"), "{stderr}");
+    assert!(stdout.contains("sweep tiny: 2 runs (2 done)"), "{stdout}");
+    let csv = std::fs::read_to_string(sweep_dir.join("sweep.csv")).unwrap();
+    let mut lines = csv.lines();
+    assert_eq!(
+        lines.next(),
+        Some("name,status,env,algo,seed,budget,steps,episodes,final_return,eval_return,eval_episodes")
+    );
+    let row: Vec<&str> = lines.next().unwrap().split(',').collect();
+    assert_eq!(
+        &row[..8],
+        [a, "done", "signal", "smal", "0", "60", "60", "15"]
+    );
+    let groups = std::fs::read_to_string(sweep_dir.join("sweep_groups.csv")).unwrap();
+    assert!(
+        groups
+            .lines()
+            .nth(1)
+            .unwrap()
+            .starts_with("signal__smal,signal,smal,2,2,"),
+        "{groups}"
+    );
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(sweep_dir.join("sweep.json")).unwrap())
+            .unwrap();
+    assert_eq!(json["groups"][0]["final_return"]["n"], 2);
+    // with every run done, --slurm writes an empty array and --submit has nothing to send
+    let out = smal(dir.path(), &["sweep", "tiny.toml", "--slurm", "--submit"]);
+    let (stdout, stderr) = text(&out);
+    assert!(out.status.success(), "{stderr}");
+    assert!(stdout.contains("nothing to submit"), "{stdout}");
+    // --collect again after an eval: the eval column fills in
+    let run_a = sweep_dir.join(a);
+    let out = smal(
+        dir.path(),
+        &["eval", run_a.to_str().unwrap(), "--episodes", "3"],
+    );
+    assert!(out.status.success(), "{}", text(&out).1);
+    let out = smal(dir.path(), &["sweep", "tiny.toml", "--collect"]);
+    assert!(out.status.success(), "{}", text(&out).1);
+    let csv = std::fs::read_to_string(sweep_dir.join("sweep.csv")).unwrap();
+    let row: Vec<&str> = csv.lines().nth(1).unwrap().split(',').collect();
+    assert!(!row[9].is_empty() && row[10] == "3", "{csv}");
+}

@@ -13,6 +13,7 @@ use serde::Serialize;
 
 use super::core::run::{self, Progress};
 use super::core::{AlgoError, Algorithm, Result, RunSpec};
+use crate::record::run_state;
 
 /// One benchmark figure of a training schedule.
 #[derive(Clone, Debug, Serialize)]
@@ -161,8 +162,69 @@ pub fn find(name: &str) -> Result<&'static dyn AlgoKind> {
         })
 }
 
+/// The config table names of the registered algorithms (`[smal]`, `[maddpg]`, …), sorted, each
+/// once.
+pub fn tables() -> Vec<&'static str> {
+    let mut tables: Vec<&str> = ALL.iter().map(|a| a.table()).collect();
+    tables.sort_unstable();
+    tables.dedup();
+    tables
+}
+
+/// A run config file, as `smal train --config` reads it: `[run]` (written into run
+/// directories; ignored when read), `[env]`, and at most one algorithm table.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct RunFile {
+    /// the env's config table
+    pub env: toml::Table,
+    /// the algorithm table given: its name (`algo` or an algorithm's table) and keys
+    pub algo: Option<(String, toml::Table)>,
+}
+
+impl RunFile {
+    /// Parses a run config file: unknown tables and unknown keys are errors that name them.
+    pub fn parse(text: &str) -> Result<RunFile> {
+        let top: toml::Table = text
+            .parse()
+            .map_err(|e: toml::de::Error| AlgoError::config("toml", e.message().trim()))?;
+        let tables = tables();
+        let mut file = RunFile::default();
+        for (key, value) in top {
+            let toml::Value::Table(t) = value else {
+                return Err(AlgoError::config(
+                    &key,
+                    format!("`{key}` must be a table ([{key}])"),
+                ));
+            };
+            match key.as_str() {
+                "run" => {}
+                "env" => file.env = t,
+                k if k == "algo" || tables.contains(&k) => {
+                    if let Some((prev, _)) = &file.algo {
+                        return Err(AlgoError::config(
+                            k,
+                            format!("give one algorithm table, not both [{prev}] and [{k}]"),
+                        ));
+                    }
+                    file.algo = Some((key, t));
+                }
+                _ => {
+                    return Err(AlgoError::config(
+                        &key,
+                        format!(
+                            "unknown table [{key}]: expected [run], [env], [algo] or one of [{}]",
+                            tables.join("], [")
+                        ),
+                    ))
+                }
+            }
+        }
+        Ok(file)
+    }
+}
+
 /// Starts a fresh run of `tr` in `dir`: writes `config_toml` as `config.toml` and new metrics
-/// files, then trains to the budget.
+/// files, trains to the budget, then leaves the `done` marker.
 pub fn train_fresh(
     dir: &Path,
     tr: &mut dyn Algorithm,
@@ -170,12 +232,28 @@ pub fn train_fresh(
     progress: &mut dyn Progress,
 ) -> Result<()> {
     run::prepare_fresh(dir, config_toml)?;
-    run::drive(dir, tr, false, progress)
+    run_state::clear_done(dir)?;
+    run::drive(dir, tr, false, progress)?;
+    mark_done(dir, tr)
+}
+
+/// Writes the `done` marker of a run that reached its budget.
+fn mark_done(dir: &Path, tr: &dyn Algorithm) -> Result<()> {
+    let c = tr.counters();
+    run_state::write_done(
+        dir,
+        &run_state::Done {
+            step: c.step,
+            episodes: c.episode,
+            updates: c.updates,
+        },
+    )?;
+    Ok(())
 }
 
 /// Resumes the run in `dir` from its newest resumable checkpoint, whichever algorithm wrote
 /// it: cuts the metrics files back to the checkpoint's step and trains to `steps` total (or
-/// the stored budget).
+/// the stored budget); the `done` marker is removed first and written again at the end.
 pub fn resume(
     dir: &Path,
     steps: Option<u64>,
@@ -187,7 +265,9 @@ pub fn resume(
     if let Some(s) = steps {
         tr.set_budget(s);
     }
+    run_state::clear_done(dir)?;
     run::drive(dir, tr.as_mut(), true, progress)?;
+    mark_done(dir, tr.as_ref())?;
     Ok(tr)
 }
 

@@ -6,6 +6,7 @@ mod eval;
 mod inspect;
 mod models;
 mod rollout;
+mod sweep;
 mod train;
 
 use clap::{Parser, Subcommand};
@@ -35,6 +36,8 @@ pub enum Command {
     Train(train::TrainArgs),
     /// Evaluate a trained policy (SMAL, MADDPG, C-MADDPG, IC3Net) deterministically.
     Eval(eval::EvalArgs),
+    /// Train the runs of a sweep file here, or as a Slurm job array; gather their results.
+    Sweep(sweep::SweepArgs),
 }
 
 /// Prints a line to stdout; a closed pipe (`smal … | head`) ends the program quietly.
@@ -89,5 +92,6 @@ fn run_command(cli: Cli) -> anyhow::Result<()> {
         Command::Rollout(a) => rollout::run(&a),
         Command::Train(a) => train::run(&a),
         Command::Eval(a) => eval::run(&a),
+        Command::Sweep(a) => sweep::run(&a),
     }
 }

@@ -1,11 +1,15 @@
 //! `smal train`: train any registered algorithm (SMAL, MADDPG, C-MADDPG, IC3Net, PS-TRPO) on
-//! an env in a run directory, or resume one. Everything algorithm-specific comes from
-//! [`crate::algos::registry`].
+//! an env in a new run directory, or resume one (`--resume`), or bring the run in a given
+//! directory to its end, whatever state it is in (`--run-dir`, what `smal sweep` runs).
+//! Everything algorithm-specific comes from [`crate::algos::registry`]. A finished run leaves
+//! `done` in its directory; `--resume` and `--run-dir` hold the directory's lock
+//! ([`crate::record::run_state`]) while they train.
 
 use super::outln;
 use crate::algos::core::run::Progress;
-use crate::algos::core::{EpisodeRow, RunSpec};
-use crate::algos::registry;
+use crate::algos::core::{Algorithm, EpisodeRow, RunSpec};
+use crate::algos::registry::{self, RunFile};
+use crate::record::run_state::{self, RunLock};
 use anyhow::{bail, Context};
 use std::io::IsTerminal;
 use std::path::PathBuf;
@@ -34,8 +38,13 @@ pub struct TrainArgs {
     #[arg(long, default_value = "runs")]
     pub out: PathBuf,
     /// continue the run in this directory from its last resumable checkpoint
-    #[arg(long)]
+    #[arg(long, conflicts_with = "run_dir")]
     pub resume: Option<PathBuf>,
+    /// train in exactly this directory (instead of a new one under --out), as `smal sweep`
+    /// does: a fresh run if it holds no resume point, else a resume from its last one to
+    /// --steps, and nothing if its run is done; it must hold a run of this config or none
+    #[arg(long, conflicts_with = "out")]
+    pub run_dir: Option<PathBuf>,
 }
 
 /// A registered algorithm's name, or an error listing them.
@@ -45,45 +54,9 @@ pub fn algo_name(s: &str) -> Result<String, String> {
         .map_err(|e| e.to_string())
 }
 
-/// A run config file: `[run]` (written into run directories; ignored when read), `[env]`, and
-/// at most one algorithm table.
-#[derive(Debug, Default)]
-pub struct TrainFile {
-    /// the env's config table
-    pub env: toml::Table,
-    /// the algorithm table given (its name and keys)
-    pub algo: Option<(String, toml::Table)>,
-}
-
 /// Parses a run config file: unknown tables and unknown keys are errors that name them.
-pub fn parse_file(text: &str) -> anyhow::Result<TrainFile> {
-    let top: toml::Table = text
-        .parse()
-        .map_err(|e: toml::de::Error| anyhow::anyhow!("{}", e.message().trim()))?;
-    let mut tables: Vec<&str> = registry::ALL.iter().map(|a| a.table()).collect();
-    tables.sort_unstable();
-    tables.dedup();
-    let mut file = TrainFile::default();
-    for (key, value) in top {
-        let toml::Value::Table(t) = value else {
-            bail!("`{key}` must be a table ([{key}])");
-        };
-        match key.as_str() {
-            "run" => {}
-            "env" => file.env = t,
-            k if k == "algo" || tables.contains(&k) => {
-                if let Some((prev, _)) = &file.algo {
-                    bail!("give one algorithm table, not both [{prev}] and [{k}]");
-                }
-                file.algo = Some((key, t));
-            }
-            _ => bail!(
-                "unknown table [{key}]: expected [run], [env], [algo] or one of [{}]",
-                tables.join("], [")
-            ),
-        }
-    }
-    Ok(file)
+pub fn parse_file(text: &str) -> anyhow::Result<RunFile> {
+    Ok(RunFile::parse(text)?)
 }
 
 struct Bar {
@@ -114,41 +87,36 @@ impl Progress for Bar {
     }
 }
 
-/// Runs `smal train`.
-pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
-    let steps = args.steps.unwrap_or(200_000);
-    let mut bar = Bar {
-        bar: std::io::stderr().is_terminal().then(|| {
-            let b = indicatif::ProgressBar::new(args.steps.unwrap_or(0));
-            b.set_style(
-                indicatif::ProgressStyle::with_template(
-                    "{bar:30} {pos}/{len} {elapsed_precise} {msg}",
-                )
-                .expect("template"),
-            );
-            b
-        }),
-    };
-    if let Some(dir) = &args.resume {
-        let tr = registry::resume(dir, args.steps, &mut bar).context("resume")?;
-        if let Some(b) = &bar.bar {
-            b.finish_and_clear();
-        }
-        outln!(
-            "resumed {} run {} to step {}",
-            tr.name(),
-            dir.display(),
-            tr.counters().step
-        );
-        return Ok(());
+/// A fresh run as the command line describes it, checked but not built.
+struct Plan {
+    /// the algorithm
+    kind: &'static dyn registry::AlgoKind,
+    /// env, seed, budget and the resolved algorithm table
+    spec: RunSpec<toml::Table>,
+    /// the run's `config.toml`: `[run]`, `[env]` and the resolved algorithm table
+    config_toml: String,
+}
+
+impl Plan {
+    /// The trainer (a bad config or an env the algorithm cannot run fails here, before the
+    /// run directory is made).
+    fn build(self) -> anyhow::Result<(Box<dyn Algorithm>, String)> {
+        Ok((
+            self.kind.fresh(self.spec).context("train")?,
+            self.config_toml,
+        ))
     }
+}
+
+/// The fresh run of `args`: reads the config file and resolves the algorithm's table.
+fn plan(args: &TrainArgs, steps: u64) -> anyhow::Result<Plan> {
     let file = match &args.config {
         Some(p) => {
             let text = std::fs::read_to_string(p)
                 .with_context(|| format!("cannot read {}", p.display()))?;
             parse_file(&text).with_context(|| format!("config {}", p.display()))?
         }
-        None => TrainFile::default(),
+        None => RunFile::default(),
     };
     let kind = registry::find(&args.algo)?;
     let table = match file.algo {
@@ -170,8 +138,6 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
         steps,
         algo: resolved.clone(),
     };
-    // a config or env the algorithm cannot run fails here, before the run directory is made
-    let mut tr = kind.fresh(spec).context("train")?;
     let mut saved = toml::Table::new();
     let mut run_table = toml::Table::new();
     run_table.insert("algo".into(), kind.name().into());
@@ -181,16 +147,128 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
     saved.insert("run".into(), toml::Value::Table(run_table));
     saved.insert("env".into(), toml::Value::Table(file.env));
     saved.insert(kind.table().into(), toml::Value::Table(resolved));
-    let config_toml = toml::to_string(&saved)?;
+    Ok(Plan {
+        kind,
+        spec,
+        config_toml: toml::to_string(&saved)?,
+    })
+}
+
+/// Whether every key that both tables hold has the same value in both (nested tables compared
+/// key by key): a key only one of them has, such as a default that a newer build added, is no
+/// difference.
+fn agree(have: &toml::Table, want: &toml::Table) -> bool {
+    want.iter().all(|(k, w)| match (have.get(k), w) {
+        (Some(toml::Value::Table(h)), toml::Value::Table(w)) => agree(h, w),
+        (Some(h), w) => h == w,
+        (None, _) => true,
+    })
+}
+
+/// Refuses a run directory whose `config.toml` is another run's than `config_toml`.
+fn check_same_run(dir: &std::path::Path, config_toml: &str) -> anyhow::Result<()> {
+    let path = dir.join("config.toml");
+    let Ok(text) = std::fs::read_to_string(&path) else {
+        return Ok(());
+    };
+    let have: toml::Table = text
+        .parse()
+        .with_context(|| format!("{}: not a run config", path.display()))?;
+    let want: toml::Table = config_toml.parse()?;
+    if !agree(&have, &want) {
+        bail!(
+            "{} holds a run of another config than this command's; remove the directory or \
+             train elsewhere",
+            dir.display()
+        );
+    }
+    Ok(())
+}
+
+/// Takes the training lock of `dir`, or says who holds it.
+fn lock(dir: &std::path::Path) -> anyhow::Result<RunLock> {
+    RunLock::acquire(dir, std::time::Duration::from_secs(1))?.with_context(|| {
+        format!(
+            "another smal process is training in {} (it holds {})",
+            dir.display(),
+            run_state::LOCK_FILE
+        )
+    })
+}
+
+/// Runs `smal train`.
+pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
+    let steps = args.steps.unwrap_or(200_000);
+    let mut bar = Bar {
+        bar: std::io::stderr().is_terminal().then(|| {
+            let b = indicatif::ProgressBar::new(args.steps.unwrap_or(0));
+            b.set_style(
+                indicatif::ProgressStyle::with_template(
+                    "{bar:30} {pos}/{len} {elapsed_precise} {msg}",
+                )
+                .expect("template"),
+            );
+            b
+        }),
+    };
+    if let Some(dir) = &args.resume {
+        let _lock = lock(dir)?;
+        let tr = registry::resume(dir, args.steps, &mut bar).context("resume")?;
+        return resumed(&bar, tr.as_ref(), dir);
+    }
+    if let Some(dir) = &args.run_dir {
+        std::fs::create_dir_all(dir).with_context(|| format!("create {}", dir.display()))?;
+        let _lock = lock(dir)?;
+        let plan = plan(args, steps)?;
+        check_same_run(dir, &plan.config_toml)?;
+        if let Some(done) = run_state::read_done(dir)? {
+            outln!(
+                "run {} is done already ({} env steps, {} episodes)",
+                dir.display(),
+                done.step,
+                done.episodes
+            );
+            return Ok(());
+        }
+        if crate::algos::core::run::last_resumable(dir).is_ok() {
+            let tr = registry::resume(dir, Some(steps), &mut bar).context("resume")?;
+            return resumed(&bar, tr.as_ref(), dir);
+        }
+        let (mut tr, config_toml) = plan.build()?;
+        outln!("run directory {} (fresh)", dir.display());
+        outln!("config:\n{config_toml}");
+        registry::train_fresh(dir, tr.as_mut(), &config_toml, &mut bar).context("train")?;
+        return finish(&bar, tr.as_ref(), dir);
+    }
+    let (mut tr, config_toml) = plan(args, steps)?.build()?;
     let now = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
         .map(|d| d.as_secs())
         .unwrap_or(0);
-    let name = crate::record::run_name(&args.env, kind.name(), args.seed, now);
+    let name = crate::record::run_name(&args.env, tr.name(), args.seed, now);
     let dir = crate::record::claim_run_dir(&args.out, &name)?;
     outln!("run directory {}", dir.display());
     outln!("config:\n{config_toml}");
     registry::train_fresh(&dir, tr.as_mut(), &config_toml, &mut bar).context("train")?;
+    finish(&bar, tr.as_ref(), &dir)
+}
+
+/// The end of a resumed run.
+fn resumed(bar: &Bar, tr: &dyn Algorithm, dir: &std::path::Path) -> anyhow::Result<()> {
+    if let Some(b) = &bar.bar {
+        b.finish_and_clear();
+    }
+    outln!(
+        "resumed {} run {} to step {}",
+        tr.name(),
+        dir.display(),
+        tr.counters().step
+    );
+    Ok(())
+}
+
+/// The end of a fresh run: counters, the text learning curve, the directory.
+fn finish(bar: &Bar, tr: &dyn Algorithm, dir: &std::path::Path) -> anyhow::Result<()> {
     if let Some(b) = &bar.bar {
         b.finish_and_clear();
     }

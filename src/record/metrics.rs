@@ -49,13 +49,20 @@ impl CsvWriter {
                 message: format!("no {step_col:?} column"),
             })?;
         let mut kept = format!("{head}\n");
+        // a last line without its newline was cut by a kill in the middle of a write: drop it
+        let complete = if text.ends_with('\n') {
+            text.len()
+        } else {
+            text.rfind('\n').map_or(0, |i| i + 1)
+        };
+        let lines = text[..complete].lines().skip(1);
         for line in lines {
             let step: u64 = line
                 .split(',')
                 .nth(col)
                 .and_then(|s| s.parse().ok())
                 .unwrap_or(u64::MAX);
-            if step <= max_step {
+            if step <= max_step && line.split(',').count() == header.len() {
                 kept.push_str(line);
                 kept.push('\n');
             }
@@ -84,7 +91,11 @@ impl CsvWriter {
                 ),
             });
         }
-        writeln!(self.file, "{}", values.join(",")).map_err(io_err(&self.path))?;
+        // one write per row, so that a kill leaves whole rows or one cut last line
+        let line = values.join(",") + "\n";
+        self.file
+            .write_all(line.as_bytes())
+            .map_err(io_err(&self.path))?;
         self.file.flush().map_err(io_err(&self.path))
     }
 }

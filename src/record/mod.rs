@@ -1,10 +1,12 @@
 //! Run directories and the files in them: `runs/{env}__{algo}__{seed}__{unix_time}/` with
 //! `config.toml`, metrics CSV files ([`metrics`]) and checkpoints, every file written
-//! atomically (a temporary file in the same directory, then a rename). It knows nothing about
+//! atomically (a temporary file in the same directory, then a rename), and the state other
+//! processes read ([`run_state`]: the `done` marker, the training lock). It knows nothing about
 //! what is trained.
 
 pub mod curve;
 pub mod metrics;
+pub mod run_state;
 
 use std::io::Write;
 use std::path::{Path, PathBuf};

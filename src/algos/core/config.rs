@@ -46,7 +46,7 @@ where
 
 /// Merges `over` into `base` key by key; nested tables (`[smal.pg]`) merge recursively, so a
 /// table that names one nested key keeps the preset's others.
-fn merge_into(base: &mut toml::Table, over: &toml::Table) {
+pub fn merge_into(base: &mut toml::Table, over: &toml::Table) {
     for (k, v) in over {
         match (base.get_mut(k), v) {
             (Some(toml::Value::Table(b)), toml::Value::Table(o)) => merge_into(b, o),
