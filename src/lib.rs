@@ -17,6 +17,7 @@
 //! | [`bench`](mod@bench) | the measurements behind `smal bench` |
 //! | [`algos`] | SMAL and the baselines (MADDPG, C-MADDPG, IC3Net, PS-TRPO); `algos::core` holds what they share (errors, rows, the run driver, evaluation), `algos::registry` lists them |
 //! | [`record`] | run directories, metrics CSV files, atomic writes |
+//! | [`plot`] | figures from files: learning curves of run directories (`smal plot`), bar, scatter and graph charts, PNG and SVG |
 //! | [`cli`] | the `smal` command line (the only place that uses `anyhow`) |
 //!
 //! Data flows from a model file (a path, or a bundled name) through [`mujoco::Model::load`] to
@@ -33,4 +34,5 @@ pub mod envs;
 pub mod models;
 pub mod mujoco;
 pub mod nn;
+pub mod plot;
 pub mod record;

@@ -246,3 +246,84 @@ fn rollout_on_an_unknown_env_lists_the_valid_names() {
         "{stderr}"
     );
 }
+
+#[test]
+fn plot_draws_the_curves_of_two_seeds_trained_here() {
+    let dir = tempfile::tempdir().unwrap();
+    let runs = dir.path().join("runs");
+    for seed in ["0", "1"] {
+        let out = smal(
+            dir.path(),
+            &[
+                "train",
+                "--env",
+                "waterworld",
+                "--steps",
+                "2500",
+                "--seed",
+                seed,
+                "--out",
+                runs.to_str().unwrap(),
+            ],
+        );
+        assert!(out.status.success(), "{}", text(&out).1);
+    }
+    let figs = dir.path().join("figs");
+    let out = smal(
+        dir.path(),
+        &[
+            "plot",
+            runs.to_str().unwrap(),
+            "--out",
+            figs.to_str().unwrap(),
+            "--metric",
+            "team_return",
+            "--metric",
+            "reward/food",
+            "--metric",
+            "entropy",
+            "--smooth",
+            "2",
+        ],
+    );
+    let (stdout, stderr) = text(&out);
+    assert!(out.status.success(), "{stderr}");
+    assert!(
+        stdout.contains("2 runs in 1 group:")
+            && stdout.contains("waterworld · smal (2 seeds): seeds 0, 1"),
+        "{stdout}"
+    );
+    for stem in ["team_return", "reward_food", "entropy"] {
+        let png = std::fs::read(figs.join(format!("{stem}.png"))).unwrap();
+        assert!(
+            png.starts_with(b"\x89PNG\r\n\x1a\n") && png.len() > 5000,
+            "{stem}.png"
+        );
+        let svg = std::fs::read_to_string(figs.join(format!("{stem}.svg"))).unwrap();
+        assert!(
+            svg.contains("env steps") && svg.contains("(2 seeds)"),
+            "{stem}.svg"
+        );
+    }
+
+    // a column that neither file has: exit 1, naming the column and the files
+    let out = smal(
+        dir.path(),
+        &[
+            "plot",
+            runs.to_str().unwrap(),
+            "--out",
+            "x",
+            "--metric",
+            "reward/fod",
+        ],
+    );
+    let (_, stderr) = text(&out);
+    assert_eq!(out.status.code(), Some(1), "{stderr}");
+    assert!(
+        stderr.contains("\"reward/fod\"")
+            && stderr.contains("episodes.csv")
+            && stderr.contains("reward/food"),
+        "{stderr}"
+    );
+}

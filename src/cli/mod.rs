@@ -5,6 +5,7 @@ mod bench;
 mod eval;
 mod inspect;
 mod models;
+mod plot;
 mod rollout;
 mod train;
 
@@ -35,6 +36,8 @@ pub enum Command {
     Train(train::TrainArgs),
     /// Evaluate a trained policy (SMAL, MADDPG, C-MADDPG, IC3Net) deterministically.
     Eval(eval::EvalArgs),
+    /// Draw learning curves (PNG, SVG) from run directories, one curve per group of seeds.
+    Plot(plot::PlotArgs),
 }
 
 /// Prints a line to stdout; a closed pipe (`smal … | head`) ends the program quietly.
@@ -89,5 +92,6 @@ fn run_command(cli: Cli) -> anyhow::Result<()> {
         Command::Rollout(a) => rollout::run(&a),
         Command::Train(a) => train::run(&a),
         Command::Eval(a) => eval::run(&a),
+        Command::Plot(a) => plot::run(&a),
     }
 }
