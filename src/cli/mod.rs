@@ -5,6 +5,7 @@ mod bench;
 mod eval;
 mod inspect;
 mod models;
+mod plot;
 mod rollout;
 mod sweep;
 mod train;
@@ -38,6 +39,8 @@ pub enum Command {
     Eval(eval::EvalArgs),
     /// Train the runs of a sweep file here, or as a Slurm job array; gather their results.
     Sweep(sweep::SweepArgs),
+    /// Draw learning curves (PNG, SVG) from run directories, one curve per group of seeds.
+    Plot(plot::PlotArgs),
 }
 
 /// Prints a line to stdout; a closed pipe (`smal … | head`) ends the program quietly.
@@ -93,5 +96,6 @@ fn run_command(cli: Cli) -> anyhow::Result<()> {
         Command::Train(a) => train::run(&a),
         Command::Eval(a) => eval::run(&a),
         Command::Sweep(a) => sweep::run(&a),
+        Command::Plot(a) => plot::run(&a),
     }
 }
