@@ -11,17 +11,24 @@
 //! 5. Config errors: unknown keys, impossible values and another algorithm's table are refused,
 //!    naming the key or table, and so is an env an algorithm cannot run, before any run
 //!    directory is made.
+//! 6. Observation normalisation (on in every variant's defaults, so the resume and
+//!    thread-count checks above cover it): the stats are those of the observations acted on,
+//!    a checkpoint keeps them exactly, evaluation leaves them as they are, and a checkpoint
+//!    that lacks them while its config says `obs_norm = true` is refused, naming the file.
 //!
 //! Then what is particular to one algorithm (presets, modes, the tiny `share` env on which only
 //! a team reward pays). SMAL's own learning tests (messages, shared rewards, sparsity) are in
 //! `tests/learning.rs`, the TRPO step's trust region in `tests/trpo_update.rs`.
 
+use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
+use smal::algos::core::normalize::{NormState, RunningStats};
 use smal::algos::core::run::Quiet;
-use smal::algos::core::{evaluate, NullObserver, RunSpec};
+use smal::algos::core::{evaluate, EpisodeRow, NullObserver, Observer, RunSpec, UpdateRow};
 use smal::algos::registry::{self, AlgoKind};
 use smal::envs::rollout::{rollout, Policy};
+use smal::envs::vec::copy_seed;
 
 mod common;
 use common::{on_threads, only_run, smal, strip_sps};
@@ -857,6 +864,159 @@ fn every_algorithm_refuses_bad_configs_before_making_a_run_directory() {
         "[smal]\nhidden = 16\n[trpo]\nhidden = 16\n",
         "one algorithm table",
     );
+}
+
+// ---------------------------------------------------------------------------------------------
+// 6. observation normalisation
+
+/// Env steps of the normalisation runs on `SIGNAL` (whole 5-step episodes).
+const NORM_STEPS: u64 = 40;
+
+/// The normaliser state in the checkpoint at `path`.
+fn norm_state(path: &Path) -> NormState {
+    let meta = smal::nn::checkpoint::read_meta(path).unwrap();
+    serde_json::from_value(meta.config["norm"].clone())
+        .unwrap_or_else(|e| panic!("{}: no normaliser state: {e}", path.display()))
+}
+
+/// The stats of `signal`'s observations over the first `steps` env steps of a run with `seed`
+/// (its observations do not depend on the actions): one update per step with every agent's
+/// row, as a learner makes them; and every row seen.
+fn signal_stats(seed: u64, steps: u64) -> (RunningStats, Vec<f64>) {
+    let mut env = smal::envs::registry::make("signal", Some(SIGNAL)).unwrap();
+    let dim = env.spec().obs_dim;
+    let (mut stats, mut rows) = (RunningStats::new(dim), Vec::new());
+    let (mut k, mut t) = (0, 0);
+    while t < steps {
+        env.reset(copy_seed(seed, k)).unwrap();
+        k += 1;
+        loop {
+            let last = env.last().clone();
+            stats.update(&last.obs);
+            rows.extend_from_slice(&last.obs);
+            t += 1;
+            let zeros = vec![0.0; last.alive.len() * env.spec().act_dim];
+            if env.step(&zeros).unwrap().done() || t == steps {
+                break;
+            }
+        }
+    }
+    (stats, rows)
+}
+
+/// Keeps the bytes of the last checkpoint it is sent.
+#[derive(Default)]
+struct LastCheckpoint(Option<Vec<u8>>);
+
+impl Observer for LastCheckpoint {
+    fn episode(&mut self, _: &EpisodeRow) -> smal::algos::core::Result<()> {
+        Ok(())
+    }
+    fn update(&mut self, _: &UpdateRow) -> smal::algos::core::Result<()> {
+        Ok(())
+    }
+    fn checkpoint(&mut self, _: u64, bytes: Vec<u8>, _: bool) -> smal::algos::core::Result<()> {
+        self.0 = Some(bytes);
+        Ok(())
+    }
+}
+
+#[test]
+fn every_algorithm_normalises_by_the_observations_it_acted_on_and_evaluates_frozen() {
+    let (want, rows) = signal_stats(7, NORM_STEPS);
+    for (kind, c) in all() {
+        for v in c.variants {
+            let what = format!("{} ({})", kind.name(), v.label);
+            let tmp = tempfile::tempdir().unwrap();
+            let keys = format!("{}{}", c.keys, v.keys);
+            let spec = RunSpec {
+                env: "signal".into(),
+                env_toml: SIGNAL.into(),
+                seed: 7,
+                steps: NORM_STEPS,
+                algo: parse(&keys),
+            };
+            let mut tr = kind.fresh(spec).unwrap();
+            registry::train_fresh(tmp.path(), tr.as_mut(), "", &mut Quiet).unwrap();
+            let ckpt = tmp.path().join(format!("ckpt_{NORM_STEPS}.safetensors"));
+            let stats = norm_state(&ckpt)
+                .obs_stats(want.mean.len())
+                .unwrap_or_else(|| {
+                    panic!(
+                        "{what}: no observation stats in the checkpoint: its defaults must have \
+                     obs_norm on, or the resume and thread-count checks do not cover it"
+                    )
+                });
+            // the same updates as a learner that takes in every acting agent's row per step
+            assert_eq!(stats, want, "{what}");
+            // which are the observations' mean and variance (up to the 1e-4 prior sample)
+            for i in 0..want.mean.len() {
+                let col: Vec<f64> = rows.iter().skip(i).step_by(2).copied().collect();
+                let m = col.iter().sum::<f64>() / col.len() as f64;
+                let var = col.iter().map(|x| (x - m).powi(2)).sum::<f64>() / col.len() as f64;
+                assert!((stats.mean[i] - m).abs() < 1e-5, "{what}: mean {i}");
+                assert!((stats.var[i] - var).abs() < 1e-4, "{what}: var {i}");
+            }
+            // evaluation reads the stats frozen: the restored learner evaluates as the trained
+            // one, and after evaluating its checkpoint holds the same stats
+            let mut back = registry::restore(&ckpt).unwrap();
+            let (e0, e1) = (
+                evaluate(tr.as_mut(), 3, EVAL_SEED).unwrap(),
+                evaluate(back.as_mut(), 3, EVAL_SEED).unwrap(),
+            );
+            assert_eq!(
+                common::bits(&e0.returns),
+                common::bits(&e1.returns),
+                "{what}"
+            );
+            let mut last = LastCheckpoint::default();
+            back.train(&mut last).unwrap();
+            let after = common::write_bytes(tmp.path(), "after.safetensors", &last.0.unwrap());
+            assert_eq!(norm_state(&after), norm_state(&ckpt), "{what}");
+        }
+    }
+}
+
+/// The checkpoint bytes with the normaliser state taken out of their metadata, as a file
+/// written before the state was kept.
+fn without_norm(bytes: &[u8]) -> Vec<u8> {
+    let (_, header) = safetensors::SafeTensors::read_metadata(bytes).unwrap();
+    let text = &header.metadata().as_ref().unwrap()["config"];
+    let mut meta: serde_json::Value = serde_json::from_str(text).unwrap();
+    let algo = meta["config"].as_object_mut().unwrap();
+    assert!(algo.remove("norm").is_some(), "a norm key in {text}");
+    let st = safetensors::SafeTensors::deserialize(bytes).unwrap();
+    let info = HashMap::from([("config".to_string(), meta.to_string())]);
+    safetensors::serialize(st.tensors(), Some(info)).unwrap()
+}
+
+#[test]
+fn every_algorithm_refuses_a_checkpoint_without_the_stats_its_config_needs() {
+    for (kind, c) in all() {
+        let tmp = tempfile::tempdir().unwrap();
+        let keys = format!("{}{}obs_norm = true\n", c.keys, c.variants[0].keys);
+        let mut tr = kind
+            .fresh(RunSpec {
+                env: "signal".into(),
+                env_toml: SIGNAL.into(),
+                seed: 7,
+                steps: 10,
+                algo: parse(&keys),
+            })
+            .unwrap();
+        registry::train_fresh(tmp.path(), tr.as_mut(), "", &mut Quiet).unwrap();
+        let bytes = std::fs::read(tmp.path().join("ckpt_10.safetensors")).unwrap();
+        let old = common::write_bytes(tmp.path(), "old.safetensors", &without_norm(&bytes));
+        let e = registry::restore(&old)
+            .err()
+            .unwrap_or_else(|| panic!("{}: restored without stats", kind.name()))
+            .to_string();
+        assert!(
+            e.contains("old.safetensors") && e.contains("obs_norm"),
+            "{}: {e}",
+            kind.name()
+        );
+    }
 }
 
 // ---------------------------------------------------------------------------------------------

@@ -20,6 +20,13 @@ pub fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
     p
 }
 
+/// Writes `bytes` to `dir/name` and returns the path.
+pub fn write_bytes(dir: &Path, name: &str, bytes: &[u8]) -> PathBuf {
+    let p = dir.join(name);
+    std::fs::write(&p, bytes).expect("write test file");
+    p
+}
+
 /// A deterministic control for step `i`, actuator `j`, in [-1, 1].
 pub fn ctrl(i: usize, j: usize) -> f64 {
     (0.01 * i as f64 + j as f64).sin()

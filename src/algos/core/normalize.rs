@@ -4,8 +4,17 @@
 //! standardised and clipped to ±10, rewards divided by the running standard deviation of each
 //! agent's discounted return and clipped to ±10. The state is kept in checkpoints as f64 bits,
 //! so a resumed run normalises exactly as one run straight through.
+//!
+//! Every algorithm uses them the same way: the stats move with the observations the agents act
+//! on while training (one sample per acting agent and env step, every agent's observation into
+//! the same stats), evaluation reads them frozen, and a checkpoint holds them as a
+//! [`NormState`]. [`RewardScaling`] is the baselines' `reward_scale` key.
+
+use std::path::Path;
 
 use serde::{Deserialize, Serialize};
+
+use super::AlgoError;
 
 /// Clip of normalised observations and scaled rewards.
 pub const CLIP: f64 = 10.0;
@@ -65,6 +74,16 @@ impl RunningStats {
             })
             .collect()
     }
+
+    /// [`RunningStats::normalise`] of f32 rows into `out` (same length), computed in f64: the
+    /// replayed observations of an off-policy learner, normalised when they are sampled.
+    pub fn normalise_f32_into(&self, x: &[f32], out: &mut [f32]) {
+        let dim = self.mean.len().max(1);
+        for (k, (o, &v)) in out.iter_mut().zip(x).enumerate() {
+            let i = k % dim;
+            *o = ((v as f64 - self.mean[i]) / (self.var[i] + EPS).sqrt()).clamp(-CLIP, CLIP) as f32;
+        }
+    }
 }
 
 /// Rewards divided by the running standard deviation of each agent's discounted return
@@ -105,6 +124,85 @@ impl RewardScale {
             }
         }
         r.iter().map(|x| (x / sd).clamp(-CLIP, CLIP)).collect()
+    }
+}
+
+/// The baselines' `reward_scale` key: `true` divides every reward by the running standard
+/// deviation of its agent's discounted return ([`RewardScale`], SMAL's `reward_scale = true`),
+/// `false` keeps the rewards raw, a number multiplies every reward by it (the key's meaning
+/// before the running scale existed, so older configs and checkpoints read as they did).
+/// Episode metrics are raw whatever it says.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum RewardScaling {
+    /// `true`: by the running spread of each agent's discounted return
+    Running,
+    /// `false`: raw rewards
+    Off,
+    /// a number: every reward times this fixed factor
+    Factor(f64),
+}
+
+impl RewardScaling {
+    /// Whether rewards are divided by the running return spread.
+    pub fn is_running(self) -> bool {
+        self == Self::Running
+    }
+
+    /// The fixed factor on every reward (1 unless [`RewardScaling::Factor`]).
+    pub fn factor(self) -> f64 {
+        match self {
+            Self::Factor(f) => f,
+            _ => 1.0,
+        }
+    }
+
+    /// Checks that a factor is finite (`key` names the key in the error).
+    pub fn validate(self, key: &str) -> Result<(), AlgoError> {
+        match self {
+            Self::Factor(f) if !f.is_finite() => Err(AlgoError::config(key, "must be finite")),
+            _ => Ok(()),
+        }
+    }
+}
+
+impl Serialize for RewardScaling {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        match *self {
+            Self::Running => s.serialize_bool(true),
+            Self::Off => s.serialize_bool(false),
+            Self::Factor(f) => s.serialize_f64(f),
+        }
+    }
+}
+
+impl<'de> Deserialize<'de> for RewardScaling {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct V;
+        impl serde::de::Visitor<'_> for V {
+            type Value = RewardScaling;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                f.write_str(
+                    "true (the running return scale), false (raw) or a number (a fixed factor)",
+                )
+            }
+            fn visit_bool<E>(self, v: bool) -> Result<RewardScaling, E> {
+                Ok(if v {
+                    RewardScaling::Running
+                } else {
+                    RewardScaling::Off
+                })
+            }
+            fn visit_f64<E>(self, v: f64) -> Result<RewardScaling, E> {
+                Ok(RewardScaling::Factor(v))
+            }
+            fn visit_i64<E>(self, v: i64) -> Result<RewardScaling, E> {
+                Ok(RewardScaling::Factor(v as f64))
+            }
+            fn visit_u64<E>(self, v: u64) -> Result<RewardScaling, E> {
+                Ok(RewardScaling::Factor(v as f64))
+            }
+        }
+        d.deserialize_any(V)
     }
 }
 
@@ -177,6 +275,51 @@ impl NormState {
             },
         })
     }
+
+    /// The observation stats a restored trainer needs: `None` when `on` is false, else the
+    /// stored stats of `dim` coordinates, or an error naming the checkpoint `path` when it
+    /// holds none (a file written before the normaliser state existed) or stats of another
+    /// size.
+    pub fn restore_obs(
+        &self,
+        on: bool,
+        dim: usize,
+        path: &Path,
+    ) -> Result<Option<RunningStats>, AlgoError> {
+        if !on {
+            return Ok(None);
+        }
+        self.obs_stats(dim)
+            .map(Some)
+            .ok_or_else(|| AlgoError::Checkpoint {
+                path: path.to_path_buf(),
+                message: format!(
+                "obs_norm is on but the checkpoint holds no stats of {dim} observations (written \
+                 before observation normalisation was kept in checkpoints?)"
+            ),
+            })
+    }
+
+    /// The reward scale a restored trainer needs: `None` when `on` is false, else the stored
+    /// scale of `slots` agent slots, or an error naming the checkpoint `path`.
+    pub fn restore_reward(
+        &self,
+        on: bool,
+        slots: usize,
+        path: &Path,
+    ) -> Result<Option<RewardScale>, AlgoError> {
+        if !on {
+            return Ok(None);
+        }
+        self.reward_scale(slots)
+            .map(Some)
+            .ok_or_else(|| AlgoError::Checkpoint {
+                path: path.to_path_buf(),
+                message: format!(
+                    "reward_scale is on but the checkpoint holds no reward scale of {slots} agents"
+                ),
+            })
+    }
 }
 
 #[cfg(test)]
@@ -216,9 +359,64 @@ mod tests {
         assert!(a[0] > 0.0 && a[1] > a[0]);
         let obs = RunningStats::new(4);
         let st = NormState::capture(Some(&obs), Some(&r));
-        assert_eq!(st.obs_stats(4), Some(obs));
+        assert_eq!(st.obs_stats(4), Some(obs.clone()));
         assert_eq!(st.obs_stats(5), None);
         assert_eq!(st.reward_scale(3), Some(r));
         assert_eq!(st.reward_scale(4), None);
+        // restoring: nothing when off, an error naming the file when missing
+        let p = Path::new("old.safetensors");
+        assert_eq!(st.restore_obs(false, 9, p).unwrap(), None);
+        assert_eq!(st.restore_obs(true, 4, p).unwrap(), Some(obs));
+        let e = NormState::default().restore_obs(true, 4, p).unwrap_err();
+        assert!(e.to_string().contains("old.safetensors"), "{e}");
+        let e = NormState::default().restore_reward(true, 3, p).unwrap_err();
+        assert!(e.to_string().contains("reward_scale"), "{e}");
+    }
+
+    #[test]
+    fn f32_rows_normalise_as_f64_ones() {
+        let mut s = RunningStats::new(2);
+        s.update(&[1.0, 2.0, 3.0, -4.0, 0.5, 7.0]);
+        let x = [0.25f32, -3.0, 1e6, 2.0];
+        let mut out = [0.0f32; 4];
+        s.normalise_f32_into(&x, &mut out);
+        let want: Vec<f32> = s
+            .normalise(&x.map(|v| v as f64))
+            .iter()
+            .map(|&v| v as f32)
+            .collect();
+        assert_eq!(out.to_vec(), want);
+    }
+
+    #[test]
+    fn reward_scaling_reads_booleans_and_numbers() {
+        #[derive(Deserialize, Serialize)]
+        struct T {
+            r: RewardScaling,
+        }
+        for (text, want) in [
+            ("r = true", RewardScaling::Running),
+            ("r = false", RewardScaling::Off),
+            ("r = 0.5", RewardScaling::Factor(0.5)),
+            ("r = 2", RewardScaling::Factor(2.0)),
+        ] {
+            let t: T = toml::from_str(text).unwrap();
+            assert_eq!(t.r, want, "{text}");
+            // and back, through TOML and through JSON (checkpoint metadata)
+            let again: T = toml::from_str(&toml::to_string(&t).unwrap()).unwrap();
+            assert_eq!(again.r, want);
+            let json: T = serde_json::from_str(&serde_json::to_string(&t).unwrap()).unwrap();
+            assert_eq!(json.r, want);
+        }
+        let e = toml::from_str::<T>("r = \"yes\"")
+            .err()
+            .unwrap()
+            .to_string();
+        assert!(e.contains("fixed factor"), "{e}");
+        assert_eq!(RewardScaling::Factor(0.5).factor(), 0.5);
+        assert_eq!(RewardScaling::Running.factor(), 1.0);
+        assert!(RewardScaling::Factor(f64::NAN)
+            .validate("reward_scale")
+            .is_err());
     }
 }

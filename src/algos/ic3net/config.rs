@@ -1,21 +1,25 @@
 //! [`Ic3netConfig`]: every option of the IC3Net port (`../shared/spec/baselines.md` section
-//! 3). `Default` is "Ours" of the spec (γ = 0.95, the discount of every other default here);
-//! `preset = "ic3net_reference"` restores the reference's γ = 1.0, and keys given beside it
+//! 3). `Default` is "Ours" of the spec (γ = 0.95, the discount of every other default here),
+//! with SMAL's default observation and reward normalisation on; `preset = "ic3net_reference"`
+//! restores the reference's γ = 1.0 and raw observations and rewards, and keys given beside it
 //! override the preset. Deserialised from the `[ic3net]` (or `[algo]`) table; unknown keys are
 //! errors that name the key.
 
 use serde::{Deserialize, Serialize};
 
+use crate::algos::core::normalize::RewardScaling;
 use crate::algos::core::AlgoError;
 
 /// Which set of defaults the other keys start from.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Preset {
-    /// the spec's "Ours": the reference settings with γ = 0.95
+    /// the spec's "Ours": the reference settings with γ = 0.95, plus observation and reward
+    /// normalisation (as SMAL's default)
     #[default]
     Default,
-    /// IC3Net/IC3Net @69b7e0c `main.py` defaults: γ = 1.0 (undiscounted Monte-Carlo returns)
+    /// IC3Net/IC3Net @69b7e0c `main.py` defaults: γ = 1.0 (undiscounted Monte-Carlo returns),
+    /// no normalisation
     Ic3netReference,
 }
 
@@ -45,8 +49,17 @@ pub struct Ic3netConfig {
     pub value_coef: f64,
     /// weight of the Gaussian entropy bonus (0, as the reference's `--entr`)
     pub entropy_coef: f64,
-    /// every reward is multiplied by this before the returns (recorded metrics stay raw)
-    pub reward_scale: f64,
+    /// standardise every agent's observation by one running mean and variance, clipped to ±10
+    /// (`core::normalize`, as SMAL's `obs_norm`): updated with the observations acted on while
+    /// training, frozen in evaluation, kept in checkpoints (on; reference off). A checkpoint
+    /// written before the key existed has no value for it and reads as off, which is how that
+    /// run was trained
+    #[serde(default)]
+    pub obs_norm: bool,
+    /// `true` (default): rewards divided by the running standard deviation of each agent's
+    /// discounted return (γ), clipped to ±10, as SMAL's `reward_scale`; `false` (reference):
+    /// raw; a number: every reward times it. Recorded metrics stay raw
+    pub reward_scale: RewardScaling,
     /// a checkpoint at the first update boundary after every this many env steps (and one at
     /// the end)
     pub checkpoint_every: usize,
@@ -67,7 +80,8 @@ impl Default for Ic3netConfig {
             detach_gap: 10,
             value_coef: 0.01,
             entropy_coef: 0.0,
-            reward_scale: 1.0,
+            obs_norm: true,
+            reward_scale: RewardScaling::Running,
             checkpoint_every: 50_000,
             log_every: 5_000,
         }
@@ -75,11 +89,14 @@ impl Default for Ic3netConfig {
 }
 
 impl Ic3netConfig {
-    /// The reference settings (IC3Net/IC3Net @69b7e0c): γ = 1.0, the rest as the default.
+    /// The reference settings (IC3Net/IC3Net @69b7e0c): γ = 1.0, no normalisation, the rest as
+    /// the default.
     pub fn reference() -> Self {
         Self {
             preset: Preset::Ic3netReference,
             gamma: 1.0,
+            obs_norm: false,
+            reward_scale: RewardScaling::Off,
             ..Self::default()
         }
     }
@@ -137,10 +154,7 @@ impl Ic3netConfig {
         if !(self.entropy_coef >= 0.0 && self.entropy_coef.is_finite()) {
             return bad("entropy_coef", "must be ≥ 0");
         }
-        if !self.reward_scale.is_finite() {
-            return bad("reward_scale", "must be finite");
-        }
-        Ok(())
+        self.reward_scale.validate("reward_scale")
     }
 }
 
@@ -163,5 +177,20 @@ mod tests {
         let t: toml::Table = "detach_gap = 0\n".parse().unwrap();
         let e = Ic3netConfig::from_table(&t).unwrap_err().to_string();
         assert!(e.contains("detach_gap"), "{e}");
+    }
+
+    #[test]
+    fn normalisation_defaults_per_preset() {
+        let (d, r) = (Ic3netConfig::default(), Ic3netConfig::reference());
+        assert!(d.obs_norm && d.reward_scale.is_running());
+        assert!(!r.obs_norm && r.reward_scale == RewardScaling::Off);
+        // a config stored before obs_norm existed (reward_scale a factor) reads as it ran
+        let mut v = serde_json::to_value(Ic3netConfig::default()).unwrap();
+        let o = v.as_object_mut().unwrap();
+        o.remove("obs_norm");
+        o.insert("reward_scale".into(), serde_json::json!(1.0));
+        let old: Ic3netConfig = serde_json::from_value(v).unwrap();
+        assert!(!old.obs_norm);
+        assert_eq!(old.reward_scale, RewardScaling::Factor(1.0));
     }
 }

@@ -20,6 +20,7 @@ use super::config::Ic3netConfig;
 use super::losses::{sequence_loss, LossCoefs, SeqStats, SeqStep};
 use super::networks::{build, Net, StepCache, StepInput};
 use super::Result;
+use crate::algos::core::normalize::{RewardScale, RunningStats};
 use crate::algos::core::AlgoError;
 use crate::algos::core::{EpisodeRow, Metrics, NullObserver, Observer, UpdateRow};
 use crate::envs::vec::copy_seed;
@@ -66,6 +67,11 @@ pub struct Trainer {
     pub slots: usize,
     /// whether the state after the last update is a resume point (see [`Trainer::run`])
     pub at_resume_point: bool,
+    /// running observation stats (`obs_norm`), shape (obs_dim,): updated with the observations
+    /// acted on while training, frozen in evaluation
+    pub obs_norm: Option<RunningStats>,
+    /// reward scale by the running return spread (`reward_scale = true`), one slot per agent
+    pub reward_scale: Option<RewardScale>,
     last_time: Option<(Instant, u64)>,
     last_ckpt: Option<u64>,
 }
@@ -101,6 +107,11 @@ impl Trainer {
             },
             slots: es.max_agents,
             at_resume_point: true,
+            obs_norm: c.obs_norm.then(|| RunningStats::new(es.obs_dim)),
+            reward_scale: c
+                .reward_scale
+                .is_running()
+                .then(|| RewardScale::new(es.max_agents, c.gamma)),
             last_time: None,
             last_ckpt: None,
             spec,
@@ -187,7 +198,7 @@ impl Trainer {
         let mut gate_prev = vec![0.0f32; m];
         let mut cache = StepCache::default();
         let mut seq: Vec<SeqStep<f32>> = Vec::new();
-        // per step: scaled reward and terminated flag of each slot
+        // per step: the learned (scaled) reward and terminated flag of each slot
         let mut rewards: Vec<Vec<f64>> = Vec::new();
         let mut ended: Vec<Vec<bool>> = Vec::new();
         let (mut team, mut terms, mut links) = (0.0, vec![0.0; n_terms], 0.0);
@@ -198,7 +209,14 @@ impl Trainer {
             .collect();
         let (cut, truncated, boot) = loop {
             let last = self.env.last();
-            let (ids, o) = (last.alive.clone(), last.obs.clone());
+            let (ids, mut o) = (last.alive.clone(), last.obs.clone());
+            // normalised observations; the stats take these in first while training
+            if let Some(st) = &mut self.obs_norm {
+                if !deterministic {
+                    st.update(&o);
+                }
+                o = st.normalise(&o);
+            }
             let mut alive = vec![false; m];
             let mut x = DMatrix::<f32>::zeros(od, m);
             for (r, &id) in ids.iter().enumerate() {
@@ -248,11 +266,23 @@ impl Trainer {
             c.copy_from(cache.c());
             // --- env step ---
             let step = self.env.step(&flat)?;
+            // the rewards learned from: by the running return spread (which moves only while
+            // training) or times a fixed factor
+            let learned = match (&mut self.reward_scale, deterministic) {
+                (Some(rs), false) => {
+                    let slots: Vec<usize> = step.acted.iter().map(|&id| id as usize).collect();
+                    rs.scale(&slots, &step.reward, &step.terminated)
+                }
+                _ => {
+                    let f = cfg.reward_scale.factor();
+                    step.reward.iter().map(|r| r * f).collect()
+                }
+            };
             let mut r_t = vec![0.0; m];
             let mut end_t = vec![false; m];
             for (j, &id) in step.acted.iter().enumerate() {
                 let s = id as usize;
-                r_t[s] = step.reward[j] * cfg.reward_scale;
+                r_t[s] = learned[j];
                 end_t[s] = step.terminated[j];
             }
             team += step.team_reward;
@@ -286,6 +316,10 @@ impl Trainer {
                 // --- returns: bootstrap V(s_T) where the episode was cut, not ended ---
                 let mut boot = vec![0.0; m];
                 if (truncated || cut) && !next_ids.is_empty() {
+                    let next_obs = match &self.obs_norm {
+                        Some(st) => st.normalise(&next_obs),
+                        None => next_obs,
+                    };
                     let mut alive = vec![false; m];
                     let mut x = DMatrix::<f32>::zeros(od, m);
                     for (r, &id) in next_ids.iter().enumerate() {

@@ -8,7 +8,8 @@
 //!   last}` (f32; ids and counts are exact below 2²⁴), when `checkpoint_replay` is on;
 //! - one metadata key `"config"` with `"algo"` (`maddpg` or `cmaddpg`), the [`RunSpec`], the
 //!   [`Counters`], the Adam step counts, the buffer's field lengths and whether the file is
-//!   resumable (taken at an episode boundary), plus the learner RNG's exact state.
+//!   resumable (taken at an episode boundary), the observation normaliser's state (`norm`,
+//!   exact f64 bits), plus the learner RNG's exact state.
 //!
 //! Episodes draw from streams seeded by (seed, episode index) and the OU state restarts with
 //! each episode, so a checkpoint at an episode boundary needs no env state.
@@ -21,6 +22,7 @@ use serde::{Deserialize, Serialize};
 
 use super::train::{Counters, RunSpec, Trainer};
 use super::Result;
+use crate::algos::core::normalize::NormState;
 use crate::algos::core::AlgoError;
 use crate::algos::replay::Replay;
 use crate::nn::checkpoint::{self as ck, RngState};
@@ -46,6 +48,9 @@ pub struct MaddpgMeta {
     pub replay_first_seq: u64,
     /// length of each stored buffer field
     pub replay_lens: BTreeMap<String, usize>,
+    /// the observation normaliser's state (exact bits; absent in files written before it)
+    #[serde(default)]
+    pub norm: NormState,
 }
 
 const ROLES: [&str; 4] = ["actor", "critic", "actor_target", "critic_target"];
@@ -125,6 +130,7 @@ pub fn to_bytes(tr: &Trainer, resumable: bool) -> Result<Vec<u8>> {
         has_replay,
         replay_first_seq: tr.replay.first_seq,
         replay_lens: lens,
+        norm: NormState::capture(tr.obs_norm.as_ref(), None),
     };
     let meta = crate::algos::core::run::checkpoint_meta(
         &meta,
@@ -162,8 +168,9 @@ fn restore_adam(
     }
 }
 
-/// Rebuilds a trainer from a checkpoint: env, networks, optimisers, RNG, counters and (if
-/// stored) the buffer.
+/// Rebuilds a trainer from a checkpoint: env, networks, optimisers, RNG, counters, the
+/// observation stats and (if stored) the buffer. With `obs_norm` on, a file without stats is
+/// an error that names it.
 pub fn restore(path: &Path) -> Result<Trainer> {
     let sm = read_meta(path)?;
     let mut tr = Trainer::new(sm.run.clone())?;
@@ -220,6 +227,8 @@ pub fn restore(path: &Path) -> Result<Trainer> {
         tr.rng = rng.restore()?;
     }
     tr.counters = sm.counters.clone();
+    let dim = tr.env.spec().obs_dim;
+    tr.obs_norm = sm.norm.restore_obs(tr.obs_norm.is_some(), dim, path)?;
     if sm.has_replay {
         let replay = Replay::<()>::from_store(tr.replay.capacity, sm.replay_first_seq, &store)
             .map_err(|message| AlgoError::Checkpoint {

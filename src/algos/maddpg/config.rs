@@ -1,22 +1,25 @@
 //! [`MaddpgConfig`]: every option of MADDPG and C-MADDPG (`../shared/spec/baselines.md`
-//! sections 1–2). `Default` is the paper's A.2 set shared by all methods; `preset =
+//! sections 1–2). `Default` is the paper's A.2 set shared by all methods, with observation
+//! normalisation on (as SMAL's default); `preset =
 //! "official"` starts from the official MADDPG settings (openai/maddpg) instead, and keys
 //! given beside it override the preset. Deserialised from the `[maddpg]` (or `[algo]`) table;
 //! unknown keys are errors that name the key.
 
 use serde::{Deserialize, Serialize};
 
+use crate::algos::core::normalize::RewardScaling;
 use crate::algos::core::AlgoError;
 
 /// Which set of defaults the other keys start from.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Preset {
-    /// the paper's A.2 settings shared by every method (2×128, lr 1e-3, batch 250, …)
+    /// the paper's A.2 settings shared by every method (2×128, lr 1e-3, batch 250, …), with
+    /// observation normalisation on (as SMAL's default; A.2 has none)
     #[default]
     A2,
     /// openai/maddpg `experiments/train.py`: 2×64, lr 1e-2, batch 1024, warm-up 25 600,
-    /// one update every 100 env steps, per-tensor clipping at 0.5
+    /// one update every 100 env steps, per-tensor clipping at 0.5, no observation normalisation
     #[serde(alias = "maddpg_official")]
     Official,
 }
@@ -86,8 +89,20 @@ pub struct MaddpgConfig {
     /// weight of the actor's output regulariser, 1e-3·mean(head output²) (gaussian) or
     /// 1e-3·mean(pre-activation²) (tanh)
     pub actor_reg: f64,
-    /// every reward is multiplied by this before it is stored (recorded metrics stay raw)
-    pub reward_scale: f64,
+    /// standardise every agent's observation by one running mean and variance (clipped to ±10;
+    /// `core::normalize`, as SMAL's `obs_norm`): updated with the observations the agents act
+    /// on while training, frozen in evaluation, kept in checkpoints. The replay holds raw
+    /// observations, normalised with the current stats when a batch is sampled (SB3's
+    /// `VecNormalize` with off-policy learners). On in `a2` (a departure from A.2, for a fair
+    /// comparison with SMAL's default), off in `official`. A checkpoint written before the key
+    /// existed has no value for it and reads as off, which is how that run was trained
+    #[serde(default)]
+    pub obs_norm: bool,
+    /// `false` (default): the critics learn from raw rewards; a number: every reward is
+    /// multiplied by it when a batch is sampled. `true` (the on-policy learners' running return
+    /// scale) is refused: MADDPG learns off-policy, and keeps raw rewards as SMAL's `ac`
+    /// learner does. Recorded metrics stay raw
+    pub reward_scale: RewardScaling,
     /// tanh mode: OU mean-reversion θ
     pub ou_theta: f64,
     /// tanh mode: OU noise σ
@@ -126,7 +141,8 @@ impl Default for MaddpgConfig {
             clip: Clip::Global,
             max_grad_norm: 0.5,
             actor_reg: 1e-3,
-            reward_scale: 1.0,
+            obs_norm: true,
+            reward_scale: RewardScaling::Off,
             ou_theta: 0.15,
             ou_sigma: 0.2,
             noise_scale: 0.3,
@@ -153,6 +169,7 @@ impl MaddpgConfig {
             warmup: 25_600,
             update_every: 100,
             clip: Clip::PerTensor,
+            obs_norm: false,
             ..Self::default()
         }
     }
@@ -203,6 +220,14 @@ impl MaddpgConfig {
         if self.actor_reg < 0.0 || self.noise_scale < 0.0 || self.noise_final < 0.0 {
             return bad("actor_reg/noise_scale/noise_final", "must be ≥ 0");
         }
+        if self.reward_scale.is_running() {
+            return bad(
+                "reward_scale",
+                "MADDPG learns off-policy from raw rewards (as SMAL's ac learner): use false or \
+                 a fixed factor",
+            );
+        }
+        self.reward_scale.validate("reward_scale")?;
         if self.centralised && self.local_q {
             return bad("local_q", "C-MADDPG has one critic on everything");
         }
@@ -224,5 +249,24 @@ mod tests {
         let t: toml::Table = "hiden = 7\n".parse().unwrap();
         let e = MaddpgConfig::from_table(&t).unwrap_err().to_string();
         assert!(e.contains("hiden"), "{e}");
+    }
+
+    #[test]
+    fn normalisation_defaults_per_preset() {
+        assert!(MaddpgConfig::default().obs_norm);
+        assert!(!MaddpgConfig::official().obs_norm);
+        assert_eq!(MaddpgConfig::default().reward_scale, RewardScaling::Off);
+        // a fixed factor is fine, the running scale is refused
+        let t: toml::Table = "reward_scale = 0.1\n".parse().unwrap();
+        let c = MaddpgConfig::from_table(&t).unwrap();
+        assert_eq!(c.reward_scale.factor(), 0.1);
+        let t: toml::Table = "reward_scale = true\n".parse().unwrap();
+        let e = MaddpgConfig::from_table(&t).unwrap_err().to_string();
+        assert!(e.contains("reward_scale"), "{e}");
+        // a config stored before obs_norm existed reads as off
+        let mut v = serde_json::to_value(MaddpgConfig::default()).unwrap();
+        v.as_object_mut().unwrap().remove("obs_norm");
+        let old: MaddpgConfig = serde_json::from_value(v).unwrap();
+        assert!(!old.obs_norm);
     }
 }

@@ -23,6 +23,7 @@ use super::losses::{
 };
 use super::networks::{build, Arch, Group};
 use super::Result;
+use crate::algos::core::normalize::RunningStats;
 use crate::algos::core::AlgoError;
 use crate::algos::core::{EpisodeRow, Metrics, Observer, UpdateRow};
 use crate::algos::replay::{Replay, StepRecord};
@@ -75,6 +76,10 @@ pub struct Trainer {
     pub replay: Replay<()>,
     /// counters
     pub counters: Counters,
+    /// running observation stats (`obs_norm`), shape (obs_dim,): updated with the observations
+    /// acted on while training, frozen in evaluation; the replay holds raw observations, which
+    /// each sampled batch normalises with the stats of its update
+    pub obs_norm: Option<RunningStats>,
     ep: Episode,
     last_time: Option<(Instant, u64)>,
     /// per-group layer caches of the updates (derived, not checkpointed)
@@ -123,6 +128,7 @@ impl Trainer {
                 next_ckpt: c.checkpoint_every as u64,
                 ..Default::default()
             },
+            obs_norm: c.obs_norm.then(|| RunningStats::new(es.obs_dim)),
             ep: Episode::default(),
             last_time: None,
             work: Vec::new(),
@@ -348,7 +354,8 @@ impl Trainer {
             ensure_shape(mat, r, b);
             mat.as_mut_slice().fill(0.0);
         }
-        let scale = self.arch.cfg.reward_scale as f32;
+        let scale = self.arch.cfg.reward_scale.factor() as f32;
+        let norm = self.obs_norm.as_ref();
         let mut present = vec![false; m];
         for (c, &k) in idx.iter().enumerate() {
             let rec = &self.replay.records[k];
@@ -359,13 +366,28 @@ impl Trainer {
                 let s = id as usize;
                 present[s] = true;
                 let (o, a) = (s * d.obs..(s + 1) * d.obs, i * d.obs..(i + 1) * d.obs);
-                x[o.clone()].copy_from_slice(&rec.obs[a.clone()]);
-                xn[o].copy_from_slice(&rec.next_obs[a]);
+                let stays = rec.done[i] < 0.5;
+                match norm {
+                    // raw in the replay, normalised with the current stats (the zeros of an
+                    // agent that left stay zeros)
+                    Some(st) => {
+                        st.normalise_f32_into(&rec.obs[a.clone()], &mut x[o.clone()]);
+                        if stays {
+                            st.normalise_f32_into(&rec.next_obs[a], &mut xn[o]);
+                        } else {
+                            xn[o].copy_from_slice(&rec.next_obs[a]);
+                        }
+                    }
+                    None => {
+                        x[o.clone()].copy_from_slice(&rec.obs[a.clone()]);
+                        xn[o].copy_from_slice(&rec.next_obs[a]);
+                    }
+                }
                 x[act0 + s * d.act..act0 + (s + 1) * d.act]
                     .copy_from_slice(&rec.u[i * d.act..(i + 1) * d.act]);
                 x[alive0 + s] = 1.0;
                 // not terminated: alive in the next state (truncation bootstraps)
-                xn[alive0 + s] = if rec.done[i] < 0.5 { 1.0 } else { 0.0 };
+                xn[alive0 + s] = if stays { 1.0 } else { 0.0 };
                 out.next_alive[(s, c)] = xn[alive0 + s];
                 out.acted[(s, c)] = 1.0;
                 out.r[(s, c)] = rec.r[i] * scale;
@@ -496,8 +518,17 @@ impl Trainer {
         let last = self.env.last();
         let acted = last.alive.clone();
         let obs = last.obs.clone();
-        // --- act ---
-        let actions = self.act(&acted, &obs, deterministic)?;
+        // --- act --- on the normalised observations; the stats move only while training
+        let obs_in = match &mut self.obs_norm {
+            Some(st) => {
+                if !deterministic {
+                    st.update(&obs);
+                }
+                Cow::Owned(st.normalise(&obs))
+            }
+            None => Cow::Borrowed(&obs[..]),
+        };
+        let actions = self.act(&acted, &obs_in, deterministic)?;
         // --- env step ---
         let step = self.env.step(&actions)?.clone();
         self.check_ids(&step.alive)?;
@@ -515,7 +546,8 @@ impl Trainer {
                 )));
             }
         }
-        // --- store: every agent that acted, its next observation if it stays ---
+        // --- store: every agent that acted (raw observations), its next observation if it
+        // stays ---
         let mut rec = StepRecord {
             ids: acted.clone(),
             obs: obs.iter().map(|&v| v as f32).collect(),
@@ -755,7 +787,8 @@ struct GroupCaches {
 /// A sampled batch, laid out for every group (M slots, B samples, see [`super::networks`]).
 #[derive(Clone, Debug, Default)]
 pub struct Batch {
-    /// joint critic input with the replayed actions, (M·o + M·d + M, B)
+    /// joint critic input with the replayed actions (observations normalised by the current
+    /// stats when `obs_norm` is on), (M·o + M·d + M, B)
     pub x: DMatrix<f32>,
     /// joint next input; the action rows are filled by the target actors, (same, B)
     pub x_next: DMatrix<f32>,
@@ -763,7 +796,7 @@ pub struct Batch {
     pub acted: DMatrix<f32>,
     /// each slot is alive in the next step, (M, B)
     pub next_alive: DMatrix<f32>,
-    /// scaled reward of each slot, (M, B)
+    /// reward of each slot (times a fixed `reward_scale` factor), (M, B)
     pub r: DMatrix<f32>,
     /// each slot terminated, (M, B)
     pub done: DMatrix<f32>,

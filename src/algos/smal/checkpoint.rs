@@ -250,33 +250,11 @@ pub fn restore(path: &Path) -> Result<Trainer> {
         tr.rng = rng.restore()?;
     }
     tr.counters = sm.counters.clone();
-    if tr.obs_norm.is_some() {
-        let dim = tr.env.spec().obs_dim;
-        tr.obs_norm = Some(
-            sm.norm
-                .obs_stats(dim)
-                .ok_or_else(|| AlgoError::Checkpoint {
-                    path: path.to_path_buf(),
-                    message: format!(
-                        "obs_norm is on but the checkpoint holds no stats of {dim} observations"
-                    ),
-                })?,
-        );
-    }
-    if tr.reward_scale.is_some() {
-        let slots = tr.env.spec().max_agents;
-        tr.reward_scale =
-            Some(
-                sm.norm
-                    .reward_scale(slots)
-                    .ok_or_else(|| AlgoError::Checkpoint {
-                        path: path.to_path_buf(),
-                        message: format!(
-                    "reward_scale is on but the checkpoint holds no reward scale of {slots} agents"
-                ),
-                    })?,
-            );
-    }
+    let (dim, slots) = (tr.env.spec().obs_dim, tr.env.spec().max_agents);
+    tr.obs_norm = sm.norm.restore_obs(tr.obs_norm.is_some(), dim, path)?;
+    tr.reward_scale = sm
+        .norm
+        .restore_reward(tr.reward_scale.is_some(), slots, path)?;
     if sm.has_replay {
         let replay = SmalReplay::from_store(tr.replay.capacity, sm.replay_first_seq, &store)
             .map_err(|message| AlgoError::Checkpoint {

@@ -6,8 +6,9 @@
 //!   moments `param.opt.g{k}.value.{m,v}.*` (step counts in the metadata);
 //! - one metadata key `"config"` with `"algo" = "trpo"`, the [`RunSpec`], the [`Counters`],
 //!   whether the file is resumable (taken at a complete iteration boundary), each group's
-//!   Adam step count, linear-baseline weights and input-normaliser statistics (f64, stored as
-//!   their bit patterns so they round-trip exactly), plus the learner RNG's exact state.
+//!   Adam step count and linear-baseline weights (f64, stored as their bit patterns so they
+//!   round-trip exactly), the observation normaliser's and reward scale's state (`norm`, exact
+//!   bits), plus the learner RNG's exact state.
 //!
 //! Iteration boundaries are episode boundaries and episodes draw from streams seeded by
 //! (seed, episode, agent id), so a resumable checkpoint needs no env state and no rollout.
@@ -17,9 +18,9 @@ use std::path::Path;
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
 
-use super::networks::ObsNorm;
-use super::train::{Counters, RunSpec, Trainer};
+use super::train::{reward_slots, Counters, RunSpec, Trainer};
 use super::Result;
+use crate::algos::core::normalize::NormState;
 use crate::algos::core::AlgoError;
 use crate::nn::checkpoint::{self as ck, RngState};
 use crate::nn::params::ParamStore;
@@ -31,12 +32,6 @@ pub struct GroupMeta {
     pub adam_t: u64,
     /// linear-baseline weights, `f64::to_bits`, (2·input + 4,)
     pub linear_w: Vec<u64>,
-    /// normaliser sample count, `f64::to_bits`
-    pub norm_count: u64,
-    /// normaliser means, `f64::to_bits`, (input,)
-    pub norm_mean: Vec<u64>,
-    /// normaliser variances, `f64::to_bits`, (input,)
-    pub norm_var: Vec<u64>,
 }
 
 /// What the metadata key holds besides the RNG.
@@ -52,6 +47,10 @@ pub struct TrpoMeta {
     pub resumable: bool,
     /// every group's f64 state
     pub groups: Vec<GroupMeta>,
+    /// the observation normaliser's and reward scale's state (exact bits; absent in files
+    /// written before the shared normaliser, whose per-group statistics are not read)
+    #[serde(default)]
+    pub norm: NormState,
 }
 
 fn bits(v: &[f64]) -> Vec<u64> {
@@ -99,11 +98,9 @@ pub fn to_bytes(tr: &Trainer, resumable: bool) -> Result<Vec<u8>> {
             .map(|g| GroupMeta {
                 adam_t: g.opt_value.t,
                 linear_w: bits(g.linear.w.as_slice()),
-                norm_count: g.norm.count.to_bits(),
-                norm_mean: bits(&g.norm.mean),
-                norm_var: bits(&g.norm.var),
             })
             .collect(),
+        norm: NormState::capture(tr.obs_norm.as_ref(), tr.reward_scale.as_ref()),
     };
     let meta = crate::algos::core::run::checkpoint_meta(
         &meta,
@@ -119,7 +116,8 @@ pub fn read_meta(path: &Path) -> Result<TrpoMeta> {
 }
 
 /// Rebuilds a trainer from a checkpoint: env, networks, baselines, normalisers, optimisers,
-/// RNG and counters.
+/// RNG and counters. With `obs_norm` (or `reward_scale = true`) on, a file without that state
+/// is an error that names it.
 pub fn restore(path: &Path) -> Result<Trainer> {
     let sm = read_meta(path)?;
     let mut tr = Trainer::new(sm.run.clone())?;
@@ -169,23 +167,21 @@ pub fn restore(path: &Path) -> Result<Trainer> {
                 }
             }
         }
-        let (wn, input) = (g.linear.w.len(), g.norm.mean.len());
-        if gm.linear_w.len() != wn || gm.norm_mean.len() != input || gm.norm_var.len() != input {
+        let wn = g.linear.w.len();
+        if gm.linear_w.len() != wn {
             return Err(bad(format!(
-                "group {k}: baseline or normaliser sizes ({}, {}, {}) do not fit the model ({wn}, \
-                 {input})",
-                gm.linear_w.len(),
-                gm.norm_mean.len(),
-                gm.norm_var.len()
+                "group {k}: {} linear-baseline weights, the model has {wn}",
+                gm.linear_w.len()
             )));
         }
         g.linear.w = DVector::from_vec(unbits(&gm.linear_w));
-        g.norm = ObsNorm {
-            count: f64::from_bits(gm.norm_count),
-            mean: unbits(&gm.norm_mean),
-            var: unbits(&gm.norm_var),
-        };
     }
+    let (dim, agents) = (tr.env.spec().obs_dim, tr.env.spec().max_agents);
+    tr.obs_norm = sm.norm.restore_obs(tr.obs_norm.is_some(), dim, path)?;
+    let slots = reward_slots(&tr.spec.algo, agents);
+    tr.reward_scale = sm
+        .norm
+        .restore_reward(tr.reward_scale.is_some(), slots, path)?;
     if let Some(rng) = meta.rng {
         tr.rng = rng.restore()?;
     }

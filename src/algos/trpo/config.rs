@@ -1,11 +1,13 @@
 //! [`TrpoConfig`]: every option of PS-TRPO (`../shared/spec/baselines.md` section 4).
 //! `Default` is Gupta et al. 2017's set (rllab `ConjugateGradientOptimizer`, linear-feature
-//! baseline) on the A.2 networks; `preset = "trpo_baselines"` starts from openai/baselines
-//! `trpo_mpi` instead, and keys given beside it override the preset. Deserialised from the
-//! `[trpo]` (or `[algo]`) table; unknown keys are errors that name the key.
+//! baseline) on the A.2 networks, with SMAL's default observation and reward normalisation on
+//! (a departure from Gupta et al., who have neither); `preset = "trpo_baselines"` starts from
+//! openai/baselines `trpo_mpi` instead, and keys given beside it override the preset.
+//! Deserialised from the `[trpo]` (or `[algo]`) table; unknown keys are errors that name the key.
 
 use serde::{Deserialize, Serialize};
 
+use crate::algos::core::normalize::RewardScaling;
 use crate::algos::core::AlgoError;
 
 /// Which set of defaults the other keys start from.
@@ -13,12 +15,13 @@ use crate::algos::core::AlgoError;
 #[serde(rename_all = "snake_case")]
 pub enum Preset {
     /// Gupta et al. 2017 (sisl/MADRL + rllab): 2×128 ReLU (A.2), batch 12 000, γ 0.95, λ 0.99,
-    /// CG damping 1e-5, backtracking 0.8 × 15, linear-feature baseline
+    /// CG damping 1e-5, backtracking 0.8 × 15, linear-feature baseline; plus observation and
+    /// reward normalisation (as SMAL's default; Gupta et al. have none)
     #[default]
     Gupta,
     /// openai/baselines `trpo_mpi` mujoco defaults: 2×32 tanh, observation normalisation,
     /// batch 1024, γ 0.99, λ 0.98, damping 0.1, FVP on every 5th sample, halving × 10 with
-    /// KL ≤ 1.5δ, MLP value function
+    /// KL ≤ 1.5δ, MLP value function, raw rewards
     TrpoBaselines,
 }
 
@@ -76,7 +79,11 @@ pub struct TrpoConfig {
     /// append a one-hot agent id (`max_agents` entries) to each observation (off, as SMAL; on
     /// for Gupta parity); shared sharing only
     pub agent_id: bool,
-    /// normalise policy and value inputs by running mean and std, clipped to ±5 (preset)
+    /// standardise every agent's observation by one running mean and variance, clipped to ±10
+    /// (`core::normalize`, as SMAL's `obs_norm`; the one-hot id and the centralised alive flags
+    /// stay raw): frozen within an iteration, then updated with the observations it acted on
+    /// (so a batch's behaviour policy is exactly π_old), frozen in evaluation, kept in
+    /// checkpoints (on; both presets)
     pub obs_norm: bool,
     /// agent-steps per iteration: whole episodes are sampled until the batch holds at least
     /// this many (12 000; preset 1024)
@@ -116,8 +123,11 @@ pub struct TrpoConfig {
     pub vf_epochs: usize,
     /// minibatch of the value MLP (64)
     pub vf_minibatch: usize,
-    /// every reward is multiplied by this before the returns (recorded metrics stay raw)
-    pub reward_scale: f64,
+    /// `true` (default): rewards divided by the running standard deviation of each path's
+    /// discounted return (γ; one return per agent id, or the team's when centralised),
+    /// clipped to ±10, as SMAL's `reward_scale`; `false` (preset): raw; a number: every reward
+    /// times it. Recorded metrics stay raw
+    pub reward_scale: RewardScaling,
     /// a checkpoint at the first iteration boundary after every this many env steps (and one
     /// at the end)
     pub checkpoint_every: usize,
@@ -135,7 +145,7 @@ impl Default for TrpoConfig {
             log_std_init: 0.0,
             min_std: 1e-6,
             agent_id: false,
-            obs_norm: false,
+            obs_norm: true,
             batch: 12_000,
             max_path: 500,
             gamma: 0.95,
@@ -154,7 +164,7 @@ impl Default for TrpoConfig {
             vf_lr: 1e-3,
             vf_epochs: 5,
             vf_minibatch: 64,
-            reward_scale: 1.0,
+            reward_scale: RewardScaling::Running,
             checkpoint_every: 50_000,
             log_every: 5_000,
         }
@@ -178,6 +188,7 @@ impl TrpoConfig {
             max_backtracks: 10,
             accept_kl_factor: 1.5,
             baseline: Baseline::Mlp,
+            reward_scale: RewardScaling::Off,
             ..Self::default()
         }
     }
@@ -247,9 +258,10 @@ impl TrpoConfig {
                 return bad(key, "must be ≥ 0 and finite");
             }
         }
-        if !self.log_std_init.is_finite() || !self.reward_scale.is_finite() {
-            return bad("log_std_init/reward_scale", "must be finite");
+        if !self.log_std_init.is_finite() {
+            return bad("log_std_init", "must be finite");
         }
+        self.reward_scale.validate("reward_scale")?;
         if self.agent_id && self.sharing != Sharing::Shared {
             return bad(
                 "agent_id",
@@ -278,5 +290,19 @@ mod tests {
         let t: toml::Table = "backtrack_ratio = 1.5\n".parse().unwrap();
         let e = TrpoConfig::from_table(&t).unwrap_err().to_string();
         assert!(e.contains("backtrack_ratio"), "{e}");
+    }
+
+    #[test]
+    fn normalisation_defaults_per_preset() {
+        let (g, b) = (TrpoConfig::default(), TrpoConfig::trpo_baselines());
+        assert!(g.obs_norm && g.reward_scale.is_running());
+        assert!(b.obs_norm && b.reward_scale == RewardScaling::Off);
+        // the factor of configs (and checkpoints) from before the running scale
+        let t: toml::Table = "reward_scale = 0.5\n".parse().unwrap();
+        let c = TrpoConfig::from_table(&t).unwrap();
+        assert_eq!(c.reward_scale, RewardScaling::Factor(0.5));
+        let t: toml::Table = "reward_scale = inf\n".parse().unwrap();
+        let e = TrpoConfig::from_table(&t).unwrap_err().to_string();
+        assert!(e.contains("reward_scale"), "{e}");
     }
 }

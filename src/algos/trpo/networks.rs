@@ -1,5 +1,5 @@
-//! Shapes and parameters of PS-TRPO: the Gaussian MLP policy, the baselines and the input
-//! normaliser.
+//! Shapes and parameters of PS-TRPO: the Gaussian MLP policy and the baselines (the
+//! observation normaliser is the shared `core::normalize` one, owned by the trainer).
 //!
 //! A *group* owns one policy and one baseline: `shared` has one group for every agent,
 //! `concurrent` one per agent id, `centralised` one on the joint observation. All groups have
@@ -11,13 +11,14 @@
 //! | concurrent | o_i, (o, B) |
 //! | centralised | `[o_1‖…‖o_M ‖ alive_1..M]`, (M·o + M, B) |
 //!
+//! With `obs_norm` every o_i in these inputs is the normalised observation.
+//!
 //! The policy is `N(μ(x), diag(σ²))` with μ an MLP x → hidden → hidden → d_g (d_g = d, or M·d
 //! centralised) and a state-independent `log_std` tensor (d_g, 1) registered after the MLP in
 //! the same store, so a flat vector of the store is `[MLP tensors…, log σ]`.
 
 use nalgebra::{DMatrix, DVector};
 use rand::Rng;
-use serde::{Deserialize, Serialize};
 
 use super::config::{Act, Baseline, Sharing, TrpoConfig};
 use super::Result;
@@ -125,55 +126,6 @@ pub fn build_value<T: Scalar, R: Rng>(
     Ok((mlp, store))
 }
 
-/// Running mean and variance of the network inputs (Welford / Chan's parallel update, f64).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct ObsNorm {
-    /// samples seen
-    pub count: f64,
-    /// mean per input row, shape (input,)
-    pub mean: Vec<f64>,
-    /// population variance per input row, shape (input,)
-    pub var: Vec<f64>,
-}
-
-impl ObsNorm {
-    /// Mean 0, variance 1, count 0.
-    pub fn new(dim: usize) -> Self {
-        Self {
-            count: 0.0,
-            mean: vec![0.0; dim],
-            var: vec![1.0; dim],
-        }
-    }
-
-    /// Merges the columns of x (input, B) into the statistics.
-    pub fn update(&mut self, x: &DMatrix<f32>) {
-        let b = x.ncols() as f64;
-        if b == 0.0 {
-            return;
-        }
-        for r in 0..x.nrows() {
-            let row = x.row(r);
-            let m = row.iter().map(|&v| v as f64).sum::<f64>() / b;
-            let v = row.iter().map(|&v| (v as f64 - m).powi(2)).sum::<f64>() / b;
-            let n = self.count + b;
-            let delta = m - self.mean[r];
-            let m2 = self.var[r] * self.count + v * b + delta * delta * self.count * b / n.max(1.0);
-            self.mean[r] += delta * b / n;
-            self.var[r] = m2 / n;
-        }
-        self.count += b;
-    }
-
-    /// `clip((x − mean) / sqrt(var + 1e-8), ±5)`, column by column; x (input, B).
-    pub fn apply(&self, x: &DMatrix<f32>) -> DMatrix<f32> {
-        DMatrix::from_fn(x.nrows(), x.ncols(), |r, c| {
-            (((x[(r, c)] as f64 - self.mean[r]) / (self.var[r] + 1e-8).sqrt()).clamp(-5.0, 5.0))
-                as f32
-        })
-    }
-}
-
 /// rllab's `LinearFeatureBaseline`: `V(x, t) = wᵀ φ(x, t)` with
 /// `φ = [clip(x, ±10), clip(x, ±10)², t/100, (t/100)², (t/100)³, 1]`, shape (2·input + 4,).
 #[derive(Clone, Debug, PartialEq)]
@@ -248,8 +200,6 @@ pub struct Group {
     pub value: ParamStore<f32>,
     /// Adam of V
     pub opt_value: Adam<f32>,
-    /// input statistics (`obs_norm`; identity otherwise)
-    pub norm: ObsNorm,
 }
 
 /// Builds the shapes and every group's parameters from `rng`.
@@ -277,7 +227,6 @@ pub fn build<R: Rng>(
             linear: LinearBaseline::new(d.input),
             value,
             opt_value: Adam::new(cfg.vf_lr),
-            norm: ObsNorm::new(d.input),
         });
         shapes = Some((pm, ls, vm));
     }

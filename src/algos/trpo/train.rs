@@ -7,9 +7,9 @@
 //! One iteration (stage banners match `docs/algorithms/trpo.md`): `rollout` (whole episodes
 //! until the batch holds `batch` agent-steps; each agent's trajectory is its own path), then
 //! per group `update: advantages`, `update: surrogate gradient`, `update: conjugate
-//! gradient`, `update: line search`, `update: baseline`; then `log` and, when due,
-//! `checkpoint`. Iteration boundaries are episode boundaries, so a checkpoint needs no env
-//! state.
+//! gradient`, `update: line search`, `update: baseline`; then `update: normaliser`, `log`
+//! and, when due, `checkpoint`. Iteration boundaries are episode boundaries, so a checkpoint
+//! needs no env state.
 //!
 //! `updates.csv` columns ([`UPDATE_COLUMNS`]), averaged over the groups that updated:
 //! `baseline_mse` = the baseline's mean squared error on its targets before the refit;
@@ -19,6 +19,7 @@
 //! every group's step was accepted; `entropy` = the policy's entropy; `value` = the mean
 //! baseline value.
 
+use std::borrow::Cow;
 use std::collections::{BTreeMap, BTreeSet};
 use std::ops::Range;
 use std::time::Instant;
@@ -33,11 +34,12 @@ use super::config::{Baseline, Sharing, TrpoConfig};
 use super::losses::{entropy, kl, log_prob, policy_forward, surrogate, value_loss};
 use super::networks::{build, Arch, Group};
 use super::Result;
+use crate::algos::core::normalize::{RewardScale, RunningStats};
 use crate::algos::core::AlgoError;
 use crate::algos::core::{EpisodeRow, Metrics, Observer, UpdateRow};
 use crate::algos::returns::gae;
 use crate::envs::vec::copy_seed;
-use crate::envs::{registry, AgentId, MultiAgentEnv};
+use crate::envs::{registry, AgentId, MultiAgentEnv, Step};
 use crate::nn::dist::normal_rsample;
 use crate::nn::flat::{
     conjugate_gradient, flat_grads, flat_params, gaussian_fisher_vector_product, set_flat_params,
@@ -80,7 +82,7 @@ pub struct Trainer {
     pub env: Box<dyn MultiAgentEnv>,
     /// network shapes
     pub arch: Arch,
-    /// every group's policy, baseline and normaliser
+    /// every group's policy and baseline
     pub groups: Vec<Group>,
     /// the learner's RNG (value-function minibatches); episodes have their own streams
     pub rng: ChaCha8Rng,
@@ -88,6 +90,15 @@ pub struct Trainer {
     pub counters: Counters,
     /// whether the trainer sits at a complete iteration boundary (a resume point)
     pub clean: bool,
+    /// running observation stats (`obs_norm`), shape (obs_dim,): frozen within an iteration,
+    /// then updated with the observations it acted on, step by step; frozen in evaluation
+    pub obs_norm: Option<RunningStats>,
+    /// the running iteration's observations acted on, one entry per env step (n_alive × o),
+    /// for the stats after its update (empty at every iteration boundary)
+    pending_obs: Vec<Vec<f64>>,
+    /// reward scale by the running return spread (`reward_scale = true`), one slot per agent
+    /// id (centralised: one, the team's)
+    pub reward_scale: Option<RewardScale>,
     /// finished paths of the running iteration, per group
     paths: Vec<Vec<Path>>,
     ep: Episode,
@@ -120,7 +131,14 @@ impl Trainer {
             &mut init_rng,
         )?;
         let g = groups.len();
+        let c = &spec.algo;
         Ok(Self {
+            obs_norm: c.obs_norm.then(|| RunningStats::new(es.obs_dim)),
+            reward_scale: c
+                .reward_scale
+                .is_running()
+                .then(|| RewardScale::new(reward_slots(c, es.max_agents), c.gamma)),
+            pending_obs: Vec::new(),
             env,
             arch,
             groups,
@@ -195,6 +213,14 @@ impl Trainer {
             }
             stats.push(self.update_group(g, &paths)?);
         }
+        // --- update: normaliser --- the iteration's observations, step by step, after the
+        // update: a batch is normalised by one frozen transform, so its behaviour policy is
+        // exactly π_old on the inputs the trust region is measured on
+        if let Some(st) = &mut self.obs_norm {
+            for rows in self.pending_obs.drain(..) {
+                st.update(&rows);
+            }
+        }
         if !stats.is_empty() {
             // --- log ---
             let row = self.update_row(&stats);
@@ -218,17 +244,9 @@ impl Trainer {
         let d = self.arch.dims.clone();
         let b = GroupBatch::from_paths(paths, d.input, d.group_act);
         let n = b.r.len();
-        let norm = |m: &DMatrix<f32>| {
-            if cfg.obs_norm {
-                self.groups[g].norm.apply(m)
-            } else {
-                m.clone()
-            }
-        };
-        let (xn, xln) = (norm(&b.x), norm(&b.x_last));
         // --- update: advantages --- baseline values, GAE per path, standardised
-        let v = self.baseline_values(g, &b.x, &xn, &b.t)?;
-        let v_last = self.baseline_values(g, &b.x_last, &xln, &b.t_last)?;
+        let v = self.baseline_values(g, &b.x, &b.t)?;
+        let v_last = self.baseline_values(g, &b.x_last, &b.t_last)?;
         let mut next_value = vec![0.0; n];
         for (nv, nx) in next_value.iter_mut().zip(&b.next) {
             if let Some(k) = *nx {
@@ -253,7 +271,7 @@ impl Trainer {
             let prob = StepProblem::new(
                 &self.arch,
                 &self.groups[g].policy,
-                &xn,
+                &b.x,
                 &b.u,
                 &row(&adv_std),
             )?;
@@ -261,7 +279,7 @@ impl Trainer {
                 &self.arch.policy,
                 self.arch.log_std,
                 &self.groups[g].policy,
-                &cols(&xn, &(0..n.min(1))),
+                &cols(&b.x, &(0..n.min(1))),
                 cfg.min_std,
             )?;
             let h = entropy(&p);
@@ -286,7 +304,7 @@ impl Trainer {
                 for _ in 0..cfg.vf_epochs {
                     idx.shuffle(&mut self.rng);
                     for mb in idx.chunks(cfg.vf_minibatch) {
-                        let xs = xn.select_columns(mb);
+                        let xs = b.x.select_columns(mb);
                         let ys = y.select_columns(mb);
                         grp.value.zero_grad();
                         value_loss(vm, &mut grp.value, &xs, &ys, mb.len() as f64, true)?;
@@ -305,10 +323,6 @@ impl Trainer {
                     / n.max(1) as f64;
                 self.groups[g].linear.fit(&b.x, &b.t, &disc, cfg.ridge);
             }
-        }
-        // the normaliser moves after the update, so each batch's behaviour policy is π_old
-        if cfg.obs_norm {
-            self.groups[g].norm.update(&b.x);
         }
         Ok(stats)
     }
@@ -338,19 +352,13 @@ impl Trainer {
         row
     }
 
-    /// The baseline's values at raw inputs x (input, B) with path times t (B).
-    fn baseline_values(
-        &self,
-        g: usize,
-        x: &DMatrix<f32>,
-        xn: &DMatrix<f32>,
-        t: &[usize],
-    ) -> Result<Vec<f64>> {
+    /// The baseline's values at the recorded inputs x (input, B) with path times t (B).
+    fn baseline_values(&self, g: usize, x: &DMatrix<f32>, t: &[usize]) -> Result<Vec<f64>> {
         let grp = &self.groups[g];
         Ok(match (&self.arch.value, self.arch.cfg.baseline) {
             (Some(vm), Baseline::Mlp) => {
                 let mut cache = crate::nn::MlpCache::default();
-                vm.forward(&grp.value, xn, &mut cache)?
+                vm.forward(&grp.value, x, &mut cache)?
                     .iter()
                     .map(|&v| v as f64)
                     .collect()
@@ -390,7 +398,10 @@ impl Trainer {
         let last = self.env.last();
         let acted = last.alive.clone();
         let obs = last.obs.clone();
-        // --- rollout: act ---
+        // --- rollout: act --- (the observation stats take these in after the update)
+        if record && self.obs_norm.is_some() {
+            self.pending_obs.push(obs.clone());
+        }
         let (actions, recs) = self.act(&acted, &obs, deterministic)?;
         // --- rollout: env step ---
         let step = self.env.step(&actions)?.clone();
@@ -415,12 +426,12 @@ impl Trainer {
         }
         // --- rollout: store --- reward and end of every path that acted
         if record {
-            let scale = cfg.reward_scale;
+            let learned = self.learned_rewards(&acted, &step);
             for (key, x, u) in recs {
                 let (reward, terminated, next_x) = if centralised {
                     let all = step.alive.is_empty();
                     let nx = self.inputs(&step.alive, &step.obs);
-                    (step.team_reward, all, nx.into_iter().next().map(|j| j.1))
+                    (learned[0], all, nx.into_iter().next().map(|j| j.1))
                 } else {
                     let c = acted.iter().position(|&a| a == key).expect("acted");
                     let nx = step
@@ -429,7 +440,7 @@ impl Trainer {
                         .position(|&a| a == key)
                         .map(|k| self.inputs(&[key], &step.obs[k * d.obs..(k + 1) * d.obs]));
                     (
-                        step.reward[c],
+                        learned[c],
                         step.terminated[c],
                         nx.and_then(|j| j.into_iter().next()).map(|j| j.1),
                     )
@@ -437,7 +448,7 @@ impl Trainer {
                 let path = self.ep.open.entry(key).or_default();
                 path.x.extend_from_slice(&x);
                 path.u.extend_from_slice(&u);
-                path.r.push(reward * scale);
+                path.r.push(reward);
                 let end = match next_x {
                     _ if terminated => Some(PathEnd::Terminated),
                     // a non-finite observation (blow-up) cannot bootstrap
@@ -464,6 +475,25 @@ impl Trainer {
         }
         self.ep.agents_seen.extend(acted.iter().copied());
         Ok((acted.len(), ended))
+    }
+
+    /// The rewards the paths learn from: each acting agent's (centralised: the team's, one
+    /// entry), divided by the running spread of its discounted return (`reward_scale = true`,
+    /// which moves the scale) or times a fixed factor.
+    fn learned_rewards(&mut self, acted: &[AgentId], step: &Step) -> Vec<f64> {
+        let (slots, r, done) = if self.arch.cfg.sharing == Sharing::Centralised {
+            (vec![0], vec![step.team_reward], vec![step.alive.is_empty()])
+        } else {
+            let slots = acted.iter().map(|&id| id as usize).collect();
+            (slots, step.reward.clone(), step.terminated.clone())
+        };
+        match &mut self.reward_scale {
+            Some(rs) => rs.scale(&slots, &r, &done),
+            None => {
+                let f = self.arch.cfg.reward_scale.factor();
+                r.iter().map(|x| x * f).collect()
+            }
+        }
     }
 
     pub(super) fn finish_episode(&mut self) -> EpisodeRow {
@@ -511,7 +541,7 @@ impl Trainer {
     }
 
     /// Actions of the alive agents, (n_alive·act) row-major in alive order, and per input the
-    /// (raw input, sampled group action) to record.
+    /// (network input, sampled group action) to record.
     #[allow(clippy::type_complexity)]
     fn act(
         &mut self,
@@ -530,12 +560,7 @@ impl Trainer {
             by_group.entry(*g).or_default().push(j);
         }
         for (g, js) in by_group {
-            let raw = DMatrix::from_fn(d.input, js.len(), |r, c| jobs[js[c]].1[r]);
-            let x = if cfg.obs_norm {
-                self.groups[g].norm.apply(&raw)
-            } else {
-                raw
-            };
+            let x = DMatrix::from_fn(d.input, js.len(), |r, c| jobs[js[c]].1[r]);
             let p = policy_forward(
                 &self.arch.policy,
                 self.arch.log_std,
@@ -573,11 +598,16 @@ impl Trainer {
         Ok((out, rec))
     }
 
-    /// The raw network input of group `g` for the alive agents `alive` with observations
-    /// `obs` (n_alive × o); returns (group, x columns, the alive indices each column acts for).
+    /// The network inputs for the alive agents `alive` with raw observations `obs`
+    /// (n_alive × o), normalised by the current stats when `obs_norm` is on (which this does
+    /// not move); returns (group, x columns, the alive indices each column acts for).
     fn inputs(&self, alive: &[AgentId], obs: &[f64]) -> Vec<(usize, Vec<f32>, Vec<usize>)> {
         let d = &self.arch.dims;
         let cfg = &self.arch.cfg;
+        let obs: Cow<[f64]> = match &self.obs_norm {
+            Some(st) => Cow::Owned(st.normalise(obs)),
+            None => Cow::Borrowed(obs),
+        };
         match cfg.sharing {
             Sharing::Centralised => {
                 let mut x = vec![0.0f32; d.input];
@@ -702,11 +732,12 @@ pub enum PathEnd {
 /// One agent's (or, centralised, the team's) trajectory.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Path {
-    /// network inputs before normalisation, (len × input) row-major by step
+    /// network inputs as acted on (normalised with the stats of their step when `obs_norm` is
+    /// on), (len × input) row-major by step
     pub x: Vec<f32>,
     /// sampled actions, (len × group_act)
     pub u: Vec<f32>,
-    /// scaled rewards, (len,)
+    /// the rewards learned from (scaled as `reward_scale` says), (len,)
     pub r: Vec<f64>,
     /// how it ended (`None` while open)
     pub end: Option<PathEnd>,
@@ -720,6 +751,15 @@ impl Path {
     /// True before the first step.
     pub fn is_empty(&self) -> bool {
         self.r.is_empty()
+    }
+}
+
+/// Reward-scale slots: one per agent id, or one (the team's) when centralised.
+pub fn reward_slots(cfg: &TrpoConfig, max_agents: usize) -> usize {
+    if cfg.sharing == Sharing::Centralised {
+        1
+    } else {
+        max_agents
     }
 }
 
@@ -752,7 +792,7 @@ pub struct StepStats {
 /// A group's batch, flattened from its paths (N transitions, K truncated ends).
 #[derive(Clone, Debug)]
 pub struct GroupBatch {
-    /// raw inputs, (input, N)
+    /// the recorded inputs, (input, N)
     pub x: DMatrix<f32>,
     /// actions, (group_act, N)
     pub u: DMatrix<f32>,
@@ -764,7 +804,7 @@ pub struct GroupBatch {
     pub done: Vec<bool>,
     /// index of the next transition of the same path, (N,)
     pub next: Vec<Option<usize>>,
-    /// raw inputs after each truncated end, (input, K)
+    /// the inputs after each truncated end, (input, K)
     pub x_last: DMatrix<f32>,
     /// time index of each truncated end (its path's length), (K,)
     pub t_last: Vec<usize>,
