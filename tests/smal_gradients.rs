@@ -197,6 +197,27 @@ fn pg_loss_matches_finite_differences() {
         },
         "pg clipped value",
     );
+    // a raised floor of log σ changes the squash and its derivative
+    check(
+        SmalConfig {
+            learner: Learner::Pg,
+            log_std_min: -2.0,
+            pg: PgConfig {
+                clip: 0.5,
+                entropy_coef: 0.05,
+                ..Default::default()
+            },
+            ..Default::default()
+        },
+        "pg log_std_min -2",
+    );
+    check(
+        SmalConfig {
+            log_std_min: -2.0,
+            ..Default::default()
+        },
+        "ac log_std_min -2",
+    );
 }
 
 /// A minibatch of steps picked in any order is a batch of its own: picking every step in
@@ -288,10 +309,12 @@ fn shards_add_up_to_the_whole_batch() {
 /// orthogonal init (gain 0.01 on π's output) keeps the input's effect on it small.
 #[test]
 fn the_policy_starts_at_init_sigma() {
-    for sigma in [1.0, 0.3] {
+    use smal::algos::smal::networks::LOG_STD_MIN;
+    for (sigma, floor) in [(1.0, LOG_STD_MIN), (0.3, LOG_STD_MIN), (0.3, -2.0)] {
         let cfg = SmalConfig {
             init_sigma: sigma,
             orthogonal_init: true,
+            log_std_min: floor,
             ..Default::default()
         };
         let mut rng = ChaCha8Rng::seed_from_u64(4);
@@ -303,7 +326,7 @@ fn the_policy_starts_at_init_sigma() {
             .forward(&stores.agent, &x, &mut cache)
             .unwrap()
             .clone();
-        let head = PolicyHead::sample(&out, &DMatrix::zeros(3, 5), true).unwrap();
+        let head = PolicyHead::sample(&out, &DMatrix::zeros(3, 5), true, floor).unwrap();
         for &ls in head.dist.log_std.iter() {
             assert!(
                 (ls.exp() - sigma).abs() < 0.05 * sigma,
@@ -311,7 +334,19 @@ fn the_policy_starts_at_init_sigma() {
                 ls.exp()
             );
         }
+        // however negative π's log-σ output, log σ stays above the floor
+        let mut low = out.clone();
+        low.rows_mut(3, 3).fill(-1e3);
+        let head = PolicyHead::sample(&low, &DMatrix::zeros(3, 5), true, floor).unwrap();
+        assert!(head
+            .dist
+            .log_std
+            .iter()
+            .all(|&ls| ls >= floor && ls < floor + 1e-9));
     }
+    // the floor must stay below the ceiling
+    let bad = SmalConfig::from_table(&"log_std_min = 0.5".parse::<toml::Table>().unwrap());
+    assert!(bad.unwrap_err().to_string().contains("log_std_min"));
 }
 
 /// With `state_dependent_std = false` only the bias of π's log-σ outputs learns: their weights

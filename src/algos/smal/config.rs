@@ -269,6 +269,9 @@ pub struct SmalConfig {
     /// the policy's initial σ (every action dimension), set through the bias of π's log-σ
     /// outputs; 0: whatever the init gives (about 0.1)
     pub init_sigma: f64,
+    /// floor of the policy's log σ (its smooth squash runs from here to
+    /// [`super::networks::LOG_STD_MAX`]); default −5 (A.2's range)
+    pub log_std_min: f64,
     /// `pg` learner: divide rewards by the running standard deviation of each agent's
     /// discounted return (clipped to ±10); episode metrics stay in raw rewards. The `ac`
     /// learner always learns from raw rewards (as SAC does: α is in reward units)
@@ -327,6 +330,7 @@ impl SmalConfig {
             orthogonal_init: false,
             state_dependent_std: true,
             init_sigma: 0.0,
+            log_std_min: super::networks::LOG_STD_MIN,
         }
     }
 
@@ -454,10 +458,17 @@ impl SmalConfig {
         }
         crate::algos::core::config::in_unit_interval(&[("gamma", self.gamma)])?;
         crate::algos::core::config::in_unit_interval(&[("tau", self.tau)])?;
-        let (lo, hi) = (
-            super::networks::LOG_STD_MIN.exp(),
-            super::networks::LOG_STD_MAX.exp(),
-        );
+        let max = super::networks::LOG_STD_MAX;
+        if !(self.log_std_min >= -20.0 && self.log_std_min < max - 0.1) {
+            return bad(
+                "log_std_min",
+                &format!(
+                    "must lie in [-20, {:.1}) (log σ's ceiling is {max})",
+                    max - 0.1
+                ),
+            );
+        }
+        let (lo, hi) = (self.log_std_min.exp(), max.exp());
         if self.init_sigma != 0.0 && !(self.init_sigma > lo && self.init_sigma < hi) {
             return bad(
                 "init_sigma",

@@ -468,7 +468,7 @@ pub fn ac_loss<T: Scalar>(
     let c_next = &mut caches.next_pi;
     let xn = arch.pi_input(&b.layout, &b.next_obs, &b.next_h, &b.next_mbar);
     let outn = arch.pi.forward(&frozen.agent, &xn, c_next)?.clone();
-    let headn = PolicyHead::sample(&outn, &b.eps_next, false)?;
+    let headn = PolicyHead::sample(&outn, &b.eps_next, false, cfg.log_std_min)?;
     let c_tq = &mut caches.target;
     let qn_in = critic_input(&b.next_obs, &b.next_h, &b.next_mbar, Some(&headn.dist.a));
     let qn = arch.critic.forward(&frozen.target, &qn_in, c_tq)?.clone();
@@ -503,7 +503,7 @@ pub fn ac_loss<T: Scalar>(
     let xa = arch.pi_input(&b.layout, &b.obs, &h_use, &mbar_a);
     let c_pi = &mut caches.pi;
     let outa = arch.pi.forward(&live.agent, &xa, c_pi)?.clone();
-    let heada = PolicyHead::sample(&outa, &b.eps_act, false)?;
+    let heada = PolicyHead::sample(&outa, &b.eps_act, false, cfg.log_std_min)?;
     let qa_in = critic_input(&b.obs, &b.h, &b.mbar, Some(&heada.dist.a));
     let c_qa = &mut caches.critic_actor;
     let qa = arch.critic.forward(&frozen.critic, &qa_in, c_qa)?.clone();
@@ -553,7 +553,7 @@ pub fn ac_loss<T: Scalar>(
         &mut st,
         |outg, j2_term, critic, c_qg| {
             let inv_k = T::one() / T::of_f64(n_steps as f64);
-            let headg = PolicyHead::sample(outg, &b.eps_graph, false)?;
+            let headg = PolicyHead::sample(outg, &b.eps_graph, false, cfg.log_std_min)?;
             let qg_in = critic_input(&b.obs, &b.h, &b.mbar, Some(&headg.dist.a));
             let qg = arch.critic.forward(critic, &qg_in, c_qg)?.clone();
             let lg = -(row(&qg, 1).iter().fold(T::zero(), |s, &x| s + x)) * inv_k + j2_term;
@@ -634,7 +634,7 @@ pub fn pg_loss<T: Scalar>(
     let xa = arch.pi_input(&b.layout, &b.obs, &h_use, &mbar_a);
     let c_pi = &mut caches.pi;
     let outa = arch.pi.forward(&live.agent, &xa, c_pi)?.clone();
-    let head = PolicyHead::score(&outa, &b.u)?;
+    let head = PolicyHead::score(&outa, &b.u, cfg.log_std_min)?;
     let ent = head.entropy();
     let clip = T::of_f64(cfg.pg.clip);
     let beta = T::of_f64(cfg.pg.entropy_coef);
@@ -693,7 +693,7 @@ pub fn pg_loss<T: Scalar>(
         &mut st,
         |outg, j2_term, _, _| {
             let inv_k = T::one() / T::of_f64(n_steps as f64);
-            let headg = PolicyHead::score(outg, &b.u)?;
+            let headg = PolicyHead::score(outg, &b.u, cfg.log_std_min)?;
             let mut lg = j2_term;
             let mut dl = DMatrix::zeros(1, cols);
             for c in 0..cols {

@@ -20,7 +20,8 @@ use crate::nn::params::ParamStore;
 use crate::nn::scalar::Scalar;
 use std::f64::consts::SQRT_2;
 
-/// log σ of the policy lies in [`LOG_STD_MIN`, `LOG_STD_MAX`] (a smooth tanh squash).
+/// log σ of the policy lies in [`LOG_STD_MIN`, `LOG_STD_MAX`] (a smooth tanh squash); the
+/// config key `log_std_min` raises the floor.
 pub const LOG_STD_MIN: f64 = -5.0;
 /// Upper bound of log σ.
 pub const LOG_STD_MAX: f64 = 0.5;
@@ -279,7 +280,8 @@ pub fn build<T: Scalar, R: Rng>(
     }
     if cfg.init_sigma > 0.0 {
         // log σ = lo + (hi − lo)·(tanh(raw) + 1)/2 at raw = the bias
-        let t = 2.0 * (cfg.init_sigma.ln() - LOG_STD_MIN) / (LOG_STD_MAX - LOG_STD_MIN) - 1.0;
+        let lo = cfg.log_std_min;
+        let t = 2.0 * (cfg.init_sigma.ln() - lo) / (LOG_STD_MAX - lo) - 1.0;
         let bias = pi.layers[pi.layers.len() - 1].bias;
         for r in act_dim..2 * act_dim {
             agent.value_mut(bias)[(r, 0)] = T::of_f64(t.atanh());
@@ -542,18 +544,22 @@ pub fn shared_rewards<T: Scalar>(
 // --- the policy head ---
 
 /// π's output read as a tanh-squashed diagonal Gaussian ([`TanhGaussian`]): the rows `[μ; raw]`
-/// of π's output (2·act, cols), with log σ = [`LOG_STD_MIN`] + (max − min)·(tanh(raw) + 1)/2.
+/// of π's output (2·act, cols), with log σ = min + (max − min)·(tanh(raw) + 1)/2, min the
+/// config's `log_std_min` ([`LOG_STD_MIN`] by default) and max [`LOG_STD_MAX`].
 /// The distribution's matrices are (act, cols) but `logp` (1, cols).
 #[derive(Clone, Debug, Default)]
 pub struct PolicyHead<T: Scalar> {
     /// pre-squash raw log-std output, (act, cols)
     pub raw: DMatrix<T>,
+    /// the floor of log σ this head was read with
+    pub log_std_min: f64,
     /// the squashed Gaussian at μ and log σ: ε, u, a = tanh(u), log π(a)
     pub dist: TanhGaussian<T>,
 }
 
-fn log_std_of<T: Scalar>(raw: T) -> (T, T) {
-    let (lo, hi) = (T::of_f64(LOG_STD_MIN), T::of_f64(LOG_STD_MAX));
+// log σ and ∂ log σ / ∂ raw
+fn log_std_of<T: Scalar>(raw: T, min: f64) -> (T, T) {
+    let (lo, hi) = (T::of_f64(min), T::of_f64(LOG_STD_MAX));
     let t = raw.tanh();
     let half = T::of_f64(0.5);
     (
@@ -563,19 +569,24 @@ fn log_std_of<T: Scalar>(raw: T) -> (T, T) {
 }
 
 // μ, raw and log σ from π's output (2·act, cols)
-fn split<T: Scalar>(out: &DMatrix<T>) -> (DMatrix<T>, DMatrix<T>, DMatrix<T>) {
+fn split<T: Scalar>(out: &DMatrix<T>, min: f64) -> (DMatrix<T>, DMatrix<T>, DMatrix<T>) {
     let act = out.nrows() / 2;
     let mu = out.rows(0, act).into_owned();
     let raw = out.rows(act, act).into_owned();
-    let log_std = raw.map(|x| log_std_of(x).0);
+    let log_std = raw.map(|x| log_std_of(x, min).0);
     (mu, raw, log_std)
 }
 
 impl<T: Scalar> PolicyHead<T> {
-    /// Reparameterised sample from π's output (2·act, cols) and noise ε (act, cols);
-    /// `deterministic` uses u = μ.
-    pub fn sample(out: &DMatrix<T>, eps: &DMatrix<T>, deterministic: bool) -> Result<Self> {
-        let (mu, raw, log_std) = split(out);
+    /// Reparameterised sample from π's output (2·act, cols) and noise ε (act, cols), log σ
+    /// floored at `log_std_min`; `deterministic` uses u = μ.
+    pub fn sample(
+        out: &DMatrix<T>,
+        eps: &DMatrix<T>,
+        deterministic: bool,
+        log_std_min: f64,
+    ) -> Result<Self> {
+        let (mu, raw, log_std) = split(out, log_std_min);
         let eps = if deterministic {
             DMatrix::zeros(mu.nrows(), mu.ncols())
         } else {
@@ -583,15 +594,18 @@ impl<T: Scalar> PolicyHead<T> {
         };
         Ok(Self {
             raw,
+            log_std_min,
             dist: TanhGaussian::rsample(mu, log_std, eps)?,
         })
     }
 
-    /// Log-probability of given pre-tanh actions u (act, cols) (score-function mode).
-    pub fn score(out: &DMatrix<T>, u: &DMatrix<T>) -> Result<Self> {
-        let (mu, raw, log_std) = split(out);
+    /// Log-probability of given pre-tanh actions u (act, cols) (score-function mode), log σ
+    /// floored at `log_std_min`.
+    pub fn score(out: &DMatrix<T>, u: &DMatrix<T>, log_std_min: f64) -> Result<Self> {
+        let (mu, raw, log_std) = split(out, log_std_min);
         Ok(Self {
             raw,
+            log_std_min,
             dist: TanhGaussian::score(mu, log_std, u.clone())?,
         })
     }
@@ -608,7 +622,7 @@ impl<T: Scalar> PolicyHead<T> {
         for c in 0..cols {
             for r in 0..act {
                 dout[(r, c)] = dmu[(r, c)];
-                dout[(act + r, c)] = dls[(r, c)] * log_std_of(self.raw[(r, c)]).1;
+                dout[(act + r, c)] = dls[(r, c)] * log_std_of(self.raw[(r, c)], self.log_std_min).1;
             }
         }
         dout

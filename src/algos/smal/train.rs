@@ -680,7 +680,7 @@ impl Trainer {
             let rng = self.ep.rng.as_mut().expect("episode rng");
             DMatrix::from_fn(d.act, n, |_, _| standard_normal(rng) as f32)
         };
-        let head = PolicyHead::sample(&out, &eps, deterministic)?;
+        let head = PolicyHead::sample(&out, &eps, deterministic, self.arch.cfg.log_std_min)?;
         let actions: Vec<f64> = head.dist.a.iter().map(|&a| a as f64).collect();
         // --- rollout: predict ---
         let f_in = super::networks::vstack(&[&self.ep.h, &self.ep.m, &obs, &head.dist.a]);
