@@ -632,3 +632,18 @@ fn forward_speed_and_distance_follow_the_torso() {
     let (sums, len, moved) = task_episode(&mut env, 12, |e| e.data().xpos()[3 * root]);
     check_walking_metrics("generic ant", env.spec(), sums, len, moved);
 }
+
+#[test]
+fn a_bad_value_names_its_key_not_the_value() {
+    for (text, key) in [
+        ("reward_mode = \"bad\"\n", "reward_mode"),
+        ("frame_skip = \"five\"\n", "frame_skip"),
+        ("max_steps = 500\nbogus_key = 1\n", "bogus_key"),
+    ] {
+        let e = make("multiant", Some(text)).err().unwrap();
+        assert!(
+            matches!(&e, EnvError::Config { key: k, .. } if k == key),
+            "{text}: {e}"
+        );
+    }
+}

@@ -19,24 +19,27 @@ pub fn parse_config<T: DeserializeOwned + Default>(text: Option<&str>) -> Result
     };
     toml::from_str(text).map_err(|e| {
         let message = e.message().to_string();
-        // toml names the field in backticks for unknown keys; otherwise the error has a span
-        let key = message
-            .split('`')
-            .nth(1)
-            .map(str::to_string)
-            .or_else(|| {
-                e.span().map(|s| {
-                    let line = text[..s.start].rsplit('\n').next().unwrap_or("");
-                    let rest = &text[s.start - line.len()..];
-                    rest.split(['=', '\n'])
-                        .next()
-                        .unwrap_or("")
-                        .trim()
-                        .to_string()
-                })
+        // an unknown key is named in backticks; any other error (a wrong type, an unknown
+        // variant, whose backticks hold the value) is located by its span: the key of that line
+        let backticked = || message.split('`').nth(1).map(str::to_string);
+        let spanned = || {
+            e.span().map(|s| {
+                let line = text[..s.start].rsplit('\n').next().unwrap_or("");
+                let rest = &text[s.start - line.len()..];
+                rest.split(['=', '\n'])
+                    .next()
+                    .unwrap_or("")
+                    .trim()
+                    .to_string()
             })
-            .filter(|k| !k.is_empty())
-            .unwrap_or_else(|| "config".into());
+        };
+        let key = if message.starts_with("unknown field") {
+            backticked().or_else(spanned)
+        } else {
+            spanned().or_else(backticked)
+        }
+        .filter(|k| !k.is_empty())
+        .unwrap_or_else(|| "config".into());
         EnvError::Config { key, message }
     })
 }
