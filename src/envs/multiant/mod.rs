@@ -313,34 +313,36 @@ impl MultiAnt {
         }
     }
 
-    /// Ant-v5's observation: qpos without the root's x, y; qvel; clipped cfrc_ext of bodies 1..
-    fn observe_one(&mut self) {
+    /// Appends Ant-v5's observation to `obs`: qpos without the root's x, y; qvel; clipped
+    /// cfrc_ext of bodies 1..
+    fn push_whole(&self, obs: &mut Vec<f64>) {
         let [lo, hi] = self.config.contact_force_range;
         let d = &self.robot.data;
         let (qpos, qvel, cfrc) = (d.qpos(), d.qvel(), d.cfrc_ext());
         let x = self.root_adr.0;
-        let obs = &mut self.step.obs;
-        obs.clear();
         obs.extend_from_slice(&qpos[..x]);
         obs.extend_from_slice(&qpos[x + 2..]);
         obs.extend_from_slice(qvel);
         obs.extend(cfrc[6..].iter().map(|f| f.clamp(lo, hi)));
+    }
+
+    /// Ant-v5's observation, for the one agent.
+    fn observe_one(&mut self) {
+        let mut obs = std::mem::take(&mut self.step.obs);
+        obs.clear();
+        self.push_whole(&mut obs);
         debug_assert_eq!(obs.len(), self.spec.obs_dim);
+        self.step.obs = obs;
     }
 
     /// Every leg sees Ant-v5's observation, then its own ankle and hip (qpos, qvel) and mount.
     fn observe_legs_global(&mut self) {
-        let [lo, hi] = self.config.contact_force_range;
-        let d = &self.robot.data;
-        let (qpos, qvel, cfrc) = (d.qpos(), d.qvel(), d.cfrc_ext());
-        let x = self.root_adr.0;
-        let obs = &mut self.step.obs;
+        let mut obs = std::mem::take(&mut self.step.obs);
         obs.clear();
+        let d = &self.robot.data;
         for leg in &self.legs {
-            obs.extend_from_slice(&qpos[..x]);
-            obs.extend_from_slice(&qpos[x + 2..]);
-            obs.extend_from_slice(qvel);
-            obs.extend(cfrc[6..].iter().map(|f| f.clamp(lo, hi)));
+            self.push_whole(&mut obs);
+            let (qpos, qvel) = (d.qpos(), d.qvel());
             obs.extend([
                 qpos[leg.ankle.0],
                 qvel[leg.ankle.1],
@@ -352,6 +354,7 @@ impl MultiAnt {
             }
         }
         debug_assert_eq!(obs.len(), self.legs.len() * self.spec.obs_dim);
+        self.step.obs = obs;
     }
 
     /// MaMuJoCo's per-leg observation, one row per leg.
