@@ -18,6 +18,7 @@
 //! | [`algos`] | SMAL and the baselines (MADDPG, C-MADDPG, IC3Net, PS-TRPO); `algos::core` holds what they share (errors, rows, the run driver, evaluation), `algos::registry` lists them |
 //! | [`record`] | run directories, metrics CSV files, atomic writes, the `done` marker and training lock |
 //! | [`sweep`] | sweep files expanded into runs, run here or as a Slurm job array, results gathered |
+//! | [`reproduce`] | the paper's experiments (Tables 1-2, Figures 3-6) as bundled sweeps at three budgets, and their reports |
 //! | [`plot`] | figures from files: learning curves of run directories (`smal plot`), bar, scatter and graph charts, PNG and SVG |
 //! | [`cli`] | the `smal` command line (the only place that uses `anyhow`) |
 //!
@@ -37,4 +38,5 @@ pub mod mujoco;
 pub mod nn;
 pub mod plot;
 pub mod record;
+pub mod reproduce;
 pub mod sweep;

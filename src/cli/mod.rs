@@ -6,6 +6,7 @@ mod eval;
 mod inspect;
 mod models;
 mod plot;
+mod reproduce;
 mod rollout;
 mod sweep;
 mod train;
@@ -41,6 +42,8 @@ pub enum Command {
     Sweep(sweep::SweepArgs),
     /// Draw learning curves (PNG, SVG) from run directories, one curve per group of seeds.
     Plot(plot::PlotArgs),
+    /// Run the paper's experiments (Tables 1-2, Figures 3-6) and write their reports.
+    Reproduce(reproduce::ReproduceArgs),
 }
 
 /// Prints a line to stdout; a closed pipe (`smal … | head`) ends the program quietly.
@@ -97,5 +100,6 @@ fn run_command(cli: Cli) -> anyhow::Result<()> {
         Command::Eval(a) => eval::run(&a),
         Command::Sweep(a) => sweep::run(&a),
         Command::Plot(a) => plot::run(&a),
+        Command::Reproduce(a) => reproduce::run(&a),
     }
 }

@@ -293,6 +293,13 @@ pub trait MultiAgentEnv: Send {
 
     /// The full simulator state in canonical form plus the RNG position, for bitwise checks.
     fn state_bytes(&self) -> Vec<u8>;
+
+    /// Positions of the alive agents in the env's plane, in the order of [`Step::alive`],
+    /// shape (n_alive,) of `[x, y]` in the env's units, for figures (Figure 6); empty where the
+    /// env has no such plane (the default).
+    fn positions(&self) -> Vec<[f64; 2]> {
+        Vec::new()
+    }
 }
 
 /// Checks and clips an action buffer in place: length n_alive · act_dim, finite entries;

@@ -26,6 +26,34 @@ pub trait Algorithm {
     /// the deterministic policy; the training state (counters, running episode) is left as it
     /// was.
     fn eval_episode(&mut self, seed: u64, k: u64) -> Result<EpisodeRow>;
+    /// [`Algorithm::eval_episode`] with a record of every step: the agents, their positions
+    /// ([`crate::envs::MultiAgentEnv::positions`]) and the edge weights they acted with (the
+    /// data of Figure 6). Only algorithms with a graph have one; the default is an error.
+    fn eval_trace(&mut self, seed: u64, k: u64) -> Result<(EpisodeRow, Vec<TraceStep>)> {
+        let _ = (seed, k);
+        Err(super::AlgoError::config(
+            "trace",
+            format!(
+                "{} infers no graph: only smal records graph traces",
+                self.name()
+            ),
+        ))
+    }
+}
+
+/// One step of an evaluation episode as [`Algorithm::eval_trace`] records it, before the
+/// step's actions are applied.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TraceStep {
+    /// the step, from 0
+    pub t: usize,
+    /// the acting agents' ids, shape (n,)
+    pub agents: Vec<crate::envs::AgentId>,
+    /// their positions in the env's plane, shape (n,) or empty (an env without a plane)
+    pub positions: Vec<[f64; 2]>,
+    /// edge weights the agents act with, shape (n, n) row-major: `weights[i·n + j]` is the
+    /// edge j → i (the weight of agent j's message to agent i)
+    pub weights: Vec<f64>,
 }
 
 /// The four common counters of any `Counters<X>`.

@@ -16,7 +16,7 @@ pub mod observer;
 pub mod run;
 pub mod spec;
 
-pub use algorithm::Algorithm;
+pub use algorithm::{Algorithm, TraceStep};
 pub use error::{AlgoError, Result};
 pub use eval::{evaluate, EvalSummary};
 pub use observer::{EpisodeRow, Metrics, NullObserver, Observer, UpdateRow};

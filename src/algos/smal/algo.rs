@@ -7,7 +7,7 @@ use super::config::{Learner, SmalConfig};
 use super::train::{RunSpec, Trainer, UPDATE_COLUMNS};
 use super::Result;
 use crate::algos::core::algorithm::common_algorithm_methods;
-use crate::algos::core::{Algorithm, EpisodeRow};
+use crate::algos::core::{Algorithm, EpisodeRow, TraceStep};
 use crate::algos::registry::{BenchFigure, Entry, Trainable};
 
 /// The registry entry.
@@ -28,6 +28,23 @@ impl Algorithm for Trainer {
         let row = self.finish_episode();
         self.counters = saved;
         Ok(row)
+    }
+    /// As `eval_episode`, recording before each step the agents, their positions and the
+    /// edges v they act with.
+    fn eval_trace(&mut self, seed: u64, k: u64) -> Result<(EpisodeRow, Vec<TraceStep>)> {
+        let saved = self.counters.clone();
+        self.counters.episode = k;
+        self.start_episode(seed, true)?;
+        let mut trace = Vec::new();
+        loop {
+            trace.push(self.trace_step(trace.len()));
+            if self.env_step(true)?.1 {
+                break;
+            }
+        }
+        let row = self.finish_episode();
+        self.counters = saved;
+        Ok((row, trace))
     }
 }
 

@@ -804,6 +804,19 @@ impl Trainer {
         Ok((rec, step.done()))
     }
 
+    /// The running episode's agents, their positions and edges v, as step `t` of a trace.
+    pub(super) fn trace_step(&self, t: usize) -> crate::algos::core::TraceStep {
+        let n = self.ep.ids.len();
+        crate::algos::core::TraceStep {
+            t,
+            agents: self.ep.ids.clone(),
+            positions: self.env.positions(),
+            weights: (0..n * n)
+                .map(|k| self.ep.v[(k / n, k % n)] as f64)
+                .collect(),
+        }
+    }
+
     pub(super) fn finish_episode(&mut self) -> EpisodeRow {
         self.ep.running = false;
         let agents = self.ep.agents_seen.len().max(1) as f64;

@@ -709,6 +709,11 @@ impl MultiAgentEnv for Waterworld {
     /// state_dim = 4·max_agents + 4·n_evaders + 4·n_poisons + 2·n_obstacles: for each pursuer id 0..max_agents `[x, y, vx, vy]` (zeros for ids not
     /// alive), then each food item `[x, y, vx, vy]`, each poison item `[x, y, vx, vy]`, each
     /// obstacle `[x, y]`; units and units/s.
+    /// The pursuers' centres in the unit square, in the order of the alive ids.
+    fn positions(&self) -> Vec<[f64; 2]> {
+        self.p_pos.clone()
+    }
+
     fn state(&self) -> Vec<f64> {
         let mut s = vec![0.0; self.spec.state_dim];
         for (k, &id) in self.ids.iter().enumerate() {
