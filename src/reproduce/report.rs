@@ -63,12 +63,16 @@ fn axis<'g>(g: &'g Group, key: &str) -> Option<&'g toml::Value> {
 }
 
 /// The final-return statistics of the group of `c` matching `pred`.
-fn find<'c>(c: &'c Collection, pred: impl Fn(&Group) -> bool) -> Option<&'c Stats> {
+fn find(c: &Collection, pred: impl Fn(&Group) -> bool) -> Option<&Stats> {
     c.groups
         .iter()
         .find(|g| pred(g))
         .and_then(|g| g.final_return.as_ref())
 }
+
+/// One row of a [`PaperTable`]: its labels, our statistics per env (in [`ENVS`] order; none
+/// without a finished run) and the paper's numbers.
+pub type TableRow = (Vec<String>, Vec<Option<Stats>>, [f64; 3]);
 
 /// A table in the paper's layout: row labels, then per env our cell and the paper's.
 #[derive(Clone, Debug, PartialEq)]
@@ -78,7 +82,7 @@ pub struct PaperTable {
     /// names of the label columns
     pub label_columns: Vec<String>,
     /// rows: labels, our statistics per env (in [`ENVS`] order), the paper's numbers
-    pub rows: Vec<(Vec<String>, Vec<Option<Stats>>, [f64; 3])>,
+    pub rows: Vec<TableRow>,
 }
 
 impl PaperTable {
