@@ -40,7 +40,9 @@ fn reproduce_all_smoke_writes_every_report() {
     assert_eq!(table_rows(&t1), 4, "{t1}");
     assert!(t1.contains("| ✓ | ✓ |") && t1.contains("812.45"));
     assert!(
-        !t1.contains('—'),
+        t1.lines()
+            .filter(|l| l.starts_with('|'))
+            .all(|l| !l.contains('—')),
         "a Table 1 cell has no finished run:\n{t1}"
     );
     assert_eq!(

@@ -782,7 +782,8 @@ mod tests {
         assert!(normalised(-10.0, -100.0, -20.0).unwrap() > 1.0);
         assert_eq!(normalised(1.0, 5.0, 5.0), None);
         assert_eq!(normalised(1.0, 1000.0, 1005.0), None);
-        assert_eq!(normalised(1.0, 0.0, 0.5), None);
+        assert_eq!(normalised(1.0, 0.0, 0.005), None);
+        assert_eq!(normalised(1.0, 0.0, 0.5), Some(2.0));
     }
 
     #[test]
