@@ -32,16 +32,19 @@ cfg_args=()
 one_seed() {
   local seed=$1 dir
   dir=$(ls -d "$runs"/"${env}"__"${algo}"__"${seed}"__* 2>/dev/null | head -1 || true)
-  if [ -n "$dir" ] && [ -f "$dir/done" ]; then return 0; fi
-  if [ -n "$dir" ]; then
+  # evaluated: finished; trained (smal train leaves DIR/done) but not evaluated: evaluate
+  if [ -n "$dir" ] && [ -f "$dir/eval.csv" ]; then return 0; fi
+  if [ -n "$dir" ] && [ -f "$dir/done" ]; then
+    :
+  elif [ -n "$dir" ]; then
     RAYON_NUM_THREADS=1 $smal train --resume "$dir" --steps "$steps" > "$runs/log_$seed.txt" 2>&1
   else
     RAYON_NUM_THREADS=1 $smal train --env "$env" --algo "$algo" "${cfg_args[@]}" --steps "$steps" \
       --seed "$seed" --out "$runs" > "$runs/log_$seed.txt" 2>&1
     dir=$(ls -d "$runs"/"${env}"__"${algo}"__"${seed}"__* | head -1)
   fi
-  $smal eval "$dir" --episodes 10 --seed 1000 --out "$dir/eval.csv" > "$runs/eval_$seed.txt"
-  touch "$dir/done"
+  $smal eval "$dir" --episodes 10 --seed 1000 --out "$dir/eval.tmp.csv" > "$runs/eval_$seed.txt"
+  mv "$dir/eval.tmp.csv" "$dir/eval.csv"
 }
 one_seed 0 & one_seed 1 & wait
 one_seed 2
