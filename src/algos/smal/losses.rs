@@ -284,7 +284,9 @@ pub struct LossStats {
     pub entropy: f64,
     /// mean Q (or V) on R̂
     pub value: f64,
-    /// L2 norm of the gradient of φ and ψ before clipping, when the graph term ran (else 0)
+    /// L2 norm of the gradient of φ and ψ before clipping, when the graph term ran (else 0);
+    /// set by the trainer on the summed gradient, never by a shard (so [`LossStats::add`]
+    /// leaves it alone)
     pub graph_grad_norm: f64,
 }
 
@@ -299,7 +301,6 @@ impl LossStats {
         self.j2 += o.j2;
         self.entropy += o.entropy;
         self.value += o.value;
-        self.graph_grad_norm += o.graph_grad_norm;
     }
 }
 
