@@ -1,7 +1,8 @@
-//! Finite differences (f64) of the whole SMAL loss J = critic + actor + graph terms, for both
-//! learners and the main options, on a tiny instance (N = 3, two steps): every parameter of π,
-//! f, φ, ψ and the critic, with the paths through the messages (f via BPTT, φ/ψ via v → m̄ → π)
-//! and λ J2. Stop-gradient inputs come from a frozen copy of the base point.
+//! Finite differences (f64) of the whole SMAL loss J = critic + actor + graph (+ temperature)
+//! terms, for both learners and the main options, on a tiny instance (N = 3, two steps): every
+//! parameter of π, f, φ, ψ, the critic (both critics of `twin_q`) and log α (`autotune`), with
+//! the paths through the messages (f via BPTT, φ/ψ via v → m̄ → π), through the minimum of the
+//! twin critics, and λ J2. Stop-gradient inputs come from a frozen copy of the base point.
 
 use nalgebra::DMatrix;
 use rand::{RngExt, SeedableRng};
@@ -9,7 +10,7 @@ use rand_chacha::ChaCha8Rng;
 use smal::algos::smal::config::{
     Gate, GraphEncoder, Learner, MessageNorm, Mode, PgConfig, SmalConfig,
 };
-use smal::algos::smal::losses::{loss, Batch};
+use smal::algos::smal::losses::{critic_input, loss, Batch};
 use smal::algos::smal::networks::{build, Arch, Layout, PolicyHead, Stores};
 use smal::nn::gradcheck::{compare, STEP};
 use smal::nn::params::ParamStore;
@@ -99,25 +100,67 @@ fn total(arch: &Arch, live: &Stores<f64>, base: &Stores<f64>, b: &Batch<f64>) ->
     loss(arch, &mut live, &mut frozen, b).unwrap().total
 }
 
+/// The trained groups: agent, graph, critic, alpha (empty unless α is learned).
+const GROUPS: usize = 4;
+
 fn group(s: &mut Stores<f64>, g: usize) -> &mut ParamStore<f64> {
     match g {
         0 => &mut s.agent,
         1 => &mut s.graph,
-        _ => &mut s.critic,
+        2 => &mut s.critic,
+        _ => &mut s.alpha,
     }
 }
 
 fn check(cfg: SmalConfig, label: &str) {
-    let (arch, base) = tiny(cfg, 11);
+    check_twin(cfg, label, None)
+}
+
+/// [`check`], with twin critics: the second critic's output bias moved by `shift` (both
+/// heads), or by default so that it lies below the first in half the columns of each head at
+/// the stored actions (so the minimum comes from each critic somewhere).
+fn check_twin(cfg: SmalConfig, label: &str, shift: Option<f64>) {
+    let (arch, mut base) = tiny(cfg, 11);
     let mut rng = ChaCha8Rng::seed_from_u64(5);
     let b = tiny_batch(&arch, &[3, 3], &mut rng);
+    if let Some(c2) = &arch.critic2 {
+        let x = critic_input(&b.obs, &b.h, &b.mbar, Some(&b.u.map(f64::tanh)));
+        let q = |base: &Stores<f64>| {
+            let mut cache = Default::default();
+            let q1 = arch
+                .critic
+                .forward(&base.critic, &x, &mut cache)
+                .unwrap()
+                .clone();
+            q1 - c2.forward(&base.critic, &x, &mut cache).unwrap()
+        };
+        let gap = q(&base);
+        let bias = c2.layers[c2.layers.len() - 1].bias;
+        for r in 0..2 {
+            let mut d: Vec<f64> = gap.row(r).iter().copied().collect();
+            d.sort_by(f64::total_cmp);
+            let mid = (d[d.len() / 2 - 1] + d[d.len() / 2]) / 2.0;
+            base.critic.value_mut(bias)[(r, 0)] += shift.unwrap_or(mid);
+        }
+        if shift.is_none() {
+            let gap = q(&base);
+            for r in 0..2 {
+                let below = gap.row(r).iter().filter(|&&g| g > 0.0).count();
+                assert!(
+                    0 < below && below < x.ncols(),
+                    "{label}: head {r}: critic 2 below critic 1 in {below} of {} columns",
+                    x.ncols()
+                );
+            }
+        }
+    }
     let mut live = base.clone();
     let mut frozen = base.clone();
-    for g in 0..3 {
+    for g in 0..GROUPS {
         group(&mut live, g).zero_grad();
     }
     loss(&arch, &mut live, &mut frozen, &b).unwrap();
-    for g in 0..3 {
+    for g in 0..GROUPS {
         let names: Vec<_> = group(&mut live.clone(), g).ids().collect();
         for id in names {
             let analytic = group(&mut live, g).grad(id).clone();
@@ -142,9 +185,86 @@ fn check(cfg: SmalConfig, label: &str) {
     }
 }
 
+/// The `ac` learner with the learning defaults (the default learner is `pg`).
+fn ac() -> SmalConfig {
+    SmalConfig {
+        learner: Learner::Ac,
+        ..Default::default()
+    }
+}
+
 #[test]
 fn ac_loss_matches_finite_differences() {
-    check(SmalConfig::default(), "ac");
+    // the learning defaults: twin critics and a learned α
+    let d = ac();
+    assert!(d.twin_q && d.autotune);
+    let (arch, stores) = tiny(d.clone(), 11);
+    assert!(arch.critic2.is_some() && stores.alpha.len() == 1);
+    assert!(stores
+        .critic
+        .ids()
+        .any(|id| stores.critic.name(id).starts_with("critic2.")));
+    check(d.clone(), "ac");
+    // the minimum always from the second critic, then always from the first
+    check_twin(d.clone(), "ac critic 2 lowest", Some(-50.0));
+    check_twin(d, "ac critic 1 lowest", Some(50.0));
+    // a target entropy of its own (the α gradient changes sign with it)
+    check(
+        SmalConfig {
+            target_entropy: Some(3.0),
+            ..ac()
+        },
+        "ac target_entropy 3",
+    );
+    // A.2's single critic with a fixed α: nothing in the alpha group
+    let paper = SmalConfig {
+        twin_q: false,
+        autotune: false,
+        ..ac()
+    };
+    let (arch, stores) = tiny(paper.clone(), 11);
+    assert!(arch.critic2.is_none() && stores.alpha.is_empty());
+    check(paper, "ac single critic fixed alpha");
+    // each alone
+    check(
+        SmalConfig {
+            autotune: false,
+            ..ac()
+        },
+        "ac twin critics fixed alpha",
+    );
+    check(
+        SmalConfig {
+            twin_q: false,
+            ..ac()
+        },
+        "ac single critic learned alpha",
+    );
+}
+
+/// The temperature term by hand: its gradient w.r.t. log α is the term itself,
+/// `−α · mean(log π + target_entropy)`, so raising the target entropy above the policy's
+/// entropy pushes α up (a negative gradient) and lowering it pushes α down.
+#[test]
+fn the_temperature_gradient_follows_the_entropy_gap() {
+    for (target, sign) in [(50.0, -1.0), (-50.0, 1.0)] {
+        let cfg = SmalConfig {
+            target_entropy: Some(target),
+            ..ac()
+        };
+        let (arch, base) = tiny(cfg, 11);
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let b = tiny_batch(&arch, &[3, 3], &mut rng);
+        let (mut live, mut frozen) = (base.clone(), base.clone());
+        live.alpha.zero_grad();
+        let st = loss(&arch, &mut live, &mut frozen, &b).unwrap();
+        let id = live.alpha.ids().next().unwrap();
+        let g = live.alpha.grad(id)[(0, 0)];
+        assert_eq!(g, st.alpha_loss, "target {target}");
+        assert!(g * sign > 0.0, "target {target}: gradient {g}");
+        // the frozen α is the store's exp(log α), the config's alpha at the start
+        assert!((arch.alpha(&base.alpha) - 0.1).abs() < 1e-15);
+    }
 }
 
 #[test]
@@ -155,7 +275,7 @@ fn ac_options_match_finite_differences() {
             message_norm: MessageNorm::Weighted,
             graph_encoder: GraphEncoder::Spectral,
             agent_id_input: true,
-            ..Default::default()
+            ..ac()
         },
         "ac competitive weighted spectral",
     );
@@ -164,7 +284,7 @@ fn ac_options_match_finite_differences() {
             gate: Gate::Sigmoid,
             message_norm: MessageNorm::Sum,
             graph_encoder: GraphEncoder::Mean,
-            ..Default::default()
+            ..ac()
         },
         "ac sigmoid sum mean-encoder",
     );
@@ -214,7 +334,7 @@ fn pg_loss_matches_finite_differences() {
     check(
         SmalConfig {
             log_std_min: -2.0,
-            ..Default::default()
+            ..ac()
         },
         "ac log_std_min -2",
     );
@@ -259,7 +379,7 @@ fn shards_add_up_to_the_whole_batch() {
         let b = tiny_batch(&arch, &[3, 2, 3, 3, 2], &mut rng);
         let run = |batches: &[Batch<f64>]| {
             let mut live = base.clone();
-            for g in 0..3 {
+            for g in 0..GROUPS {
                 group(&mut live, g).zero_grad();
             }
             let mut total = 0.0;
@@ -282,7 +402,7 @@ fn shards_add_up_to_the_whole_batch() {
                 (whole - sum).abs() < 1e-12,
                 "{learner:?} {n} shards: loss {sum} vs {whole}"
             );
-            for g in 0..3 {
+            for g in 0..GROUPS {
                 let (a, c) = (
                     group(&mut gw.clone(), g).clone(),
                     group(&mut gs.clone(), g).clone(),

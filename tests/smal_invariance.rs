@@ -147,10 +147,13 @@ fn relabelling_agents_permutes_every_output() {
     };
     let ((l1, s1), (l2, s2)) = (run(&b), run(&bp));
     assert!((l1.total - l2.total).abs() < 1e-12, "{l1:?} vs {l2:?}");
+    // the learning defaults' twin critics and learned α are part of it
+    assert!(arch.critic2.is_some() && s1.alpha.len() == 1);
     for (a, b) in [
         (&s1.agent, &s2.agent),
         (&s1.graph, &s2.graph),
         (&s1.critic, &s2.critic),
+        (&s1.alpha, &s2.alpha),
     ] {
         for id in a.ids() {
             close(a.grad(id), b.grad(id));

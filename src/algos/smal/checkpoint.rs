@@ -1,9 +1,10 @@
 //! SMAL checkpoints: one safetensors file (through `nn::checkpoint`) holding
 //!
-//! - every parameter: `param.agent.*` (π, f), `param.graph.*` (φ, ψ), `param.critic.*`,
-//!   `param.target.*`;
-//! - the three Adam states: `param.opt.{agent,graph,critic}.{m,v}.*` (their step counters in
-//!   the metadata);
+//! - every parameter: `param.agent.*` (π, f), `param.graph.*` (φ, ψ), `param.critic.*`
+//!   (`critic.*` and, with `twin_q`, `critic2.*`), `param.target.*` (the same names), and with
+//!   `autotune` `param.alpha.log_alpha` (1, 1);
+//! - the Adam states: `param.opt.{agent,graph,critic,alpha}.{m,v}.*` (their step counters in
+//!   the metadata; `alpha` only with `autotune`);
 //! - the replay (or rollout) buffer, one row tensor per field: `param.replay.{field}` (f32; the
 //!   integer fields, agent ids and counts, are exact in f32 below 2²⁴), when
 //!   `checkpoint_replay` is on;
@@ -37,6 +38,9 @@ pub struct SmalMeta {
     pub counters: Counters,
     /// Adam step counts of (agent, graph, critic)
     pub adam_t: [u64; 3],
+    /// Adam step count of log α (`autotune`; 0 in checkpoints made before it existed)
+    #[serde(default)]
+    pub adam_t_alpha: u64,
     /// taken at an episode boundary (a resume point)
     pub resumable: bool,
     /// whether the buffer is stored
@@ -149,9 +153,11 @@ fn combined(
     add_group(&mut out, "graph", &s.graph)?;
     add_group(&mut out, "critic", &s.critic)?;
     add_group(&mut out, "target", &s.target)?;
+    add_group(&mut out, "alpha", &s.alpha)?;
     add_adam(&mut out, "agent", &s.agent, &tr.opt_agent)?;
     add_adam(&mut out, "graph", &s.graph, &tr.opt_graph)?;
     add_adam(&mut out, "critic", &s.critic, &tr.opt_critic)?;
+    add_adam(&mut out, "alpha", &s.alpha, &tr.opt_alpha)?;
     if let Some((rp, lens)) = replay {
         rp.add_to_store(&mut out, lens)?;
     }
@@ -171,6 +177,7 @@ pub fn to_bytes(tr: &Trainer, resumable: bool) -> Result<Vec<u8>> {
         run: tr.spec.clone(),
         counters: tr.counters.clone(),
         adam_t: [tr.opt_agent.t, tr.opt_graph.t, tr.opt_critic.t],
+        adam_t_alpha: tr.opt_alpha.t,
         resumable: resumable && has_replay,
         has_replay,
         replay_first_seq: tr.replay.first_seq,
@@ -236,6 +243,7 @@ pub fn restore(path: &Path) -> Result<Trainer> {
     copy_group(&mut tr.stores.graph, "graph", &store);
     copy_group(&mut tr.stores.critic, "critic", &store);
     copy_group(&mut tr.stores.target, "target", &store);
+    copy_group(&mut tr.stores.alpha, "alpha", &store);
     let s = tr.stores.clone();
     copy_adam(&mut tr.opt_agent, sm.adam_t[0], "agent", &s.agent, &store);
     copy_adam(&mut tr.opt_graph, sm.adam_t[1], "graph", &s.graph, &store);
@@ -244,6 +252,13 @@ pub fn restore(path: &Path) -> Result<Trainer> {
         sm.adam_t[2],
         "critic",
         &s.critic,
+        &store,
+    );
+    copy_adam(
+        &mut tr.opt_alpha,
+        sm.adam_t_alpha,
+        "alpha",
+        &s.alpha,
         &store,
     );
     if let Some(rng) = meta.rng {

@@ -93,10 +93,12 @@ impl Default for GraphSchedule {
 pub enum Preset {
     /// the learning defaults: the `pg` learner with CleanRL's PPO mechanics (γ 0.99, lr 3e-4,
     /// observation and reward normalisation, 2048-step rollouts in 32 minibatches × 10 epochs,
-    /// value clipping, learning-rate annealing, gradient-norm clip 0.5) on A.2's networks
+    /// value clipping, learning-rate annealing, gradient-norm clip 0.5) on A.2's networks; for
+    /// the `ac` learner twin critics, a learned α and a batch of 256 every 4 env steps
     Default,
     /// the paper's appendix A.2 as written (γ 0.95, lr 1e-3, one full-batch step per epoch,
-    /// no normalisation): the settings the paper's tables were made with
+    /// no normalisation; `ac`: one critic, fixed α 0.01, 250 every 25 env steps): the settings
+    /// the paper's tables were made with
     Paper,
     /// the learning defaults tuned for Waterworld (chosen by default for `--env waterworld`)
     Waterworld,
@@ -221,9 +223,28 @@ pub struct SmalConfig {
     pub gamma: f64,
     /// polyak rate τ of the target critic
     pub tau: f64,
-    /// entropy weight α in the actor and the critic target (ac); keeps the Gaussian from
-    /// collapsing before the critic is useful
+    /// entropy weight α in the actor and the critic target (ac), in reward units per nat; keeps
+    /// the Gaussian from collapsing before the critic is useful. With `autotune` the initial α
+    /// (log α starts at ln α), else the fixed one (A.2: 0.01)
     pub alpha: f64,
+    /// `ac`: two critics (each with both heads) and their polyak targets, clipped double Q as
+    /// in SAC/TD3: the target and every action gradient read the smaller of the two (per head
+    /// and agent transition); false: one critic (A.2). No effect on `pg`. A config saved before
+    /// the key existed (an old checkpoint's metadata) reads false, the single critic it ran with
+    #[serde(default = "off")]
+    pub twin_q: bool,
+    /// `ac`: learn α (SAC's automatic temperature): log α, starting at ln `alpha`, takes one
+    /// Adam step (`lr_alpha`) per update on `−α · mean(log π(ã) + target_entropy)`, log π of
+    /// the current π at the batch's stored (o, h, m̄), stop-gradient; false: α stays `alpha`
+    /// (A.2). No effect on `pg`. Read as false from a config saved before the key existed
+    #[serde(default = "off")]
+    pub autotune: bool,
+    /// Adam learning rate of log α with `autotune` (CleanRL: its q_lr, 1e-3)
+    pub lr_alpha: f64,
+    /// the entropy α's loss aims at, nats per agent (log π sums an agent's action dimensions);
+    /// absent: −(action dimensions per agent), CleanRL's −|A|
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub target_entropy: Option<f64>,
     /// replay capacity in agent transitions (A.2: 500 000)
     pub buffer: usize,
     /// agent transitions per update (whole env steps are sampled until this many) (A.2: 250)
@@ -278,6 +299,11 @@ pub struct SmalConfig {
     pub reward_scale: bool,
 }
 
+// the value of `twin_q` and `autotune` in a config saved before they existed
+fn off() -> bool {
+    false
+}
+
 impl Default for SmalConfig {
     fn default() -> Self {
         Self::of_preset(Preset::Default)
@@ -311,6 +337,10 @@ impl SmalConfig {
             gamma: 0.95,
             tau: 0.01,
             alpha: 0.01,
+            twin_q: false,
+            autotune: false,
+            lr_alpha: 1e-3,
+            target_entropy: None,
             buffer: 500_000,
             batch: 250,
             warmup: 10_000,
@@ -334,8 +364,9 @@ impl SmalConfig {
         }
     }
 
-    /// The learning defaults: CleanRL-level PPO settings for the `pg` learner on top of A.2's
-    /// model sizes (see `docs/algorithms/smal.md`).
+    /// The learning defaults: CleanRL-level PPO settings for the `pg` learner and SAC's twin
+    /// critics and learned temperature for the `ac` learner, on top of A.2's model sizes (see
+    /// `docs/algorithms/smal.md`).
     pub fn learning() -> Self {
         Self {
             preset: Preset::Default,
@@ -348,6 +379,15 @@ impl SmalConfig {
             max_grad_norm: 0.5,
             obs_norm: true,
             reward_scale: true,
+            // the ac learner at the level of CleanRL's sac_continuous_action: clipped double Q
+            // and a learned temperature (docs/algorithms/smal.md, learner `ac`)
+            twin_q: true,
+            autotune: true,
+            lr_alpha: 1e-3,
+            // CleanRL's batch of 256 with one update every 4 env steps: what 2 cores carry (on
+            // Multi-Ant, 4 agents, about half pg's env steps per second; A.2: 250 every 25)
+            batch: 256,
+            update_every: 4,
             // CleanRL's tanh / orthogonal / σ = 1 / state-independent σ measured worse on the
             // single-agent ant (docs/results.md): A.2's network parametrisation stays
             pg: PgConfig {
@@ -483,6 +523,18 @@ impl SmalConfig {
         }
         if self.lambda < 0.0 || self.alpha < 0.0 || self.epsilon < 0.0 {
             return bad("lambda/alpha/epsilon", "must be ≥ 0");
+        }
+        if !(self.lr_alpha > 0.0 && self.lr_alpha.is_finite()) {
+            return bad("lr_alpha", "must be a finite number > 0");
+        }
+        if self.target_entropy.is_some_and(|h| !h.is_finite()) {
+            return bad("target_entropy", "must be a finite number (nats per agent)");
+        }
+        if self.learner == Learner::Ac && self.autotune && !(self.alpha > 0.0) {
+            return bad(
+                "alpha",
+                "with autotune α is learned as log α from ln alpha: alpha must be > 0",
+            );
         }
         Ok(())
     }

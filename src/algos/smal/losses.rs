@@ -14,6 +14,7 @@ use super::networks::{messages, messages_backward, rows_of, shared_rewards, vsta
 use super::networks::{Arch, Layout, PolicyHead, Stores};
 use super::Result;
 use crate::nn::mlp::MlpCache;
+use crate::nn::params::ParamStore;
 use crate::nn::scalar::Scalar;
 
 /// One minibatch: K env steps, B agent columns (see [`Layout`]).
@@ -259,12 +260,14 @@ impl<T: Scalar> Batch<T> {
 pub struct LossCaches<T: Scalar> {
     f: MlpCache<T>,
     pi: MlpCache<T>,
-    critic: MlpCache<T>,
-    critic_actor: MlpCache<T>,
+    // the (first, second) critic wherever a critic runs (the second only with twin critics)
+    critic: [MlpCache<T>; 2],
+    critic_actor: [MlpCache<T>; 2],
     next_pi: MlpCache<T>,
-    target: MlpCache<T>,
+    target: [MlpCache<T>; 2],
     graph_pi: MlpCache<T>,
-    graph_critic: MlpCache<T>,
+    graph_critic: [MlpCache<T>; 2],
+    alpha_pi: MlpCache<T>,
 }
 
 /// Scalars of one loss evaluation.
@@ -282,8 +285,13 @@ pub struct LossStats {
     pub j2: f64,
     /// mean Gaussian entropy of π
     pub entropy: f64,
-    /// mean Q (or V) on R̂
+    /// mean Q (or V) on R̂ (with twin critics the smaller of the two, per transition)
     pub value: f64,
+    /// the temperature loss `−α · mean(log π + target_entropy)` (ac with `autotune`; else 0)
+    pub alpha_loss: f64,
+    /// the entropy weight α the update's losses used (ac; 0 for pg, which has none); set by
+    /// the trainer, never by a shard (so [`LossStats::add`] leaves it alone)
+    pub alpha: f64,
     /// L2 norm of the gradient of φ and ψ before clipping, when the graph term ran (else 0);
     /// set by the trainer on the summed gradient, never by a shard (so [`LossStats::add`]
     /// leaves it alone)
@@ -301,6 +309,7 @@ impl LossStats {
         self.j2 += o.j2;
         self.entropy += o.entropy;
         self.value += o.value;
+        self.alpha_loss += o.alpha_loss;
     }
 }
 
@@ -375,11 +384,61 @@ pub fn critic_input<T: Scalar>(
     }
 }
 
+/// Q (2, cols) of the critic input `x` under the critic in `store`, or with twin critics
+/// (`arch.critic2`) the element-wise minimum of the two (per head and column), with per entry
+/// (column-major) whether the second critic gave it (ties: the first). The caches are the
+/// (first, second) critic's.
+fn q_min<T: Scalar>(
+    arch: &Arch,
+    store: &ParamStore<T>,
+    x: &DMatrix<T>,
+    caches: &mut [MlpCache<T>; 2],
+) -> Result<(DMatrix<T>, Vec<bool>)> {
+    let [c1, c2] = caches;
+    let q1 = arch.critic.forward(store, x, c1)?.clone();
+    let Some(critic2) = &arch.critic2 else {
+        return Ok((q1, Vec::new()));
+    };
+    let q2 = critic2.forward(store, x, c2)?;
+    let second: Vec<bool> = q1.iter().zip(q2.iter()).map(|(a, b)| b < a).collect();
+    let q = q1.zip_map(q2, |a, b| if b < a { b } else { a });
+    Ok((q, second))
+}
+
+/// Backward of [`q_min`]: dL/dx (critic_in, cols) of `L = Σ dq ⊙ q_min(x)`, dq (2, cols); each
+/// entry's gradient goes to the critic that gave the minimum (parameter gradients into
+/// `store`).
+fn q_min_backward<T: Scalar>(
+    arch: &Arch,
+    store: &mut ParamStore<T>,
+    caches: &mut [MlpCache<T>; 2],
+    second: &[bool],
+    dq: &DMatrix<T>,
+) -> Result<DMatrix<T>> {
+    let [c1, c2] = caches;
+    let Some(critic2) = &arch.critic2 else {
+        return Ok(arch.critic.backward(store, c1, dq)?.clone());
+    };
+    let rows = dq.nrows();
+    let pick = |from_second: bool| {
+        DMatrix::from_fn(rows, dq.ncols(), |r, c| {
+            if second[c * rows + r] == from_second {
+                dq[(r, c)]
+            } else {
+                T::zero()
+            }
+        })
+    };
+    let mut dx = arch.critic.backward(store, c1, &pick(false))?.clone();
+    dx += critic2.backward(store, c2, &pick(true))?;
+    Ok(dx)
+}
+
 /// The graph term of either learner: re-infers the edges v with the stored gate noise (live
 /// φ, ψ), evaluates the frozen policy at the messages received over v, and backpropagates
 /// through the messages into φ and ψ, with the sparsity penalty (λ/K) Σ_k J2_k.
 ///
-/// `objective(out, j2_term, frozen critic, its cache)` turns the frozen policy's output
+/// `objective(out, j2_term, frozen critic store, its critics' caches)` turns the frozen policy's output
 /// (head, cols) into the learner's graph loss, `j2_term` = (λ/K) Σ J2 included, and its
 /// gradient w.r.t. that output. Does nothing unless the batch trains a learned graph.
 fn graph_term<T: Scalar>(
@@ -392,8 +451,8 @@ fn graph_term<T: Scalar>(
     objective: impl FnOnce(
         &DMatrix<T>,
         T,
-        &mut crate::nn::params::ParamStore<T>,
-        &mut MlpCache<T>,
+        &mut ParamStore<T>,
+        &mut [MlpCache<T>; 2],
     ) -> Result<(T, DMatrix<T>)>,
 ) -> Result<()> {
     let (d, cfg) = (&arch.dims, &arch.cfg);
@@ -444,12 +503,18 @@ fn graph_term<T: Scalar>(
 
 /// The off-policy actor-critic loss; accumulates gradients into `live` (not zeroed here).
 ///
-/// - critic: `½ mean[(Q̂ − y_s)² + (Q_raw − y_r)²]`, `y_s = R̂ + γ(1−d)(Q̂'(s', a') − α log π(a'))`,
-///   `y_r = R + γ(1−d) Q_raw'(s', a')`, a' ~ π_frozen, Q' the target critic, R̂ with `v_share`;
-/// - actor: `mean[α log π(ã) − Q̂_frozen(o, h, m̄, ã)]`, ã reparameterised from
+/// Q below is one critic, or with twin critics (`twin_q`) each critic Q1, Q2 where it is
+/// trained and their element-wise minimum (per head and transition) wherever it is read; α is
+/// exp(log α) of `frozen` (learned, `autotune`) or the config's fixed `alpha`:
+/// - critic (each critic, losses summed): `½ mean[(Q̂ − y_s)² + (Q_raw − y_r)²]`,
+///   `y_s = R̂ + γ(1−d)(min Q̂'(s', a') − α log π(a'))`, `y_r = R + γ(1−d) min Q_raw'(s', a')`,
+///   a' ~ π_frozen, Q' the target critics, R̂ with `v_share`;
+/// - actor: `mean[α log π(ã) − min Q̂_frozen(o, h, m̄, ã)]`, ã reparameterised from
 ///   π(o, h̃, m̄(m̃, v)) where (h̃, m̃) come from f on the stored previous step (BPTT);
-/// - graph: `−(1/K) Σ Q_raw_frozen(o, h, m̄, ã(v)) + (λ/K) Σ_k J2_k` with v re-inferred by the
-///   live φ, ψ with gate noise, messages as stored, π frozen.
+/// - graph: `−(1/K) Σ min Q_raw_frozen(o, h, m̄, ã(v)) + (λ/K) Σ_k J2_k` with v re-inferred by
+///   the live φ, ψ with gate noise, messages as stored, π frozen;
+/// - temperature (`autotune`): `−exp(log α) · mean[log π_frozen(ǎ) + target_entropy]`, log α
+///   from `live`, ǎ sampled (noise `eps_act`) from π at the stored (o, h, m̄).
 pub fn ac_loss<T: Scalar>(
     arch: &Arch,
     live: &mut Stores<T>,
@@ -462,7 +527,7 @@ pub fn ac_loss<T: Scalar>(
     let cols = b.obs.ncols();
     let (n_cols, n_steps) = b.denoms();
     let inv_b = T::one() / T::of_f64(n_cols as f64);
-    let (gamma, alpha) = (T::of_f64(cfg.gamma), T::of_f64(cfg.alpha));
+    let (gamma, alpha) = (T::of_f64(cfg.gamma), arch.alpha(&frozen.alpha));
     let mut st = LossStats::default();
 
     // --- critic target (stop-gradient) ---
@@ -470,32 +535,36 @@ pub fn ac_loss<T: Scalar>(
     let xn = arch.pi_input(&b.layout, &b.next_obs, &b.next_h, &b.next_mbar);
     let outn = arch.pi.forward(&frozen.agent, &xn, c_next)?.clone();
     let headn = PolicyHead::sample(&outn, &b.eps_next, false, cfg.log_std_min)?;
-    let c_tq = &mut caches.target;
     let qn_in = critic_input(&b.next_obs, &b.next_h, &b.next_mbar, Some(&headn.dist.a));
-    let qn = arch.critic.forward(&frozen.target, &qn_in, c_tq)?.clone();
+    let (qn, _) = q_min(arch, &frozen.target, &qn_in, &mut caches.target)?;
     let rhat = shared_rewards(&b.layout, &b.r, &b.v_share, cfg.share_rewards);
 
-    // --- critic ---
+    // --- critic (each critic on the same targets, losses summed) ---
     let a_stored = b.u.map(|x| x.tanh());
     let q_in = critic_input(&b.obs, &b.h, &b.mbar, Some(&a_stored));
-    let c_q = &mut caches.critic;
-    let q = arch.critic.forward(&live.critic, &q_in, c_q)?.clone();
-    let mut dq = DMatrix::zeros(2, cols);
     let half = T::of_f64(0.5);
     let mut lc = T::zero();
-    for c in 0..cols {
-        let cont = gamma * (T::one() - b.done[(0, c)]);
-        let ys = rhat[(0, c)] + cont * (qn[(0, c)] - alpha * headn.dist.logp[(0, c)]);
-        let yr = b.r[(0, c)] + cont * qn[(1, c)];
-        let (es, er) = (q[(0, c)] - ys, q[(1, c)] - yr);
-        lc += half * (es * es + er * er) * inv_b;
-        dq[(0, c)] = es * inv_b;
-        dq[(1, c)] = er * inv_b;
+    let mut q_hat = DMatrix::zeros(1, cols);
+    let nets = std::iter::once(&arch.critic).chain(arch.critic2.as_ref());
+    for (i, (net, c_q)) in nets.zip(caches.critic.iter_mut()).enumerate() {
+        let q = net.forward(&live.critic, &q_in, c_q)?.clone();
+        let mut dq = DMatrix::zeros(2, cols);
+        for c in 0..cols {
+            let cont = gamma * (T::one() - b.done[(0, c)]);
+            let ys = rhat[(0, c)] + cont * (qn[(0, c)] - alpha * headn.dist.logp[(0, c)]);
+            let yr = b.r[(0, c)] + cont * qn[(1, c)];
+            let (es, er) = (q[(0, c)] - ys, q[(1, c)] - yr);
+            lc += half * (es * es + er * er) * inv_b;
+            dq[(0, c)] = es * inv_b;
+            dq[(1, c)] = er * inv_b;
+            if i == 0 || q[(0, c)] < q_hat[(0, c)] {
+                q_hat[(0, c)] = q[(0, c)];
+            }
+        }
+        net.backward_params(&mut live.critic, c_q, None, &dq)?;
     }
-    arch.critic
-        .backward_params(&mut live.critic, c_q, None, &dq)?;
     st.critic = lc.as_f64();
-    st.value = row(&q, 0).iter().map(|x| x.as_f64()).sum::<f64>() / n_cols as f64;
+    st.value = row(&q_hat, 0).iter().map(|x| x.as_f64()).sum::<f64>() / n_cols as f64;
 
     // --- actor (π and f) ---
     let c_f = &mut caches.f;
@@ -507,15 +576,15 @@ pub fn ac_loss<T: Scalar>(
     let heada = PolicyHead::sample(&outa, &b.eps_act, false, cfg.log_std_min)?;
     let qa_in = critic_input(&b.obs, &b.h, &b.mbar, Some(&heada.dist.a));
     let c_qa = &mut caches.critic_actor;
-    let qa = arch.critic.forward(&frozen.critic, &qa_in, c_qa)?.clone();
+    let (qa, qa_second) = q_min(arch, &frozen.critic, &qa_in, c_qa)?;
     let mut la = T::zero();
     for c in 0..cols {
         la += (alpha * heada.dist.logp[(0, c)] - qa[(0, c)]) * inv_b;
     }
     let mut dqa = DMatrix::zeros(2, cols);
     dqa.row_mut(0).fill(-inv_b);
-    let dxq = arch.critic.backward(&mut frozen.critic, c_qa, &dqa)?;
-    let da = rows_of(dxq, d.obs + d.h + d.m, d.act);
+    let dxq = q_min_backward(arch, &mut frozen.critic, c_qa, &qa_second, &dqa)?;
+    let da = rows_of(&dxq, d.obs + d.h + d.m, d.act);
     let dlogp = DMatrix::from_element(1, cols, alpha * inv_b);
     let dout = heada.backward_rsample(Some(&da), Some(&dlogp))?;
     let dxa = arch.pi.backward(&mut live.agent, c_pi, &dout)?.clone();
@@ -543,8 +612,26 @@ pub fn ac_loss<T: Scalar>(
         .sum::<f64>()
         / n_cols as f64;
 
+    // --- temperature (log α) ---
+    // −exp(log α) · mean(log π(ǎ) + H̄), log π of the frozen π at the stored (o, h, m̄), so it
+    // is a constant here (CleanRL samples it under no_grad); d/d log α is the loss itself
+    if arch.learns_alpha() {
+        let xs = arch.pi_input(&b.layout, &b.obs, &b.h, &b.mbar);
+        let outs = arch.pi.forward(&frozen.agent, &xs, &mut caches.alpha_pi)?;
+        let heads = PolicyHead::sample(outs, &b.eps_act, false, cfg.log_std_min)?;
+        let target = T::of_f64(arch.target_entropy());
+        let mut gap = T::zero();
+        for c in 0..cols {
+            gap += (heads.dist.logp[(0, c)] + target) * inv_b;
+        }
+        let id = live.alpha.ids().next().expect("log α is in the store");
+        let l = -live.alpha.value(id)[(0, 0)].exp() * gap;
+        live.alpha.grad_mut(id)[(0, 0)] += l;
+        st.alpha_loss = l.as_f64();
+    }
+
     // --- graph (φ and ψ) ---
-    // −(1/K) Σ Q_frozen(·, π_frozen(m̄(v))) through the frozen critic's action input
+    // −(1/K) Σ min Q_frozen(·, π_frozen(m̄(v))) through the frozen critics' action input
     graph_term(
         arch,
         live,
@@ -556,16 +643,16 @@ pub fn ac_loss<T: Scalar>(
             let inv_k = T::one() / T::of_f64(n_steps as f64);
             let headg = PolicyHead::sample(outg, &b.eps_graph, false, cfg.log_std_min)?;
             let qg_in = critic_input(&b.obs, &b.h, &b.mbar, Some(&headg.dist.a));
-            let qg = arch.critic.forward(critic, &qg_in, c_qg)?.clone();
+            let (qg, second) = q_min(arch, critic, &qg_in, c_qg)?;
             let lg = -(row(&qg, 1).iter().fold(T::zero(), |s, &x| s + x)) * inv_k + j2_term;
             let mut dqg = DMatrix::zeros(2, cols);
             dqg.row_mut(1).fill(-inv_k);
-            let dxq = arch.critic.backward(critic, c_qg, &dqg)?;
-            let da = rows_of(dxq, d.obs + d.h + d.m, d.act);
+            let dxq = q_min_backward(arch, critic, c_qg, &second, &dqg)?;
+            let da = rows_of(&dxq, d.obs + d.h + d.m, d.act);
             Ok((lg, headg.backward_rsample(Some(&da), None)?))
         },
     )?;
-    st.total = st.critic + st.actor + st.graph;
+    st.total = st.critic + st.actor + st.graph + st.alpha_loss;
     Ok(st)
 }
 
@@ -593,7 +680,7 @@ pub fn pg_loss<T: Scalar>(
 
     // --- critic ---
     let v_in = critic_input(&b.obs, &b.h, &b.mbar, None);
-    let c_v = &mut caches.critic;
+    let c_v = &mut caches.critic[0];
     let v = arch.critic.forward(&live.critic, &v_in, c_v)?.clone();
     let mut dv = DMatrix::zeros(2, cols);
     let half = T::of_f64(0.5);

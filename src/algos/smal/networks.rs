@@ -215,6 +215,9 @@ pub struct Arch {
     /// critic: `[o; h; m̄; a]` → 128 → 128 → `[Q on R̂; Q on raw R]` (ac), or the same without a
     /// giving V (pg)
     pub critic: Mlp,
+    /// the second critic of clipped double Q (`ac` with `twin_q`): the same shape as `critic`,
+    /// its own init, its parameters `critic2.*` in the same store (and target) as `critic`'s
+    pub critic2: Option<Mlp>,
     /// the config the shapes and options come from
     pub cfg: SmalConfig,
     /// the hard-concrete constants
@@ -230,8 +233,11 @@ pub struct Stores<T: Scalar> {
     pub graph: ParamStore<T>,
     /// the critic (Adam lr_critic)
     pub critic: ParamStore<T>,
-    /// the target critic (polyak copy of `critic`)
+    /// the target critic (polyak copy of `critic`, both critics with `twin_q`)
     pub target: ParamStore<T>,
+    /// `ac` with `autotune`: log α, shape (1, 1), named `log_alpha` (Adam lr_alpha); empty
+    /// otherwise (α is then the config's fixed `alpha`)
+    pub alpha: ParamStore<T>,
 }
 
 /// Builds the networks for an env with `obs_dim`, `act_dim` and at most `max_agents` agents.
@@ -327,20 +333,27 @@ pub fn build<T: Scalar, R: Rng>(
     };
     let mut critic = ParamStore::new();
     let q_widths = [dims.critic_in(cfg.learner), hid, hid, 2];
-    let q = if cfg.orthogonal_init {
-        Mlp::new_orthogonal(
-            &mut critic,
-            "critic",
-            &q_widths,
-            hidden,
-            id,
-            (SQRT_2, 1.0),
-            rng,
-        )?
-    } else {
-        Mlp::new(&mut critic, "critic", &q_widths, hidden, id, rng)?
+    let new_critic = |name: &str, critic: &mut ParamStore<T>, rng: &mut R| {
+        if cfg.orthogonal_init {
+            Mlp::new_orthogonal(critic, name, &q_widths, hidden, id, (SQRT_2, 1.0), rng)
+        } else {
+            Mlp::new(critic, name, &q_widths, hidden, id, rng)
+        }
+    };
+    let q = new_critic("critic", &mut critic, rng)?;
+    // drawn last, so a single-critic run draws exactly what it did before twin_q existed
+    let q2 = match (cfg.learner, cfg.twin_q) {
+        (Learner::Ac, true) => Some(new_critic("critic2", &mut critic, rng)?),
+        _ => None,
     };
     let target = critic.clone();
+    let mut alpha = ParamStore::new();
+    if cfg.learner == Learner::Ac && cfg.autotune {
+        alpha.add(
+            "log_alpha",
+            DMatrix::from_element(1, 1, T::of_f64(cfg.alpha.ln())),
+        )?;
+    }
     Ok((
         Arch {
             dims,
@@ -349,6 +362,7 @@ pub fn build<T: Scalar, R: Rng>(
             phi,
             psi,
             critic: q,
+            critic2: q2,
             cfg: cfg.clone(),
             hc: HardConcrete::default(),
         },
@@ -357,11 +371,32 @@ pub fn build<T: Scalar, R: Rng>(
             graph,
             critic,
             target,
+            alpha,
         },
     ))
 }
 
 impl Arch {
+    /// Whether α is learned (`ac` with `autotune`): then `Stores::alpha` holds log α.
+    pub fn learns_alpha(&self) -> bool {
+        self.cfg.learner == Learner::Ac && self.cfg.autotune
+    }
+
+    /// The entropy weight α: exp(log α) from `alpha` (a [`Stores::alpha`]) when it is learned,
+    /// else the config's fixed `alpha`.
+    pub fn alpha<T: Scalar>(&self, alpha: &ParamStore<T>) -> T {
+        match alpha.ids().next() {
+            Some(id) if self.learns_alpha() => alpha.value(id)[(0, 0)].exp(),
+            _ => T::of_f64(self.cfg.alpha),
+        }
+    }
+
+    /// The entropy α's loss aims at, nats per agent: the config's `target_entropy`, or
+    /// −(action dimensions per agent).
+    pub fn target_entropy(&self) -> f64 {
+        self.cfg.target_entropy.unwrap_or(-(self.dims.act as f64))
+    }
+
     /// With a state-independent σ (`state_dependent_std = false`), zeroes the gradient of the
     /// weights of π's log-σ outputs, so only their bias (one log σ per action dimension)
     /// learns; otherwise nothing.

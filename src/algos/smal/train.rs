@@ -55,7 +55,7 @@ pub struct GraphCounters {
 pub type Counters = crate::algos::core::Counters<GraphCounters>;
 
 /// The columns of SMAL's `updates.csv` between `step` and `sps`.
-pub const UPDATE_COLUMNS: [&str; 9] = [
+pub const UPDATE_COLUMNS: [&str; 10] = [
     "critic_loss",
     "actor_loss",
     "graph_loss",
@@ -65,6 +65,7 @@ pub const UPDATE_COLUMNS: [&str; 9] = [
     "edges",
     "graph_step",
     "graph_grad_norm",
+    "alpha",
 ];
 
 /// A SMAL learner bound to one env.
@@ -81,8 +82,10 @@ pub struct Trainer {
     pub opt_agent: Adam<f32>,
     /// Adam of φ and ψ
     pub opt_graph: Adam<f32>,
-    /// Adam of the critic
+    /// Adam of the critic (both critics with `twin_q`)
     pub opt_critic: Adam<f32>,
+    /// Adam of log α (`ac` with `autotune`; never stepped otherwise)
+    pub opt_alpha: Adam<f32>,
     /// the learner's RNG (batches and update noise); episodes have their own seeded streams
     pub rng: ChaCha8Rng,
     /// replay buffer (ac) or rollout buffer (pg)
@@ -128,6 +131,7 @@ impl Trainer {
             opt_agent: Adam::new(c.lr_policy),
             opt_graph: Adam::new(c.lr_graph),
             opt_critic: Adam::new(c.lr_critic),
+            opt_alpha: Adam::new(c.lr_alpha),
             rng: ChaCha8Rng::seed_from_u64(copy_seed(spec.seed, u64::MAX - 1)),
             replay: Replay::new(capacity),
             counters: Counters {
@@ -227,7 +231,7 @@ impl Trainer {
             self.take_graph_due();
         }
         let stats = self.step_on(&shards)?;
-        // polyak target
+        // polyak targets (both critics with twin_q: one store)
         let tau = self.arch.cfg.tau as f32;
         let ids: Vec<_> = self.stores.critic.ids().collect();
         for id in ids {
@@ -556,6 +560,7 @@ impl Trainer {
                         (&mut copy.graph, &stores.graph),
                         (&mut copy.critic, &stores.critic),
                         (&mut copy.target, &stores.target),
+                        (&mut copy.alpha, &stores.alpha),
                     ] {
                         dst.copy_values_from(src)?;
                         dst.zero_grad();
@@ -569,6 +574,7 @@ impl Trainer {
             &mut self.stores.agent,
             &mut self.stores.graph,
             &mut self.stores.critic,
+            &mut self.stores.alpha,
         ] {
             s.zero_grad();
         }
@@ -577,11 +583,20 @@ impl Trainer {
             self.stores.agent.add_grads_from(&w.live.agent)?;
             self.stores.graph.add_grads_from(&w.live.graph)?;
             self.stores.critic.add_grads_from(&w.live.critic)?;
+            self.stores.alpha.add_grads_from(&w.live.alpha)?;
         }
         self.arch.hold_log_std_weights(&mut self.stores.agent);
         if shards[0].train_graph {
             stats.graph_grad_norm = self.stores.graph.grad_norm() as f64;
         }
+        // the α the losses read (before this step's change of log α); pg has none
+        stats.alpha = match self.arch.cfg.learner {
+            Learner::Ac if self.arch.learns_alpha() => {
+                f64::from(self.arch.alpha(&self.stores.alpha))
+            }
+            Learner::Ac => self.arch.cfg.alpha,
+            Learner::Pg => 0.0,
+        };
         let clip = self.arch.cfg.max_grad_norm;
         if clip > 0.0 {
             clip_grad_norm(&mut self.stores.agent, clip)?;
@@ -590,6 +605,10 @@ impl Trainer {
         }
         self.opt_agent.step(&mut self.stores.agent)?;
         self.opt_critic.step(&mut self.stores.critic)?;
+        // log α is one scalar with its own rate: not clipped (CleanRL clips nothing)
+        if self.arch.learns_alpha() {
+            self.opt_alpha.step(&mut self.stores.alpha)?;
+        }
         if shards[0].train_graph && self.arch.cfg.graph == GraphKind::Learned {
             self.opt_graph.step(&mut self.stores.graph)?;
         }
@@ -614,6 +633,7 @@ impl Trainer {
             ("edges", edges),
             ("graph_step", f64::from(u8::from(b.train_graph))),
             ("graph_grad_norm", loss.graph_grad_norm),
+            ("alpha", loss.alpha),
         ]);
         let row = UpdateRow {
             update: self.counters.updates,
@@ -964,12 +984,14 @@ fn x_col(m: &DMatrix<f32>, c: usize, at: usize, len: usize) -> Vec<f32> {
     m.column(c).rows(at, len).iter().copied().collect()
 }
 
-/// The parameter stores of a trainer in f32 (for tests and tools).
-pub fn stores(tr: &Trainer) -> [&ParamStore<f32>; 4] {
+/// The parameter stores of a trainer in f32 (for tests and tools): agent, graph, critic,
+/// target, alpha.
+pub fn stores(tr: &Trainer) -> [&ParamStore<f32>; 5] {
     [
         &tr.stores.agent,
         &tr.stores.graph,
         &tr.stores.critic,
         &tr.stores.target,
+        &tr.stores.alpha,
     ]
 }
