@@ -662,6 +662,31 @@ fn every_algorithm_resumes_bit_for_bit() {
                 }),
                 "{what}: every update metric is constant:\n{up_a}"
             );
+            if name == "smal" && v.label == "ac" {
+                // the learning defaults' ac state is in the compared file: both critics and
+                // their targets, log α (moved from ln alpha) with its Adam state
+                let tr = smal::algos::smal::checkpoint::restore(&a.join(&ckpt)).unwrap();
+                let c2 = tr
+                    .stores
+                    .critic
+                    .ids()
+                    .filter(|&id| tr.stores.critic.name(id).starts_with("critic2."));
+                assert!(tr.arch.critic2.is_some() && c2.count() > 0, "{what}");
+                assert_eq!(tr.stores.target.len(), tr.stores.critic.len(), "{what}");
+                let id = tr
+                    .stores
+                    .alpha
+                    .id("log_alpha")
+                    .expect("log α in the checkpoint");
+                let log_alpha = f64::from(tr.stores.alpha.value(id)[(0, 0)]);
+                assert!(
+                    (log_alpha - tr.arch.cfg.alpha.ln()).abs() > 1e-3 && tr.opt_alpha.t > 0,
+                    "{what}: log α {log_alpha}, {} Adam steps",
+                    tr.opt_alpha.t
+                );
+                let alpha = column(&up_a, "alpha");
+                assert!(alpha.windows(2).any(|w| w[0] != w[1]), "{what}: α constant");
+            }
             if name == "trpo" {
                 // most TRPO steps were accepted
                 let acc = column(&up_a, "accepted");
@@ -1090,6 +1115,58 @@ fn presets_are_resolved_under_the_tables_keys() {
         out.contains("[smal]") && out.contains("hidden = 8"),
         "{out}"
     );
+}
+
+/// The `ac` learner's keys: SAC's twin critics, learned α and replay ratio in the learning
+/// defaults, A.2's single critic and fixed α in `paper`; bad values are refused naming the
+/// key; a config saved before the keys existed reads them as off (the run it describes had
+/// neither).
+#[test]
+fn smal_ac_keys_have_their_presets_and_checks() {
+    use smal::algos::smal::config::SmalConfig;
+    let table = |text: &str| text.parse::<toml::Table>().unwrap();
+    let d = SmalConfig::from_table_for(&table("learner = \"ac\""), "multiant").unwrap();
+    assert!(
+        d.twin_q && d.autotune && d.target_entropy.is_none(),
+        "{d:?}"
+    );
+    assert_eq!(
+        (d.batch, d.update_every, d.lr_alpha, d.alpha),
+        (256, 4, 1e-3, 0.01)
+    );
+    let p = SmalConfig::from_table(&table("preset = \"paper\"\nlearner = \"ac\"")).unwrap();
+    assert!(!p.twin_q && !p.autotune, "{p:?}");
+    assert_eq!(
+        (p.batch, p.update_every, p.warmup, p.alpha),
+        (250, 25, 10_000, 0.01)
+    );
+    let t = SmalConfig::from_table(&table("target_entropy = -0.5")).unwrap();
+    assert_eq!(t.target_entropy, Some(-0.5));
+    for (bad, key) in [
+        ("lr_alpha = 0.0", "lr_alpha"),
+        ("lr_alpha = -1e-3", "lr_alpha"),
+        ("target_entropy = nan", "target_entropy"),
+        ("learner = \"ac\"\nalpha = 0.0", "alpha"),
+    ] {
+        let e = SmalConfig::from_table(&table(bad)).unwrap_err().to_string();
+        assert!(e.contains(key), "{bad}: {e}");
+    }
+    // a fixed α of 0 stays allowed, and pg has no α to learn
+    SmalConfig::from_table(&table("learner = \"ac\"\nalpha = 0.0\nautotune = false")).unwrap();
+    SmalConfig::from_table(&table("learner = \"pg\"\nalpha = 0.0")).unwrap();
+    // an old checkpoint's config: every key of today's but the new ones
+    let mut old = toml::Table::try_from(SmalConfig::default()).unwrap();
+    for k in ["twin_q", "autotune"] {
+        assert!(old.remove(k).is_some());
+    }
+    let c: SmalConfig = toml::Value::Table(old).try_into().unwrap();
+    assert!(!c.twin_q && !c.autotune);
+    // the saved config round-trips, an absent target entropy included
+    let back: SmalConfig = toml::Value::try_from(d.clone())
+        .unwrap()
+        .try_into()
+        .unwrap();
+    assert_eq!(back, d);
 }
 
 #[test]

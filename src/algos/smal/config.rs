@@ -530,7 +530,10 @@ impl SmalConfig {
         if self.target_entropy.is_some_and(|h| !h.is_finite()) {
             return bad("target_entropy", "must be a finite number (nats per agent)");
         }
-        if self.learner == Learner::Ac && self.autotune && !(self.alpha > 0.0) {
+        if self.learner == Learner::Ac
+            && self.autotune
+            && !(self.alpha.is_finite() && self.alpha > 0.0)
+        {
             return bad(
                 "alpha",
                 "with autotune α is learned as log α from ln alpha: alpha must be > 0",
