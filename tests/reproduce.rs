@@ -32,9 +32,25 @@ fn reproduce_all_smoke_writes_every_report() {
             "--out",
         ])
         .arg(&out)
-        .status()
+        .output()
         .unwrap();
-    assert!(status.success());
+    let log = String::from_utf8_lossy(&status.stderr);
+    assert!(status.status.success(), "{log}");
+    // runs that experiments share are trained once: per seed Table 2's learned graph (3 envs),
+    // Figure 3's SMAL, Figure 4's Waterworld (Figure 3's five) and its two MuJoCo SMAL bars,
+    // Figure 5's λ = 0 (3 envs); Figure 6 is Figure 5's λ = 1 on Waterworld, seed 0
+    let reused = log.lines().filter(|l| l.contains(": the same run as ")).count();
+    assert_eq!(reused, 2 * 14 + 1, "{log}");
+    let run = |exp: &str, name: &str| {
+        std::fs::read(out.join(exp).join("waterworld").join(name).join("episodes.csv")).unwrap()
+    };
+    assert_eq!(
+        run("table2", "waterworld__smal__graph=learned__seed=1"),
+        run(
+            "table1",
+            "waterworld__smal__share_messages=true__share_rewards=true__seed=1"
+        )
+    );
 
     let t1 = nonempty(&out.join("table1/table1.md"));
     assert_eq!(table_rows(&t1), 4, "{t1}");

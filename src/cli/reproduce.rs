@@ -3,7 +3,7 @@
 //! resumed), then their reports, and `OUT/README.md` saying what ran where.
 
 use super::outln;
-use crate::reproduce::{report, sweeps, Budget, Experiment};
+use crate::reproduce::{report, reuse_finished, sweeps, Budget, Experiment};
 use crate::sweep::local;
 use anyhow::{bail, Context};
 use std::path::{Path, PathBuf};
@@ -67,6 +67,11 @@ pub fn run(args: &ReproduceArgs) -> anyhow::Result<()> {
     let program = std::env::current_exe().context("the path of this smal binary")?;
     let mut opts = local::LocalOptions::for_cores(args.jobs.map(|j| j as usize));
     opts.progress_every = 30.0;
+    // every sweep of this budget, so that a run another experiment already trained is reused
+    let mut all = Vec::new();
+    for e in Experiment::ALL {
+        all.extend(sweeps(&out, e, args.budget)?);
+    }
     let clock = Instant::now();
     let mut failed = Vec::new();
     let mut files = Vec::new();
@@ -74,6 +79,9 @@ pub fn run(args: &ReproduceArgs) -> anyhow::Result<()> {
         let started = Instant::now();
         if !args.report_only {
             for s in sweeps(&out, exp, args.budget)? {
+                for (name, from) in reuse_finished(&s, &all)? {
+                    eprintln!("{name}: the same run as {} (copied)", from.display());
+                }
                 let r = local::run(&s, &program, &opts, &mut |line| eprintln!("{line}"))?;
                 failed.extend(r.failed.into_iter().map(|(n, _)| n));
             }

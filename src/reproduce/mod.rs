@@ -14,7 +14,7 @@ pub mod report;
 
 use std::path::{Path, PathBuf};
 
-use crate::sweep::{Sweep, SweepFile};
+use crate::sweep::{Status, Sweep, SweepFile};
 
 /// Errors of the reproduction: its sweeps, figures, env rollouts and files.
 #[derive(Debug, thiserror::Error)]
@@ -272,6 +272,54 @@ pub fn sweeps(out: &Path, exp: Experiment, budget: Budget) -> Result<Vec<Sweep>>
         .iter()
         .map(|env| sweep(out, exp, env, budget))
         .collect()
+}
+
+/// Fills each not-yet-started run of `sweep` that a finished run of another sweep in `others`
+/// already trained (same [`crate::sweep::Run::identity`]): that run's files, all but its
+/// `train.toml` and lock, are copied into the run's directory, `done` last, so the sweep finds
+/// the run finished. Experiments share runs: Table 1's both-shares row, Table 2's learned
+/// graph, Figure 4's SMAL bars and Figure 5's λ = 0 are one run per env and seed, and Figure
+/// 3 is Figure 4's Waterworld. Returns (run name, the directory copied) per run filled.
+pub fn reuse_finished(sweep: &Sweep, others: &[Sweep]) -> Result<Vec<(String, PathBuf)>> {
+    let mut done: std::collections::HashMap<String, PathBuf> = Default::default();
+    for o in others.iter().filter(|o| o.out != sweep.out) {
+        for r in &o.runs {
+            if o.status(r)? == Status::Done {
+                done.entry(r.identity()?).or_insert_with(|| o.dir(r));
+            }
+        }
+    }
+    let mut filled = Vec::new();
+    for r in &sweep.runs {
+        if sweep.status(r)? != Status::Pending {
+            continue;
+        }
+        if let Some(src) = done.get(&r.identity()?) {
+            copy_run(src, &sweep.dir(r))?;
+            filled.push((r.name.clone(), src.clone()));
+        }
+    }
+    Ok(filled)
+}
+
+/// Copies the finished run directory `src` into `dir`: every file but `train.toml` (the
+/// sweep's own) and `.lock`, the `done` marker last.
+fn copy_run(src: &Path, dir: &Path) -> Result<()> {
+    std::fs::create_dir_all(dir).map_err(io_err(dir))?;
+    let mut names = Vec::new();
+    for e in std::fs::read_dir(src).map_err(io_err(src))? {
+        let e = e.map_err(io_err(src))?;
+        if e.file_type().map_err(io_err(&e.path()))?.is_file() {
+            names.push(e.file_name());
+        }
+    }
+    names.retain(|n| n != "train.toml" && n != ".lock" && n != "done");
+    names.push("done".into());
+    for n in names {
+        let to = dir.join(&n);
+        std::fs::copy(src.join(&n), &to).map_err(io_err(&to))?;
+    }
+    Ok(())
 }
 
 #[cfg(test)]

@@ -37,6 +37,41 @@ pub struct Run {
     pub config_toml: String,
 }
 
+impl Run {
+    /// What makes two runs the same run: algorithm, env, seed, budget, the `[env]` table and
+    /// the algorithm's table with its preset resolved (every key, defaults included), as TOML
+    /// text. Runs with equal identities train bit for bit alike (seeded determinism), however
+    /// their sweep files spell the config (Table 1's both-shares row and Table 2's learned
+    /// graph are one run).
+    pub fn identity(&self) -> Result<String> {
+        let bad = |message: String| SweepError::Key {
+            path: PathBuf::from(format!("{}/train.toml", self.name)),
+            key: "config".into(),
+            message,
+        };
+        let kind = registry::find(self.algo).map_err(|e| bad(e.to_string()))?;
+        let top: toml::Table = self
+            .config_toml
+            .parse()
+            .map_err(|e: toml::de::Error| bad(e.to_string()))?;
+        let table = |name: &str| match top.get(name) {
+            Some(toml::Value::Table(t)) => t.clone(),
+            _ => toml::Table::new(),
+        };
+        let resolved = kind
+            .resolve(&self.env, &table(kind.table()))
+            .map_err(|e| bad(e.to_string()))?;
+        let mut id = toml::Table::new();
+        id.insert("algo".into(), self.algo.into());
+        id.insert("env".into(), self.env.clone().into());
+        id.insert("seed".into(), toml::Value::Integer(self.seed as i64));
+        id.insert("steps".into(), toml::Value::Integer(self.steps as i64));
+        id.insert("env_table".into(), toml::Value::Table(table("env")));
+        id.insert("algo_table".into(), toml::Value::Table(resolved));
+        toml::to_string(&id).map_err(|e| bad(e.to_string()))
+    }
+}
+
 /// Where a run stands, as its directory shows it.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize)]
 #[serde(rename_all = "lowercase")]
