@@ -39,10 +39,19 @@ fn reproduce_all_smoke_writes_every_report() {
     // runs that experiments share are trained once: per seed Table 2's learned graph (3 envs),
     // Figure 3's SMAL, Figure 4's Waterworld (Figure 3's five) and its two MuJoCo SMAL bars,
     // Figure 5's λ = 0 (3 envs); Figure 6 is Figure 5's λ = 1 on Waterworld, seed 0
-    let reused = log.lines().filter(|l| l.contains(": the same run as ")).count();
+    let reused = log
+        .lines()
+        .filter(|l| l.contains(": the same run as "))
+        .count();
     assert_eq!(reused, 2 * 14 + 1, "{log}");
     let run = |exp: &str, name: &str| {
-        std::fs::read(out.join(exp).join("waterworld").join(name).join("episodes.csv")).unwrap()
+        std::fs::read(
+            out.join(exp)
+                .join("waterworld")
+                .join(name)
+                .join("episodes.csv"),
+        )
+        .unwrap()
     };
     assert_eq!(
         run("table2", "waterworld__smal__graph=learned__seed=1"),
