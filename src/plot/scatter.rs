@@ -112,7 +112,9 @@ impl Figure for ScatterFigure<'_> {
         style::mesh_style(&mut chart, self.spec, &xf, &yf).draw()?;
         super::line::draw_reference(&mut chart, self.spec, x0, x1)?;
 
-        let label_style = style::text(style::TICK_SIZE).pos(Pos::new(HPos::Left, VPos::Bottom));
+        let label_style = style::text(style::TICK_SIZE).pos(Pos::new(HPos::Left, VPos::Top));
+        // label boxes already drawn, in pixels (x0, y0, x1, y1), so later labels move aside
+        let mut placed: Vec<(i32, i32, i32, i32)> = Vec::new();
         for (k, s) in self.series.iter().enumerate() {
             let c = style::colour(k);
             let finite: Vec<&ScatterPoint> = s
@@ -143,11 +145,55 @@ impl Figure for ScatterFigure<'_> {
                 chart.draw_series(std::iter::once(Circle::new((p.x, p.y), 5, c.filled())))?;
                 if let Some(label) = &p.label {
                     let (px, py) = chart.backend_coord(&(p.x, p.y));
-                    root.draw_text(label, &label_style, (px + 7, py - 4))?;
+                    let (w, h) = root
+                        .estimate_text_size(label, &label_style)
+                        .map(|(w, h)| (w as i32, h as i32))
+                        .unwrap_or((7 * label.chars().count() as i32, 14));
+                    let at = label_spot((px, py), (w, h), &placed);
+                    placed.push((at.0, at.1, at.0 + w, at.1 + h));
+                    root.draw_text(label, &label_style, at)?;
                 }
             }
         }
         style::draw_legend(&legend_area, &legend)?;
         Ok(())
+    }
+}
+
+/// Where a point label of size `(w, h)` pixels goes beside the marker at `p`: the first of
+/// eight spots around it (right above, right below, left above, left below, then twice as far
+/// up and down) whose box overlaps none of `placed`, else the first spot. Returns the box's
+/// top-left corner.
+fn label_spot(p: (i32, i32), (w, h): (i32, i32), placed: &[(i32, i32, i32, i32)]) -> (i32, i32) {
+    let (x, y) = p;
+    let spots = [
+        (x + 7, y - h - 2),
+        (x + 7, y + 2),
+        (x - 7 - w, y - h - 2),
+        (x - 7 - w, y + 2),
+        (x + 7, y - 2 * h - 4),
+        (x + 7, y + h + 4),
+        (x - 7 - w, y - 2 * h - 4),
+        (x - 7 - w, y + h + 4),
+    ];
+    let free = |&(sx, sy): &(i32, i32)| {
+        placed
+            .iter()
+            .all(|&(a, b, c, d)| sx + w <= a || sx >= c || sy + h <= b || sy >= d)
+    };
+    spots.iter().copied().find(free).unwrap_or(spots[0])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::label_spot;
+
+    #[test]
+    fn labels_move_aside_from_placed_ones() {
+        let first = label_spot((100, 100), (40, 12), &[]);
+        assert_eq!(first, (107, 86));
+        let taken = [(first.0, first.1, first.0 + 40, first.1 + 12)];
+        let second = label_spot((102, 101), (40, 12), &taken);
+        assert_eq!(second, (109, 103), "below the first, not on it");
     }
 }
