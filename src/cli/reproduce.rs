@@ -67,24 +67,25 @@ pub fn run(args: &ReproduceArgs) -> anyhow::Result<()> {
     let program = std::env::current_exe().context("the path of this smal binary")?;
     let mut opts = local::LocalOptions::for_cores(args.jobs.map(|j| j as usize));
     opts.progress_every = 30.0;
-    // every sweep of this budget, so that a run another experiment already trained is reused
-    let mut all = Vec::new();
-    for e in Experiment::ALL {
-        all.extend(sweeps(&out, e, args.budget)?);
+    // every sweep of this budget, planned once: a run another experiment already trained is
+    // reused (`--report-only` trains nothing and plans nothing)
+    let mut all: Vec<(Experiment, crate::sweep::Sweep)> = Vec::new();
+    if !args.report_only {
+        for e in Experiment::ALL {
+            all.extend(sweeps(&out, e, args.budget)?.into_iter().map(|s| (e, s)));
+        }
     }
     let clock = Instant::now();
     let mut failed = Vec::new();
     let mut files = Vec::new();
     for exp in exps {
         let started = Instant::now();
-        if !args.report_only {
-            for s in sweeps(&out, exp, args.budget)? {
-                for (name, from) in reuse_finished(&s, &all)? {
-                    eprintln!("{name}: the same run as {} (copied)", from.display());
-                }
-                let r = local::run(&s, &program, &opts, &mut |line| eprintln!("{line}"))?;
-                failed.extend(r.failed.into_iter().map(|(n, _)| n));
+        for (_, s) in all.iter().filter(|(e, _)| *e == exp) {
+            for (name, from) in reuse_finished(s, all.iter().map(|(_, o)| o))? {
+                eprintln!("{name}: the same run as {} (copied)", from.display());
             }
+            let r = local::run(s, &program, &opts, &mut |line| eprintln!("{line}"))?;
+            failed.extend(r.failed.into_iter().map(|(n, _)| n));
         }
         let written = report::report(&out, exp, args.budget)
             .with_context(|| format!("the report of {}", exp.name()))?;

@@ -280,9 +280,12 @@ pub fn sweeps(out: &Path, exp: Experiment, budget: Budget) -> Result<Vec<Sweep>>
 /// the run finished. Experiments share runs: Table 1's both-shares row, Table 2's learned
 /// graph, Figure 4's SMAL bars and Figure 5's λ = 0 are one run per env and seed, and Figure
 /// 3 is Figure 4's Waterworld. Returns (run name, the directory copied) per run filled.
-pub fn reuse_finished(sweep: &Sweep, others: &[Sweep]) -> Result<Vec<(String, PathBuf)>> {
+pub fn reuse_finished<'a>(
+    sweep: &Sweep,
+    others: impl IntoIterator<Item = &'a Sweep>,
+) -> Result<Vec<(String, PathBuf)>> {
     let mut done: std::collections::HashMap<String, PathBuf> = Default::default();
-    for o in others.iter().filter(|o| o.out != sweep.out) {
+    for o in others.into_iter().filter(|o| o.out != sweep.out) {
         for r in &o.runs {
             if o.status(r)? == Status::Done {
                 done.entry(r.identity()?).or_insert_with(|| o.dir(r));
