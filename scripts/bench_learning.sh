@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # A learning benchmark (not a test): one algorithm on one env for a fixed budget and 3 seeds
-# (2 at a time, one thread each), then the deterministic policy of each run evaluated on 10
+# (2 at a time, one thread each; JOBS=3: all three at once), then the deterministic policy of each run evaluated on 10
 # episodes, against the zero and random policies. Keeps each run's episodes.csv and text curve
 # and writes summary.txt and summary.json (env, algo, steps, seeds, final_mean, final_std and
 # the task metrics by name: the env's `task/<name>` columns, e.g. forward_speed, captures,
@@ -46,8 +46,12 @@ one_seed() {
   $smal eval "$dir" --episodes 10 --seed 1000 --out "$dir/eval.tmp.csv" > "$runs/eval_$seed.txt"
   mv "$dir/eval.tmp.csv" "$dir/eval.csv"
 }
-one_seed 0 & one_seed 1 & wait
-one_seed 2
+if [ "${JOBS:-2}" -ge 3 ]; then
+  one_seed 0 & one_seed 1 & one_seed 2 & wait
+else
+  one_seed 0 & one_seed 1 & wait
+  one_seed 2
+fi
 for seed in 0 1 2; do
   dir=$(ls -d "$runs"/"${env}"__"${algo}"__"${seed}"__* | head -1)
   cp "$dir/episodes.csv" "$out/episodes_seed$seed.csv"

@@ -179,8 +179,9 @@ impl Default for PgConfig {
 pub struct SmalConfig {
     /// the defaults the table starts from: `default` (learning defaults) or `paper` (A.2)
     pub preset: Preset,
-    /// `pg` (on-policy score function, default: it learned best per CPU second on the three
-    /// paper envs, see `docs/algorithms/smal.md`) or `ac` (replay actor-critic)
+    /// `pg` (on-policy score function, the default: it learned best per CPU second on
+    /// Multi-Walker and Multi-Ant, see `docs/algorithms/smal.md`) or `ac` (replay
+    /// actor-critic, the `waterworld` preset's: `pg` did not pass the zero policy there)
     pub learner: Learner,
     /// message normalisation: `mean` (default) · `sum` · `weighted`
     pub message_norm: MessageNorm,
@@ -405,10 +406,15 @@ impl SmalConfig {
         }
     }
 
-    /// Waterworld's preset: the learning defaults (see `docs/results.md`, tuning record).
+    /// Waterworld's preset: the learning defaults with the `ac` learner. With `pg` the
+    /// pursuers caught 2.5-4 food per episode at 400k steps and stayed below the zero policy;
+    /// with `ac` (twin critics, learned α, 256 every 4 env steps) one seed passed it at 300k
+    /// and caught 24 per episode at 450k (see `docs/results.md`, tuning record). `ac` costs
+    /// about 8 times `pg`'s CPU per env step here.
     pub fn waterworld() -> Self {
         Self {
             preset: Preset::Waterworld,
+            learner: Learner::Ac,
             ..Self::learning()
         }
     }
