@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # A learning benchmark (not a test): one algorithm on one env for a fixed budget and 3 seeds
-# (2 at a time, one thread each; JOBS=3: all three at once), then the deterministic policy of each run evaluated on 10
-# episodes, against the zero and random policies. Keeps each run's episodes.csv and text curve
+# (2 at a time, one thread each; JOBS=3: all three at once; SEEDS: a subset), then the
+# deterministic policy of each run evaluated on 10 episodes, against the zero and random
+# policies. Keeps each run's episodes.csv and text curve
 # and writes summary.txt and summary.json (env, algo, steps, seeds, final_mean, final_std and
 # the task metrics by name: the env's `task/<name>` columns, e.g. forward_speed, captures,
 # package_distance, of the last 20 training episodes under "task" and of the evaluation
@@ -46,13 +47,16 @@ one_seed() {
   $smal eval "$dir" --episodes 10 --seed 1000 --out "$dir/eval.tmp.csv" > "$runs/eval_$seed.txt"
   mv "$dir/eval.tmp.csv" "$dir/eval.csv"
 }
-if [ "${JOBS:-2}" -ge 3 ]; then
-  one_seed 0 & one_seed 1 & one_seed 2 & wait
-else
-  one_seed 0 & one_seed 1 & wait
-  one_seed 2
-fi
-for seed in 0 1 2; do
+# the seeds to train here ($SEEDS, default "0 1 2"), $JOBS (default 2) at a time; the summary
+# covers every seed whose evaluation is in OUT_DIR, so seeds trained in separate sessions (on
+# the same commit) add up: e.g. SEEDS="0 1" today, SEEDS=2 tomorrow
+read -r -a seeds <<< "${SEEDS:-0 1 2}"
+jobs_at_once="${JOBS:-2}"
+for ((i = 0; i < ${#seeds[@]}; i += jobs_at_once)); do
+  for seed in "${seeds[@]:i:jobs_at_once}"; do one_seed "$seed" & done
+  wait
+done
+for seed in "${seeds[@]}"; do
   dir=$(ls -d "$runs"/"${env}"__"${algo}"__"${seed}"__* | head -1)
   cp "$dir/episodes.csv" "$out/episodes_seed$seed.csv"
   cp "$dir/updates.csv" "$out/updates_seed$seed.csv"
@@ -84,7 +88,9 @@ def task(eps):
     m["episode_length"] = st.mean(L)
     m["edges"] = st.mean(float(e["edges"]) for e in eps)
     return m
-seeds, finals, per_seed = [0, 1, 2], [], []
+import glob, re
+seeds = sorted(int(re.search(r"eval_seed(\d+)\.csv$", p).group(1)) for p in glob.glob(f"{out}/eval_seed*.csv"))
+finals, per_seed = [], []
 for s in seeds:
     ev_rows = rows(f"{out}/eval_seed{s}.csv")
     ev = [float(r["team_return"]) for r in ev_rows]

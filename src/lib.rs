@@ -20,6 +20,7 @@
 //! | [`sweep`] | sweep files expanded into runs, run here or as a Slurm job array, results gathered |
 //! | [`reproduce`] | the paper's experiments (Tables 1-2, Figures 3-6) as bundled sweeps at three budgets, and their reports |
 //! | [`plot`] | figures from files: learning curves of run directories (`smal plot`), bar, scatter and graph charts, PNG and SVG |
+//! | [`config_file`] | config files as written: keys located by line, values TOML lets through refused, "did you mean" for unknown names |
 //! | [`cli`] | the `smal` command line (the only place that uses `anyhow`) |
 //!
 //! Data flows from a model file (a path, or a bundled name) through [`mujoco::Model::load`] to
@@ -32,6 +33,7 @@ pub mod agents;
 pub mod algos;
 pub mod bench;
 pub mod cli;
+pub mod config_file;
 pub mod envs;
 pub mod models;
 pub mod mujoco;

@@ -344,6 +344,8 @@ fn sweep_lists_trains_collects_and_writes_a_slurm_script() {
 fn plot_draws_the_curves_of_two_seeds_trained_here() {
     let dir = tempfile::tempdir().unwrap();
     let runs = dir.path().join("runs");
+    // the waterworld preset's ac learner, updating from step 500 so that updates.csv has rows
+    std::fs::write(dir.path().join("c.toml"), "[smal]\nwarmup = 500\n").unwrap();
     for seed in ["0", "1"] {
         let out = smal(
             dir.path(),
@@ -351,6 +353,8 @@ fn plot_draws_the_curves_of_two_seeds_trained_here() {
                 "train",
                 "--env",
                 "waterworld",
+                "--config",
+                "c.toml",
                 "--steps",
                 "2500",
                 "--seed",

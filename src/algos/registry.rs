@@ -188,6 +188,11 @@ impl RunFile {
         let top: toml::Table = text
             .parse()
             .map_err(|e: toml::de::Error| AlgoError::config("toml", e.message().trim()))?;
+        Self::from_table(top)
+    }
+
+    /// A run config file's tables, already parsed (by [`crate::config_file::ConfigFile`]).
+    pub fn from_table(top: toml::Table) -> Result<RunFile> {
         let tables = tables();
         let mut file = RunFile::default();
         for (key, value) in top {
@@ -210,13 +215,18 @@ impl RunFile {
                     file.algo = Some((key, t));
                 }
                 _ => {
+                    let mut known = vec!["run", "env", "algo"];
+                    known.extend(tables.iter().copied());
+                    let hint = crate::config_file::did_you_mean(&key, known)
+                        .map(|m| format!(" (did you mean [{m}]?)"))
+                        .unwrap_or_default();
                     return Err(AlgoError::config(
                         &key,
                         format!(
-                            "unknown table [{key}]: expected [run], [env], [algo] or one of [{}]",
+                            "unknown table{hint}; expected [run], [env], [algo] or one of [{}]",
                             tables.join("], [")
                         ),
-                    ))
+                    ));
                 }
             }
         }

@@ -7,8 +7,9 @@
 
 use super::outln;
 use crate::algos::core::run::Progress;
-use crate::algos::core::{Algorithm, EpisodeRow, RunSpec};
+use crate::algos::core::{AlgoError, Algorithm, EpisodeRow, RunSpec};
 use crate::algos::registry::{self, RunFile};
+use crate::config_file::{friendlier, ConfigFile};
 use crate::record::run_state::{self, RunLock};
 use anyhow::{bail, Context};
 use std::io::IsTerminal;
@@ -54,11 +55,6 @@ pub fn algo_name(s: &str) -> Result<String, String> {
         .map_err(|e| e.to_string())
 }
 
-/// Parses a run config file: unknown tables and unknown keys are errors that name them.
-pub fn parse_file(text: &str) -> anyhow::Result<RunFile> {
-    Ok(RunFile::parse(text)?)
-}
-
 struct Bar {
     bar: Option<indicatif::ProgressBar>,
 }
@@ -95,30 +91,65 @@ struct Plan {
     spec: RunSpec<toml::Table>,
     /// the run's `config.toml`: `[run]`, `[env]` and the resolved algorithm table
     config_toml: String,
+    /// the config file it came from, if any
+    source: Option<ConfigFile>,
+    /// the file's name for the algorithm's table (`smal`, `algo`, …)
+    section: String,
 }
 
 impl Plan {
     /// The trainer (a bad config or an env the algorithm cannot run fails here, before the
     /// run directory is made).
     fn build(self) -> anyhow::Result<(Box<dyn Algorithm>, String)> {
-        Ok((
-            self.kind.fresh(self.spec).context("train")?,
-            self.config_toml,
-        ))
+        let tr = self
+            .kind
+            .fresh(self.spec)
+            .map_err(|e| locate(e, self.source.as_ref(), &self.section, "train"))?;
+        Ok((tr, self.config_toml))
+    }
+}
+
+/// An error of a config value, at its line of `source` when the config came from a file: the
+/// algorithm's keys are looked up in table `section` (the file's name for it), the env's in
+/// `[env]`. Other errors, and every error of a run without a file, get `context`.
+pub fn locate(
+    err: AlgoError,
+    source: Option<&ConfigFile>,
+    section: &str,
+    context: &str,
+) -> anyhow::Error {
+    let Some(src) = source else {
+        return anyhow::Error::from(err).context(context.to_string());
+    };
+    match &err {
+        AlgoError::Config { key, message } => {
+            src.value_error(section, key, &friendlier(message)).into()
+        }
+        AlgoError::Env(crate::envs::EnvError::Config { key, message }) => {
+            src.value_error("env", key, &friendlier(message)).into()
+        }
+        _ => anyhow::Error::from(err).context(context.to_string()),
     }
 }
 
 /// The fresh run of `args`: reads the config file and resolves the algorithm's table.
 fn plan(args: &TrainArgs, steps: u64) -> anyhow::Result<Plan> {
-    let file = match &args.config {
-        Some(p) => {
-            let text = std::fs::read_to_string(p)
-                .with_context(|| format!("cannot read {}", p.display()))?;
-            parse_file(&text).with_context(|| format!("config {}", p.display()))?
-        }
+    let source = args.config.as_deref().map(ConfigFile::read).transpose()?;
+    let file = match &source {
+        Some(src) => RunFile::from_table(src.table.clone()).map_err(|e| match e {
+            // an unknown or doubled table: the error's key is the table's name
+            AlgoError::Config { key, message } => {
+                anyhow::Error::from(src.value_error(&key, "", &message))
+            }
+            e => e.into(),
+        })?,
         None => RunFile::default(),
     };
     let kind = registry::find(&args.algo)?;
+    let section = match &file.algo {
+        Some((name, _)) => name.clone(),
+        None => kind.table().to_string(),
+    };
     let table = match file.algo {
         Some((name, t)) if name == "algo" || name == kind.table() => t,
         Some((name, _)) => bail!(
@@ -130,7 +161,7 @@ fn plan(args: &TrainArgs, steps: u64) -> anyhow::Result<Plan> {
     };
     let resolved = kind
         .resolve(&args.env, &table)
-        .with_context(|| format!("config [{}]", kind.table()))?;
+        .map_err(|e| locate(e, source.as_ref(), &section, &format!("config [{section}]")))?;
     let spec = RunSpec {
         env: args.env.clone(),
         env_toml: toml::to_string(&file.env)?,
@@ -151,6 +182,8 @@ fn plan(args: &TrainArgs, steps: u64) -> anyhow::Result<Plan> {
         kind,
         spec,
         config_toml: toml::to_string(&saved)?,
+        source,
+        section,
     })
 }
 
@@ -217,9 +250,19 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
         return resumed(&bar, tr.as_ref(), dir);
     }
     if let Some(dir) = &args.run_dir {
-        std::fs::create_dir_all(dir).with_context(|| format!("create {}", dir.display()))?;
-        let _lock = lock(dir)?;
+        // the config is checked, and a new directory's trainer built, before anything is made
+        // on disk
         let plan = plan(args, steps)?;
+        if !dir.exists() {
+            let (mut tr, config_toml) = plan.build()?;
+            std::fs::create_dir_all(dir).with_context(|| format!("create {}", dir.display()))?;
+            let _lock = lock(dir)?;
+            outln!("run directory {} (fresh)", dir.display());
+            outln!("config:\n{config_toml}");
+            registry::train_fresh(dir, tr.as_mut(), &config_toml, &mut bar).context("train")?;
+            return finish(&bar, tr.as_ref(), dir);
+        }
+        let _lock = lock(dir)?;
         check_same_run(dir, &plan.config_toml)?;
         if let Some(done) = run_state::read_done(dir)? {
             outln!(

@@ -116,12 +116,21 @@ impl SweepFile {
 
     /// Parses `text`, the sweep file at `path` (which names errors and anchors `base`).
     pub fn parse(path: &Path, text: &str) -> Result<SweepFile> {
-        let top: toml::Table = text
-            .parse()
-            .map_err(|e: toml::de::Error| SweepError::Syntax {
+        // line and column of a syntax error; nan, inf and integers beyond 64 bits refused
+        let top = crate::config_file::ConfigFile::parse(path, text.to_string())
+            .map_err(|e| SweepError::Syntax {
                 path: path.to_path_buf(),
-                message: e.to_string().trim().to_string(),
-            })?;
+                message: match e {
+                    crate::config_file::ConfigFileError::Syntax {
+                        line,
+                        column,
+                        message,
+                        ..
+                    } => format!("line {line}, column {column}: {message}"),
+                    e => e.to_string(),
+                },
+            })?
+            .table;
         let algo_tables = registry::tables();
         let name = path
             .file_stem()

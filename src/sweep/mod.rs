@@ -58,14 +58,14 @@ pub enum SweepError {
         message: String,
     },
     /// The algorithm or env of one run refuses its merged config.
-    #[error("{path}: run {run}: {source}")]
+    #[error("{path}: run {run}: {refusal}")]
     Run {
         /// the sweep file
         path: PathBuf,
         /// the run's name
         run: String,
-        /// the refusal
-        source: Box<crate::algos::core::AlgoError>,
+        /// the refusal (in the message, not a `source`: it would be printed twice)
+        refusal: Box<crate::algos::core::AlgoError>,
     },
     /// A run directory holds another run than the sweep's.
     #[error("{dir}: {message}")]

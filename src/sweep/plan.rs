@@ -303,7 +303,7 @@ impl Sweep {
                     let run_err = |source| SweepError::Run {
                         path: file.path.clone(),
                         run: first.clone(),
-                        source: Box::new(source),
+                        refusal: Box::new(source),
                     };
                     let env_text = toml::to_string(&env_table).unwrap_or_default();
                     check_env(env, &env_text, &mut checked_env).map_err(run_err)?;

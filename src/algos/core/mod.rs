@@ -11,6 +11,7 @@ pub mod algorithm;
 pub mod config;
 pub mod error;
 pub mod eval;
+pub mod memory;
 pub mod normalize;
 pub mod observer;
 pub mod run;

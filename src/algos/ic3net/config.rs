@@ -137,6 +137,7 @@ impl Ic3netConfig {
             ("checkpoint_every", self.checkpoint_every),
             ("log_every", self.log_every),
         ])?;
+        crate::algos::core::config::at_most(16_384, &[("hidden", self.hidden)])?;
         crate::algos::core::config::in_unit_interval(&[("gamma", self.gamma)])?;
         if !(0.0..1.0).contains(&self.rms_alpha) {
             return bad("rms_alpha", "must be in [0, 1)");

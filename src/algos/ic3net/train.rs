@@ -20,6 +20,7 @@ use super::config::Ic3netConfig;
 use super::losses::{sequence_loss, LossCoefs, SeqStats, SeqStep};
 use super::networks::{build, Net, StepCache, StepInput};
 use super::Result;
+use crate::algos::core::memory::{self, RECORD_OVERHEAD};
 use crate::algos::core::normalize::{RewardScale, RunningStats};
 use crate::algos::core::AlgoError;
 use crate::algos::core::{EpisodeRow, Metrics, NullObserver, Observer, UpdateRow};
@@ -83,6 +84,16 @@ impl Trainer {
         let env_cfg = (!spec.env_toml.trim().is_empty()).then_some(spec.env_toml.as_str());
         let env = registry::make(&spec.env, env_cfg)?;
         let es = env.spec().clone();
+        // an env step's numbers (f64 and f32 alike counted as 8 bytes): each agent's o, u,
+        // log π, r, value, advantage and done, and its recurrent state
+        let per_step = es.max_agents * 8 * (es.obs_dim + es.act_dim + 5)
+            + es.max_agents * 2 * 4 * spec.algo.hidden;
+        memory::check(
+            "batch_steps",
+            "env steps",
+            spec.algo.batch_steps,
+            per_step + RECORD_OVERHEAD,
+        )?;
         let mut init_rng = ChaCha8Rng::seed_from_u64(copy_seed(spec.seed, u64::MAX));
         let (net, params) =
             build::<f32, _>(es.obs_dim, es.act_dim, spec.algo.hidden, &mut init_rng)?;

@@ -210,6 +210,17 @@ impl MaddpgConfig {
         ])?;
         crate::algos::core::config::in_unit_interval(&[("gamma", self.gamma)])?;
         crate::algos::core::config::in_unit_interval(&[("tau", self.tau)])?;
+        crate::algos::core::config::at_most(16_384, &[("hidden", self.hidden)])?;
+        if self.batch > self.buffer {
+            return Err(AlgoError::config(
+                "batch",
+                format!(
+                    "must be at most buffer ({}): an update samples batch agent transitions \
+                     from the replay, got {}",
+                    self.buffer, self.batch
+                ),
+            ));
+        }
         let positive = |v: f64| v > 0.0 && v.is_finite();
         if self.clip != Clip::None && !positive(self.max_grad_norm) {
             return bad("max_grad_norm", "must be > 0 when clipping");

@@ -23,6 +23,7 @@ use super::losses::{
 };
 use super::networks::{build, Arch, Group};
 use super::Result;
+use crate::algos::core::memory::{self, RECORD_OVERHEAD};
 use crate::algos::core::normalize::RunningStats;
 use crate::algos::core::AlgoError;
 use crate::algos::core::{EpisodeRow, Metrics, Observer, UpdateRow};
@@ -115,6 +116,10 @@ impl Trainer {
             &mut init_rng,
         )?;
         let c = &spec.algo;
+        // an agent transition's numbers (f32): o, o', u, log π, r, done
+        let per_agent =
+            4 * (2 * es.obs_dim + es.act_dim + 3) + RECORD_OVERHEAD / es.max_agents.max(1);
+        memory::check("buffer", "agent transitions", c.buffer, per_agent)?;
         let g = groups.len();
         Ok(Self {
             env,

@@ -527,8 +527,46 @@ impl SmalConfig {
                 &format!("must be 0 or inside the policy's σ range ({lo:.4}, {hi:.4})"),
             );
         }
-        if self.lambda < 0.0 || self.alpha < 0.0 || self.epsilon < 0.0 {
-            return bad("lambda/alpha/epsilon", "must be ≥ 0");
+        use crate::algos::core::config::{at_most, non_negative, positive};
+        non_negative(&[
+            ("lambda", self.lambda),
+            ("alpha", self.alpha),
+            ("epsilon", self.epsilon),
+            ("edge_eps", self.edge_eps),
+            ("init_std", self.init_std),
+            ("init_sigma", self.init_sigma),
+            ("pg.entropy_coef", self.pg.entropy_coef),
+            ("max_grad_norm", self.max_grad_norm),
+        ])?;
+        positive(&[
+            ("lr_policy", self.lr_policy),
+            ("lr_critic", self.lr_critic),
+            ("lr_graph", self.lr_graph),
+        ])?;
+        crate::algos::core::config::in_unit_interval(&[
+            ("pg.gae_lambda", self.pg.gae_lambda),
+            ("pg.clip", self.pg.clip),
+        ])?;
+        // widths beyond these do not fit a CPU trainer: a 16 384-unit layer is a 2 GiB matrix
+        at_most(
+            16_384,
+            &[
+                ("h_dim", self.h_dim),
+                ("m_dim", self.m_dim),
+                ("g_dim", self.g_dim),
+                ("hidden", self.hidden),
+            ],
+        )?;
+        at_most(1 << 20, &[("shards", self.shards)])?;
+        if self.learner == Learner::Ac && self.batch > self.buffer {
+            return bad(
+                "batch",
+                &format!(
+                    "must be at most buffer ({}): an update samples batch agent transitions \
+                     from the replay, got {}",
+                    self.buffer, self.batch
+                ),
+            );
         }
         if !(self.lr_alpha > 0.0 && self.lr_alpha.is_finite()) {
             return bad("lr_alpha", "must be a finite number > 0");

@@ -23,6 +23,7 @@ use super::config::{GraphKind, Learner, SmalConfig};
 use super::losses::{critic_input, loss_with, Batch, LossCaches, LossStats};
 use super::networks::{build, messages, shared_rewards, Arch, Layout, PolicyHead, Stores};
 use super::Result;
+use crate::algos::core::memory::{self, RECORD_OVERHEAD};
 use crate::algos::core::normalize::{RewardScale, RunningStats};
 use crate::algos::core::{EpisodeRow, Metrics, Observer, UpdateRow};
 use crate::algos::replay::{Replay, StepRecord};
@@ -124,6 +125,20 @@ impl Trainer {
             Learner::Ac => c.buffer,
             Learner::Pg => usize::MAX,
         };
+        // an agent transition's numbers (f32): o, o', u, log π, r, done, h, h', m, m̄, m̄' and
+        // its row of the acted graph, the source graph and the gate noise
+        let per_agent = 4 * (2 * es.obs_dim + es.act_dim + 3 + 2 * c.h_dim + 3 * c.m_dim)
+            + 4 * 3 * es.max_agents;
+        let per_agent = per_agent + RECORD_OVERHEAD / es.max_agents.max(1);
+        match c.learner {
+            Learner::Ac => memory::check("buffer", "agent transitions", c.buffer, per_agent)?,
+            Learner::Pg => memory::check(
+                "pg.rollout",
+                "env steps",
+                c.pg.rollout,
+                per_agent * es.max_agents,
+            )?,
+        }
         Ok(Self {
             env,
             arch,

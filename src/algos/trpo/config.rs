@@ -230,6 +230,7 @@ impl TrpoConfig {
             ("checkpoint_every", self.checkpoint_every),
             ("log_every", self.log_every),
         ])?;
+        crate::algos::core::config::at_most(16_384, &[("hidden", self.hidden)])?;
         crate::algos::core::config::in_unit_interval(&[
             ("gamma", self.gamma),
             ("lambda", self.lambda),

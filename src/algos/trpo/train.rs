@@ -34,6 +34,7 @@ use super::config::{Baseline, Sharing, TrpoConfig};
 use super::losses::{entropy, kl, log_prob, policy_forward, surrogate, value_loss};
 use super::networks::{build, Arch, Group};
 use super::Result;
+use crate::algos::core::memory::{self, RECORD_OVERHEAD};
 use crate::algos::core::normalize::{RewardScale, RunningStats};
 use crate::algos::core::AlgoError;
 use crate::algos::core::{EpisodeRow, Metrics, Observer, UpdateRow};
@@ -112,6 +113,15 @@ impl Trainer {
         let env_cfg = (!spec.env_toml.trim().is_empty()).then_some(spec.env_toml.as_str());
         let env = registry::make(&spec.env, env_cfg)?;
         let es = env.spec().clone();
+        // an env step's numbers (f64 and f32 alike counted as 8 bytes): each agent's o, u,
+        // log π, r, value, advantage and done
+        let per_step = es.max_agents * 8 * (es.obs_dim + es.act_dim + 5);
+        memory::check(
+            "batch",
+            "env steps",
+            spec.algo.batch,
+            per_step + RECORD_OVERHEAD,
+        )?;
         if spec.algo.sharing == Sharing::Centralised && !es.fixed_agents {
             return Err(AlgoError::config(
                 "sharing",
