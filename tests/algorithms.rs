@@ -364,6 +364,7 @@ fn episode_header(terms: &[String], task: &[String]) -> String {
     h.extend(terms.iter().map(|t| format!("reward/{t}")));
     h.extend(task.iter().map(|t| format!("task/{t}")));
     h.push("edges".into());
+    h.push("physics_faults".into());
     h.join(",")
 }
 
@@ -546,7 +547,13 @@ fn smoke(kind: &dyn AlgoKind, c: &Case, v: &Variant, env: &str, env_table: &str)
     let task_cols: Vec<String> = task.iter().map(|t| format!("task/{t}")).collect();
     assert_eq!(
         eval_csv.lines().next(),
-        Some(format!("episode,length,team_return,{},edges", task_cols.join(",")).as_str()),
+        Some(
+            format!(
+                "episode,length,team_return,{},edges,physics_faults",
+                task_cols.join(",")
+            )
+            .as_str()
+        ),
         "eval {what}: the task metrics as columns"
     );
     for t in &task {

@@ -48,20 +48,21 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
     for name in &ev.task_names {
         csv.push_str(&format!(",task/{name}"));
     }
-    csv.push_str(",edges\n");
-    for (k, (((r, e), l), task)) in ev
+    csv.push_str(",edges,physics_faults\n");
+    for (k, ((((r, e), l), task), f)) in ev
         .returns
         .iter()
         .zip(&ev.edges)
         .zip(&ev.lengths)
         .zip(&ev.task)
+        .zip(&ev.physics_faults)
         .enumerate()
     {
         csv.push_str(&format!("{k},{l},{r:?}"));
         for v in task {
             csv.push_str(&format!(",{v:?}"));
         }
-        csv.push_str(&format!(",{e:?}\n"));
+        csv.push_str(&format!(",{e:?},{f}\n"));
     }
     crate::record::atomic_write(&out, csv.as_bytes())?;
     outln!("{algo} checkpoint {} (step {step})", ckpt.display());
@@ -75,6 +76,13 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
     );
     for ((name, m), sd) in ev.task_names.iter().zip(&ev.task_mean).zip(&ev.task_std) {
         outln!("  task/{name}: {m:.4} ± {sd:.4}");
+    }
+    let faults = ev.physics_faults.iter().filter(|&&f| f > 0).count();
+    if faults > 0 {
+        outln!(
+            "warning: the physics blew up in {faults} of {} episodes (they were truncated)",
+            args.episodes
+        );
     }
     outln!("per-episode CSV {}", out.display());
     Ok(())

@@ -13,6 +13,8 @@ pub struct EvalSummary {
     pub edges: Vec<f64>,
     /// episode lengths
     pub lengths: Vec<usize>,
+    /// physics blow-ups per episode (0 or 1: a blow-up truncates the episode)
+    pub physics_faults: Vec<u64>,
     /// names of the env's task metrics (the `task/<name>` columns)
     pub task_names: Vec<String>,
     /// the task metrics of each episode, shape (episodes, n_task), units of the env's spec
@@ -35,9 +37,10 @@ pub struct EvalSummary {
 /// `copy_seed(seed, k)`; the trainer's state is left as it was.
 pub fn evaluate(tr: &mut dyn Algorithm, episodes: usize, seed: u64) -> Result<EvalSummary> {
     let (mut returns, mut edges, mut lengths) = (Vec::new(), Vec::new(), Vec::new());
-    let mut task = Vec::new();
+    let (mut task, mut physics_faults) = (Vec::new(), Vec::new());
     for k in 0..episodes as u64 {
         let row = tr.eval_episode(seed, k)?;
+        physics_faults.push(row.physics_faults);
         returns.push(row.team_return);
         edges.push(row.edges);
         lengths.push(row.length);
@@ -53,6 +56,7 @@ pub fn evaluate(tr: &mut dyn Algorithm, episodes: usize, seed: u64) -> Result<Ev
         returns,
         edges,
         lengths,
+        physics_faults,
         task_names,
         task,
         task_mean,

@@ -24,6 +24,9 @@ pub struct EpisodeRow {
     pub task: Vec<f64>,
     /// mean over steps of the number of non-zero edges (0 without a graph)
     pub edges: f64,
+    /// steps on which the physics blew up (a non-finite state, or MuJoCo's bad qpos, qvel or
+    /// qacc): 0 or 1, since a blow-up truncates the episode
+    pub physics_faults: u64,
 }
 
 /// Named scalars of one update, in the order of the algorithm's

@@ -72,7 +72,8 @@ pub fn steps_per_second(last: &mut Option<(std::time::Instant, u64)>, step: u64)
 }
 
 /// Columns of `episodes.csv` for an env with these reward terms and task metrics:
-/// `episode,step,length,team_return,agent_return,reward/<term>…,task/<name>…,edges`.
+/// `episode,step,length,team_return,agent_return,reward/<term>…,task/<name>…,edges,
+/// physics_faults`.
 pub fn episode_header(terms: &[String], task: &[String]) -> Vec<String> {
     let mut h: Vec<String> = ["episode", "step", "length", "team_return", "agent_return"]
         .iter()
@@ -81,6 +82,7 @@ pub fn episode_header(terms: &[String], task: &[String]) -> Vec<String> {
     h.extend(terms.iter().map(|t| format!("reward/{t}")));
     h.extend(task.iter().map(|t| format!("task/{t}")));
     h.push("edges".into());
+    h.push("physics_faults".into());
     h
 }
 
@@ -165,6 +167,8 @@ struct RunFiles<'p> {
     log_every: u64,
     /// the env's task-metric names, for the log line
     task_names: Vec<String>,
+    /// the physics-fault warning was shown
+    warned_fault: bool,
 }
 
 impl Observer for RunFiles<'_> {
@@ -179,7 +183,19 @@ impl Observer for RunFiles<'_> {
         row.extend(r.terms.iter().map(|&t| fmt_f64(t)));
         row.extend(r.task.iter().map(|&t| fmt_f64(t)));
         row.push(fmt_f64(r.edges));
+        row.push(r.physics_faults.to_string());
         self.episodes.row(&row)?;
+        if r.physics_faults > 0 && !self.warned_fault {
+            // once per run: a model that blows up often would otherwise flood the log
+            self.warned_fault = true;
+            self.progress.line(&format!(
+                "warning: the physics blew up in episode {} (it ended at env step {}): a \
+                 non-finite state or MuJoCo's bad qpos/qvel/qacc; the episode was truncated \
+                 and training goes on. Column physics_faults of episodes.csv counts them; \
+                 this warning is not repeated",
+                r.episode, r.step
+            ));
+        }
         self.last_ep = Some(r.clone());
         Ok(())
     }
@@ -288,6 +304,7 @@ pub fn drive(
         last_sps: 0.0,
         log_every: tr.log_every(),
         task_names,
+        warned_fault: false,
     };
     tr.train(&mut files)
 }

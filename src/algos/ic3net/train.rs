@@ -214,6 +214,7 @@ impl Trainer {
         let mut ended: Vec<Vec<bool>> = Vec::new();
         let (mut team, mut terms, mut links) = (0.0, vec![0.0; n_terms], 0.0);
         let mut task = vec![0.0; self.env.spec().task_metrics.len()];
+        let mut faults = 0u64;
         let mut seen = std::collections::BTreeSet::new();
         let log_std: Vec<f64> = (0..ad)
             .map(|r| self.params.value(self.net.log_std)[(r, 0)] as f64)
@@ -303,6 +304,7 @@ impl Trainer {
             for (a, b) in task.iter_mut().zip(&step.task) {
                 *a += b;
             }
+            faults += u64::from(step.blowup);
             seen.extend(step.acted.iter().copied());
             let done = step.done();
             let (truncated, next_ids, next_obs) =
@@ -394,6 +396,7 @@ impl Trainer {
             terms,
             task: self.env.spec().episode_task(&task, t_len),
             edges: links / t_len.max(1) as f64,
+            physics_faults: faults,
         };
         Ok(Collected { seq, row, cut })
     }

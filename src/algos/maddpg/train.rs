@@ -588,6 +588,7 @@ impl Trainer {
         for (s, t) in self.ep.task.iter_mut().zip(&step.task) {
             *s += t;
         }
+        self.ep.faults += u64::from(step.blowup);
         self.ep.agents_seen.extend(acted.iter().copied());
         Ok((rec, step.done()))
     }
@@ -603,6 +604,7 @@ impl Trainer {
             agent_return: self.ep.team_return / agents,
             terms: self.ep.terms.clone(),
             task: self.env.spec().episode_task(&self.ep.task, self.ep.t),
+            physics_faults: self.ep.faults,
             edges: 0.0,
         }
     }
@@ -769,6 +771,8 @@ struct Episode {
     terms: Vec<f64>,
     /// Σ over steps of each task metric ([`crate::envs::Step::task`]), shape (n_task,)
     task: Vec<f64>,
+    /// steps whose physics blew up
+    faults: u64,
     agents_seen: std::collections::BTreeSet<AgentId>,
 }
 

@@ -831,6 +831,7 @@ impl Trainer {
         for (s, t) in self.ep.task.iter_mut().zip(&step.task) {
             *s += t;
         }
+        self.ep.faults += u64::from(step.blowup);
         self.ep.edges += self.arch.edge_count(&v_acted) as f64;
         self.ep.agents_seen.extend(acted.iter().copied());
         self.ep.h = h_next;
@@ -863,6 +864,7 @@ impl Trainer {
             agent_return: self.ep.team_return / agents,
             terms: self.ep.terms.clone(),
             task: self.env.spec().episode_task(&self.ep.task, self.ep.t),
+            physics_faults: self.ep.faults,
             edges: self.ep.edges / self.ep.t.max(1) as f64,
         }
     }
@@ -938,6 +940,8 @@ struct Episode {
     terms: Vec<f64>,
     /// Σ over steps of each task metric ([`crate::envs::Step::task`]), shape (n_task,)
     task: Vec<f64>,
+    /// steps whose physics blew up
+    faults: u64,
     edges: f64,
     agents_seen: std::collections::BTreeSet<AgentId>,
 }
