@@ -18,11 +18,14 @@
 extern void _mjPRIVATE__set_tls_error_fn(void (*h)(const char*));
 extern void (*_mjPRIVATE__get_tls_error_fn(void))(const char*);
 extern void _mjPRIVATE__set_tls_warning_fn(void (*h)(const char*));
+extern void (*_mjPRIVATE__get_tls_warning_fn(void))(const char*);
 
 static _Thread_local jmp_buf* smal_jmp = NULL;
 static _Thread_local char smal_errbuf[SMAL_ERRBUF_SIZE];
 static _Thread_local char smal_warnbuf[SMAL_ERRBUF_SIZE];
 static _Thread_local int smal_warncount = 0;
+static _Thread_local char smal_loadlog[SMAL_LOADLOG_SIZE];
+static _Thread_local size_t smal_loadlog_len = 0;
 
 static void copy_msg(char* dst, const char* msg) {
   if (!msg) msg = "(no message)";
@@ -47,6 +50,18 @@ static void smal_warning(const char* msg) {
   smal_warncount++;
 }
 
+/* warning hook while a model loads: append the message and a newline to the load log; a message
+ * that no longer fits is dropped (the log stays NUL-terminated) */
+static void smal_collect_warning(const char* msg) {
+  if (!msg) msg = "(no message)";
+  size_t n = strlen(msg);
+  if (smal_loadlog_len + n + 2 > SMAL_LOADLOG_SIZE) return;
+  memcpy(smal_loadlog + smal_loadlog_len, msg, n);
+  smal_loadlog_len += n;
+  smal_loadlog[smal_loadlog_len++] = '\n';
+  smal_loadlog[smal_loadlog_len] = 0;
+}
+
 /* last-resort global error handler: reached only outside every guard */
 static void smal_global_error(const char* msg) {
   fprintf(stderr, "smal: fatal MuJoCo error outside a guarded call: %s\n", msg ? msg : "");
@@ -66,6 +81,25 @@ int smal_take_warning_count(void) {
   smal_warncount = 0;
   return n;
 }
+
+/*
+ * mj_loadXML with the parser's warnings collected. mj_loadXML traps its own errors (the compiler
+ * installs and restores its handlers), so no error hook is set here: a longjmp across its C++
+ * frames would leave its mutex locked. Only the thread-local warning hook is set, so warnings the
+ * XML parser raises before compilation ("XML contains a 'NaN'") land in the load log instead of
+ * the counting global handler; the compiler's own warnings still come back in `error`.
+ */
+mjModel* smal_load_xml(const char* filename, const mjVFS* vfs, char* error, int error_sz) {
+  void (*prev)(const char*) = _mjPRIVATE__get_tls_warning_fn();
+  smal_loadlog_len = 0;
+  smal_loadlog[0] = 0;
+  _mjPRIVATE__set_tls_warning_fn(smal_collect_warning);
+  mjModel* m = mj_loadXML(filename, vfs, error, error_sz);
+  _mjPRIVATE__set_tls_warning_fn(prev);
+  return m;
+}
+
+const char* smal_load_warnings(void) { return smal_loadlog; }
 
 /* run BODY with the error trap set; evaluates to 0, or 1 after a trapped mju_error */
 #define SMAL_GUARDED(BODY)                         \

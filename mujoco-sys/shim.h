@@ -7,6 +7,9 @@
 /* Size of the thread-local buffer that holds the last trapped error message. */
 #define SMAL_ERRBUF_SIZE 1024
 
+/* Size of the thread-local log of the warnings raised while a model loads. */
+#define SMAL_LOADLOG_SIZE 4096
+
 /* Install the process-wide last-resort handlers (idempotent). */
 void smal_install_global_handlers(void);
 
@@ -18,6 +21,13 @@ int smal_take_warning_count(void);
 
 /* The last warning message raised on this thread ("" if none). */
 const char* smal_last_warning(void);
+
+/* mj_loadXML, collecting the warnings MuJoCo raises meanwhile (see smal_load_warnings). Errors
+ * come back in `error` as from mj_loadXML, which traps its own. */
+mjModel* smal_load_xml(const char* filename, const mjVFS* vfs, char* error, int error_sz);
+
+/* The warnings of this thread's last smal_load_xml, one per line ("" if none). */
+const char* smal_load_warnings(void);
 
 /* Guarded engine entries: return 0 on success, 1 if mju_error fired (message in smal_last_error). */
 int smal_step(const mjModel* m, mjData* d, int nstep);

@@ -13,6 +13,18 @@ pub enum MjError {
         /// what MuJoCo (or the URDF reader) said
         message: String,
     },
+    /// A model file, a file it includes or a mesh it references holds a value that smal refuses
+    /// before MuJoCo sees it (see `validate`): a number that is not finite or out of range, a
+    /// reversed range, a mesh face that points past the vertices, a URDF that is not one tree.
+    #[error("{path}: {location}: {problem}")]
+    Invalid {
+        /// the file that holds the defect (the included file or the mesh, not only the model)
+        path: PathBuf,
+        /// where in it: `<geom name="torso"> pos`, `face 3`, `<joint name="knee">`
+        location: String,
+        /// what is wrong, with the bad value and the line where known
+        problem: String,
+    },
     /// The run-time library is not the version the bindings were made for.
     #[error("libmujoco reports version {found}, but smal binds MuJoCo 2.2.2 (222): install Debian's libmujoco2.2.2")]
     Version {

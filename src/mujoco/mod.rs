@@ -9,7 +9,10 @@
 //! Every engine call that may raise `mju_error` runs through the C error trap in
 //! `mujoco-sys/shim.c` (setjmp/longjmp, no Rust frame in between): an engine error comes back as
 //! [`MjError::Engine`] and the data is reset, never an exit or a hang on stdin. Names, ids,
-//! lengths and finiteness are checked in Rust before C sees them.
+//! lengths and finiteness are checked in Rust before C sees them; so are model files (`validate`:
+//! MJCF values, URDF trees, OBJ and STL meshes), refused with [`MjError::Invalid`]. MuJoCo's
+//! warnings while loading are kept ([`Model::warnings`]), printed once to stderr, and attached
+//! to the error when loading fails.
 //!
 //! What it does not do: environments, rewards, agents (see [`crate::agents`]).
 
@@ -18,6 +21,7 @@
 mod data;
 mod error;
 mod model;
+mod validate;
 mod vfs;
 
 pub use data::{Contact, Data, Snapshot, WarningCounts};

@@ -1,11 +1,14 @@
 //! Wraps `mjModel`: loading from MJCF or URDF (a file or a [`Vfs`]), names, sizes and the
 //! read-only arrays the environments need.
 
+use super::validate::{self, Files};
 use super::{init, last_error, slice, sys, MjError, Result, Vfs};
+use std::collections::HashSet;
 use std::ffi::{CStr, CString};
 use std::os::raw::c_char;
 use std::path::{Path, PathBuf};
 use std::ptr::NonNull;
+use std::sync::Mutex;
 
 /// Size of the error buffer handed to `mj_loadXML`.
 const ERROR_BUF: usize = 1000;
@@ -216,6 +219,43 @@ impl UrdfInfo {
     }
 }
 
+/// The distinct lines of a warning log, in order, each with its count when it repeats
+/// (`XML contains a 'NaN'. Please check it carefully. (3 times)`).
+fn summarize_warnings(log: &str) -> Vec<String> {
+    let mut seen: Vec<(&str, usize)> = Vec::new();
+    for line in log.lines().map(str::trim).filter(|l| !l.is_empty()) {
+        match seen.iter_mut().find(|(l, _)| *l == line) {
+            Some((_, n)) => *n += 1,
+            None => seen.push((line, 1)),
+        }
+    }
+    seen.into_iter()
+        .map(|(l, n)| {
+            if n > 1 {
+                format!("{l} ({n} times)")
+            } else {
+                l.to_string()
+            }
+        })
+        .collect()
+}
+
+/// Prints each of a loaded model's warnings to stderr, once per model path and warning in this
+/// process (every env loads the model again; one line each is enough).
+fn print_warnings_once(display: &Path, warnings: &[String]) {
+    static PRINTED: Mutex<Option<HashSet<(PathBuf, String)>>> = Mutex::new(None);
+    if warnings.is_empty() {
+        return;
+    }
+    let mut printed = PRINTED.lock().unwrap_or_else(|e| e.into_inner());
+    let printed = printed.get_or_insert_with(HashSet::new);
+    for w in warnings {
+        if printed.insert((display.to_path_buf(), w.clone())) {
+            eprintln!("smal: warning: {}: MuJoCo: {w}", display.display());
+        }
+    }
+}
+
 /// A compiled MuJoCo model (wraps `mjModel`). Read-only, `Send + Sync`: share one between envs.
 pub struct Model {
     ptr: NonNull<sys::mjModel>,
@@ -239,9 +279,12 @@ fn is_urdf(path: &Path) -> bool {
 impl Model {
     /// Loads and compiles an MJCF or URDF file (`mj_loadXML`).
     ///
-    /// Failure is decided by the NULL return only; on success MuJoCo's compiler warnings are
-    /// kept in [`Model::warnings`]. A URDF file is first read with `urdf-rs` (its link tree and
-    /// joint limits are in [`Model::urdf`]), then compiled by MuJoCo.
+    /// The file, its includes and its meshes are checked first ([`MjError::Invalid`] names the
+    /// file, element, attribute and value of a defect). Failure is then decided by the NULL
+    /// return only; MuJoCo's warnings (the XML parser's and the compiler's) are kept in
+    /// [`Model::warnings`] and printed once to stderr, or attached to the error when it fails.
+    /// A URDF file is also read with `urdf-rs` (its link tree and joint limits are in
+    /// [`Model::urdf`]).
     pub fn load(path: impl AsRef<Path>) -> Result<Self> {
         init()?;
         let path = path.as_ref();
@@ -255,7 +298,9 @@ impl Model {
             path: path.to_path_buf(),
             message: "path contains a NUL byte".into(),
         })?;
-        // MuJoCo first, so its own message names what is wrong (missing file, mesh, schema)
+        validate::check_model(&path.to_string_lossy(), path, Files::disk())?;
+        // MuJoCo before urdf-rs, so its own message names what is wrong (missing file, mesh,
+        // schema)
         let mut model = Self::load_raw(&cpath, std::ptr::null(), path)?;
         if is_urdf(path) {
             model.urdf = Some(UrdfInfo::read(path)?);
@@ -264,6 +309,9 @@ impl Model {
     }
 
     /// Loads the file `name` from a virtual file system; `display` names it in messages.
+    ///
+    /// Checked first as [`Model::load`] checks, with files looked up in `vfs` before the disk
+    /// (as MuJoCo looks them up).
     pub fn load_vfs(vfs: &Vfs, name: &str, display: impl AsRef<Path>) -> Result<Self> {
         init()?;
         let display = display.as_ref();
@@ -271,6 +319,7 @@ impl Model {
             path: display.to_path_buf(),
             message: "name contains a NUL byte".into(),
         })?;
+        validate::check_model(name, display, Files::vfs(vfs))?;
         Self::load_raw(&cname, vfs.as_ptr(), display)
     }
 
@@ -289,33 +338,49 @@ impl Model {
         let mut buf = [0 as c_char; ERROR_BUF];
         // SAFETY: name is NUL-terminated; vfs is null or a valid VFS; buf holds ERROR_BUF bytes.
         // mj_loadXML traps its own errors (it installs a handler around compilation), so it runs
-        // unguarded.
+        // without the error trap; smal_load_xml only collects its warnings.
         let raw =
-            unsafe { sys::mj_loadXML(name.as_ptr(), vfs, buf.as_mut_ptr(), ERROR_BUF as i32) };
+            unsafe { sys::smal_load_xml(name.as_ptr(), vfs, buf.as_mut_ptr(), ERROR_BUF as i32) };
         // SAFETY: mj_loadXML NUL-terminates the buffer (it was zeroed, too).
         let message = unsafe { CStr::from_ptr(buf.as_ptr()) }
             .to_string_lossy()
             .trim()
             .to_string();
+        // SAFETY: this thread's NUL-terminated load log, valid until its next smal_load_xml.
+        let log = unsafe { CStr::from_ptr(sys::smal_load_warnings()) }
+            .to_string_lossy()
+            .into_owned();
+        let mut warnings = summarize_warnings(&log);
         match NonNull::new(raw) {
-            None => Err(MjError::Load {
-                path: display.to_path_buf(),
-                message: if message.is_empty() {
-                    "MuJoCo could not compile the model".into()
+            None => {
+                let mut message = if message.is_empty() {
+                    "MuJoCo could not compile the model".to_string()
                 } else {
                     message
-                },
-            }),
-            Some(ptr) => Ok(Model {
-                ptr,
-                path: display.to_path_buf(),
-                warnings: if message.is_empty() {
-                    vec![]
-                } else {
-                    vec![message]
-                },
-                urdf: None,
-            }),
+                };
+                if !warnings.is_empty() {
+                    message.push_str(&format!(
+                        " (MuJoCo warned while loading: {})",
+                        warnings.join("; ")
+                    ));
+                }
+                Err(MjError::Load {
+                    path: display.to_path_buf(),
+                    message,
+                })
+            }
+            Some(ptr) => {
+                if !message.is_empty() {
+                    warnings.push(message);
+                }
+                print_warnings_once(display, &warnings);
+                Ok(Model {
+                    ptr,
+                    path: display.to_path_buf(),
+                    warnings,
+                    urdf: None,
+                })
+            }
         }
     }
 

@@ -63,6 +63,33 @@ impl Vfs {
         self.len() == 0
     }
 
+    /// The bytes of the file MuJoCo finds for `name` (`mj_findFileVFS`): 2.2.2 stores and looks
+    /// up names without their folder and in lower case, so `meshes/Foot.STL` finds `foot.stl`.
+    /// `None` when no file matches (MuJoCo then reads the name from disk).
+    pub fn find(&self, name: &str) -> Option<&[u8]> {
+        let base = name.rsplit(['/', '\\']).next().unwrap_or(name);
+        let key = base.to_ascii_lowercase();
+        if key.is_empty() {
+            return None;
+        }
+        for i in 0..self.len() {
+            let stored = &self.raw.filename[i];
+            let len = stored.iter().position(|&c| c == 0).unwrap_or(stored.len());
+            let matches = len == key.len()
+                && stored[..len]
+                    .iter()
+                    .zip(key.bytes())
+                    .all(|(&c, k)| c as u8 == k);
+            if matches {
+                let size = usize::try_from(self.raw.filesize[i]).unwrap_or(0);
+                // SAFETY: filedata[i] was allocated by mj_makeEmptyFileVFS with filesize[i]
+                // bytes and lives until Drop; `slice` gives an empty slice for a null pointer.
+                return Some(unsafe { super::slice(self.raw.filedata[i] as *const u8, size) });
+            }
+        }
+        None
+    }
+
     pub(crate) fn as_ptr(&self) -> *const sys::mjVFS {
         self.raw.as_ref()
     }
