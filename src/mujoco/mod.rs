@@ -59,6 +59,13 @@ pub fn init() -> Result<()> {
     Ok(())
 }
 
+/// Checks the model file at `path` (MJCF or URDF), every file it includes and every mesh it
+/// references, as [`Model::load`] does before MuJoCo reads it; never calls MuJoCo. `Ok` also
+/// when the file cannot be read or is not XML (MuJoCo reports that itself on load).
+pub fn check_model_file(path: &std::path::Path) -> Result<()> {
+    validate::check_model(&path.to_string_lossy(), path, validate::Files::disk())
+}
+
 /// The version of the loaded library, as `mj_version()` reports it (222 for 2.2.2).
 pub fn library_version() -> i32 {
     // SAFETY: mj_version has no preconditions.
