@@ -127,16 +127,16 @@ fn checkpoint_round_trip_is_bit_identical_and_deterministic() {
         bytes,
         checkpoint::to_bytes(&store, Some(&adam), &meta(&rng)).unwrap()
     );
-    // exactly one metadata key
+    // exactly one metadata key, its JSON led by the checksum
     let (_, header) = safetensors::SafeTensors::read_metadata(&bytes).unwrap();
-    let keys: Vec<_> = header
-        .metadata()
-        .as_ref()
-        .unwrap()
-        .keys()
-        .cloned()
-        .collect();
+    let info = header.metadata().as_ref().unwrap();
+    let keys: Vec<_> = info.keys().cloned().collect();
     assert_eq!(keys, vec!["config".to_string()]);
+    assert!(
+        info["config"].starts_with(r#"{"crc32":""#),
+        "{}",
+        info["config"]
+    );
     // a fresh model with other weights, restored
     let (mut other, _, _, _) = trained(99);
     let mut fresh = Adam::<f32>::new(1e-2);
@@ -202,6 +202,47 @@ fn truncated_corrupted_and_foreign_checkpoints_are_errors() {
     let mut bad = bytes.clone();
     bad[10] ^= 0xff;
     assert!(load(&bad, &mut target, &mut opt).is_err());
+    // one flipped bit anywhere in the tensors' data (the last byte, the first data byte) or in
+    // a value of the metadata JSON is caught by the checksum, before anything is written
+    let n = 8 + u64::from_le_bytes(bytes[..8].try_into().unwrap()) as usize;
+    let text = std::str::from_utf8(&bytes[8..n]).unwrap();
+    let step_at = 8 + text.find(r#"\"step\":3"#).unwrap() + r#"\"step\":"#.len();
+    for at in [bytes.len() - 1, n, step_at] {
+        let mut bad = bytes.clone();
+        bad[at] ^= 0x01;
+        let before = target.clone();
+        let p = dir.path().join("flipped.safetensors");
+        std::fs::write(&p, &bad).unwrap();
+        let e = checkpoint::verify(&p).unwrap_err().to_string();
+        assert!(
+            e.contains("flipped.safetensors") && e.contains("CRC-32"),
+            "byte {at}: {e}"
+        );
+        let e = load(&bad, &mut target, &mut opt).unwrap_err().to_string();
+        assert!(e.contains("CRC-32"), "byte {at}: {e}");
+        assert!(target.ids().all(|id| target.value(id) == before.value(id)));
+    }
+    // a file written before the checksum (only "config") still loads
+    let st = safetensors::SafeTensors::deserialize(&bytes).unwrap();
+    let (_, header) = safetensors::SafeTensors::read_metadata(&bytes).unwrap();
+    let stored = &header.metadata().as_ref().unwrap()["config"];
+    // {"crc32":"01234567", taken out
+    let json = format!("{{{}", &stored[r#"{"crc32":"01234567","#.len()..]);
+    assert!(json.starts_with(r#"{"config":"#), "{json}");
+    let info = std::collections::HashMap::from([("config".to_string(), json)]);
+    let old = safetensors::serialize(st.tensors(), Some(info)).unwrap();
+    let m = load(&old, &mut target, &mut opt).unwrap();
+    assert_eq!(m.step, 3);
+    for id in store.ids() {
+        assert_eq!(store.value(id), target.value(id), "{}", store.name(id));
+    }
+    // and one key more is refused, naming the keys
+    let st = safetensors::SafeTensors::deserialize(&bytes).unwrap();
+    let mut info = header.metadata().clone().unwrap();
+    info.insert("extra".into(), "1".into());
+    let extra = safetensors::serialize(st.tensors(), Some(info)).unwrap();
+    let e = load(&extra, &mut target, &mut opt).unwrap_err().to_string();
+    assert!(e.contains("extra"), "{e}");
     let garbage: Vec<u8> = (0..500u32).map(|i| (i * 37 % 251) as u8).collect();
     assert!(load(&garbage, &mut target, &mut opt).is_err());
     // a valid safetensors file that is not ours (no metadata)

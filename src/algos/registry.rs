@@ -265,14 +265,50 @@ fn mark_done(dir: &Path, tr: &dyn Algorithm) -> Result<()> {
 /// Resumes the run in `dir` from its newest resumable checkpoint, whichever algorithm wrote
 /// it: cuts the metrics files back to the checkpoint's step and trains to `steps` total (or
 /// the stored budget); the `done` marker is removed first and written again at the end.
+///
+/// A checkpoint that fails its integrity checks (`nn::checkpoint::verify`: truncated, a header
+/// that does not parse, a checksum that does not match) or that cannot be restored is skipped
+/// with a warning naming it and why, and the previous one is tried; the metrics files are cut
+/// back to the step of the one used.
 pub fn resume(
     dir: &Path,
     steps: Option<u64>,
     progress: &mut dyn Progress,
 ) -> Result<Box<dyn Algorithm>> {
-    let path = run::last_resumable(dir)?;
+    let mut skipped = Vec::new();
+    let mut found = None;
+    for path in run::resume_candidates(dir)? {
+        match restore_resume_point(&path) {
+            Ok(Some(tr)) => {
+                found = Some((path, tr));
+                break;
+            }
+            // intact, but not a resume point
+            Ok(None) => {}
+            Err(e) => {
+                // the error, led by the file's name unless it names it already
+                let (name, why) = (path.display().to_string(), e.to_string());
+                let why = match why.contains(&name) {
+                    true => why,
+                    false => format!("{name}: {why}"),
+                };
+                progress.line(&format!(
+                    "warning: cannot resume from {why}; trying the previous checkpoint"
+                ));
+                skipped.push(why);
+            }
+        }
+    }
+    let Some((path, mut tr)) = found else {
+        return Err(match skipped.is_empty() {
+            true => run::no_resume_point(dir),
+            false => AlgoError::Checkpoint {
+                path: dir.to_path_buf(),
+                message: format!("no checkpoint to resume from: {}", skipped.join("; ")),
+            },
+        });
+    };
     progress.line(&format!("resuming from {}", path.display()));
-    let mut tr = find(&run::algo_of(&path)?)?.restore(&path)?;
     if let Some(s) = steps {
         tr.set_budget(s);
     }
@@ -280,6 +316,16 @@ pub fn resume(
     run::drive(dir, tr.as_mut(), true, progress)?;
     mark_done(dir, tr.as_ref())?;
     Ok(tr)
+}
+
+/// The trainer in the checkpoint `path` if it is an intact resume point, `None` if it is an
+/// intact checkpoint that is not one.
+fn restore_resume_point(path: &Path) -> Result<Option<Box<dyn Algorithm>>> {
+    let meta = crate::nn::checkpoint::verify(path)?;
+    if !run::resumable_flag(&meta.config) {
+        return Ok(None);
+    }
+    Ok(Some(restore(path)?))
 }
 
 /// The trainer in a checkpoint file, whichever algorithm wrote it.

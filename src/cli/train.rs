@@ -4,6 +4,12 @@
 //! Everything algorithm-specific comes from [`crate::algos::registry`]. A finished run leaves
 //! `done` in its directory; `--resume` and `--run-dir` hold the directory's lock
 //! ([`crate::record::run_state`]) while they train.
+//!
+//! Before anything trains, the output directory (`--out`, `--run-dir`, `--resume`) is tried by
+//! making a file in it; a run directory is never overwritten: `--run-dir` on another run's
+//! directory, or on a directory with files that are no run's, is refused, and `--force`
+//! removes a run directory's old run (only a directory with `config.toml`) to start afresh. A
+//! run that stops for a full disk says so and how to continue.
 
 use super::outln;
 use crate::algos::core::run::Progress;
@@ -13,7 +19,7 @@ use crate::config_file::{friendlier, ConfigFile};
 use crate::record::run_state::{self, RunLock};
 use anyhow::{bail, Context};
 use std::io::IsTerminal;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 /// Arguments of `smal train`.
 #[derive(Debug, clap::Args)]
@@ -46,6 +52,11 @@ pub struct TrainArgs {
     /// --steps, and nothing if its run is done; it must hold a run of this config or none
     #[arg(long, conflicts_with = "out")]
     pub run_dir: Option<PathBuf>,
+    /// with --run-dir: remove the run the directory holds (its config.toml, metrics,
+    /// checkpoints and done marker; other files stay) and start afresh; a directory without
+    /// config.toml that holds other files is still refused
+    #[arg(long, requires = "run_dir")]
+    pub force: bool,
 }
 
 /// A registered algorithm's name, or an error listing them.
@@ -199,7 +210,7 @@ fn agree(have: &toml::Table, want: &toml::Table) -> bool {
 }
 
 /// Refuses a run directory whose `config.toml` is another run's than `config_toml`.
-fn check_same_run(dir: &std::path::Path, config_toml: &str) -> anyhow::Result<()> {
+fn check_same_run(dir: &Path, config_toml: &str) -> anyhow::Result<()> {
     let path = dir.join("config.toml");
     let Ok(text) = std::fs::read_to_string(&path) else {
         return Ok(());
@@ -219,7 +230,7 @@ fn check_same_run(dir: &std::path::Path, config_toml: &str) -> anyhow::Result<()
 }
 
 /// Takes the training lock of `dir`, or says who holds it.
-fn lock(dir: &std::path::Path) -> anyhow::Result<RunLock> {
+fn lock(dir: &Path) -> anyhow::Result<RunLock> {
     RunLock::acquire(dir, std::time::Duration::from_secs(1))?.with_context(|| {
         format!(
             "another smal process is training in {} (it holds {})",
@@ -229,8 +240,81 @@ fn lock(dir: &std::path::Path) -> anyhow::Result<RunLock> {
     })
 }
 
+/// Refuses a directory that holds no run but files that are not a run's or a sweep's (see
+/// [`crate::record::foreign_entries`]; the `--config` file may be one of them).
+fn refuse_foreign(dir: &Path, config: Option<&Path>, force: bool) -> anyhow::Result<()> {
+    let also: Vec<&Path> = config.into_iter().collect();
+    let foreign = crate::record::foreign_entries(dir, &also)?;
+    if foreign.is_empty() {
+        return Ok(());
+    }
+    let shown = foreign
+        .iter()
+        .take(5)
+        .cloned()
+        .collect::<Vec<_>>()
+        .join(", ");
+    let more = match foreign.len() {
+        n if n > 5 => format!(" and {} more", n - 5),
+        _ => String::new(),
+    };
+    bail!(
+        "{} is not a run directory (it has no {}) and holds other files ({shown}{more}); \
+         {}give a new or empty directory",
+        dir.display(),
+        crate::record::CONFIG_FILE,
+        if force {
+            "--force removes only a run directory's run: "
+        } else {
+            ""
+        }
+    )
+}
+
+/// An error of training in `dir` with `context`; one caused by a full disk says where, that
+/// the last complete checkpoint is intact, and how to go on.
+fn explain(e: AlgoError, dir: &Path, context: &str) -> anyhow::Error {
+    match &e {
+        AlgoError::Io { path, source } if source.kind() == std::io::ErrorKind::StorageFull => {
+            anyhow::anyhow!(
+                "{}: no space left on device: the run stopped; its last complete checkpoint in \
+                 {} is intact (checkpoints are written to a temporary file, then renamed); free \
+                 some space, then go on with `smal train --resume {}`",
+                path.display(),
+                dir.display(),
+                dir.display()
+            )
+        }
+        _ => anyhow::Error::from(e).context(context.to_string()),
+    }
+}
+
+/// A fresh run of the trainer `tr` (`config_toml` its config) in `dir`, which exists, holds
+/// no other run and is locked.
+fn fresh_in(
+    dir: &Path,
+    (mut tr, config_toml): (Box<dyn Algorithm>, String),
+    bar: &mut Bar,
+) -> anyhow::Result<()> {
+    outln!("run directory {} (fresh)", dir.display());
+    outln!("config:\n{config_toml}");
+    registry::train_fresh(dir, tr.as_mut(), &config_toml, bar)
+        .map_err(|e| explain(e, dir, "train"))?;
+    finish(bar, tr.as_ref(), dir)
+}
+
+/// Resumes the run in `dir` (locked) to `steps`.
+fn resume_in(dir: &Path, steps: Option<u64>, bar: &mut Bar) -> anyhow::Result<()> {
+    let tr = registry::resume(dir, steps, bar).map_err(|e| explain(e, dir, "resume"))?;
+    resumed(bar, tr.as_ref(), dir)
+}
+
 /// Runs `smal train`.
 pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
+    if args.force && args.run_dir.is_none() {
+        // clap's `requires` lets it through beside --out, which conflicts with --run-dir
+        bail!("--force needs --run-dir DIR: --out always makes a new run directory");
+    }
     let steps = args.steps.unwrap_or(200_000);
     let mut bar = Bar {
         bar: std::io::stderr().is_terminal().then(|| {
@@ -245,25 +329,45 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
         }),
     };
     if let Some(dir) = &args.resume {
+        if !dir.is_dir() {
+            bail!("{}: no such run directory", dir.display());
+        }
+        crate::record::ensure_writable_dir(dir)?;
         let _lock = lock(dir)?;
-        let tr = registry::resume(dir, args.steps, &mut bar).context("resume")?;
-        return resumed(&bar, tr.as_ref(), dir);
+        return resume_in(dir, args.steps, &mut bar);
     }
     if let Some(dir) = &args.run_dir {
         // the config is checked, and a new directory's trainer built, before anything is made
         // on disk
         let plan = plan(args, steps)?;
         if !dir.exists() {
-            let (mut tr, config_toml) = plan.build()?;
-            std::fs::create_dir_all(dir).with_context(|| format!("create {}", dir.display()))?;
+            let built = plan.build()?;
+            crate::record::ensure_writable_dir(dir)?;
             let _lock = lock(dir)?;
-            outln!("run directory {} (fresh)", dir.display());
-            outln!("config:\n{config_toml}");
-            registry::train_fresh(dir, tr.as_mut(), &config_toml, &mut bar).context("train")?;
-            return finish(&bar, tr.as_ref(), dir);
+            return fresh_in(dir, built, &mut bar);
+        }
+        crate::record::ensure_writable_dir(dir)?;
+        let is_run = crate::record::is_run_dir(dir);
+        if !is_run {
+            refuse_foreign(dir, args.config.as_deref(), args.force)?;
         }
         let _lock = lock(dir)?;
-        check_same_run(dir, &plan.config_toml)?;
+        if args.force {
+            // built first: a config that fails leaves the old run in place
+            let built = plan.build()?;
+            if is_run {
+                let removed = crate::record::remove_run(dir)?;
+                outln!(
+                    "--force: removed the run in {} ({})",
+                    dir.display(),
+                    removed.join(", ")
+                );
+            }
+            return fresh_in(dir, built, &mut bar);
+        }
+        if is_run {
+            check_same_run(dir, &plan.config_toml)?;
+        }
         if let Some(done) = run_state::read_done(dir)? {
             outln!(
                 "run {} is done already ({} env steps, {} episodes)",
@@ -273,17 +377,13 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
             );
             return Ok(());
         }
-        if crate::algos::core::run::last_resumable(dir).is_ok() {
-            let tr = registry::resume(dir, Some(steps), &mut bar).context("resume")?;
-            return resumed(&bar, tr.as_ref(), dir);
+        if !crate::algos::core::run::resume_candidates(dir)?.is_empty() {
+            return resume_in(dir, Some(steps), &mut bar);
         }
-        let (mut tr, config_toml) = plan.build()?;
-        outln!("run directory {} (fresh)", dir.display());
-        outln!("config:\n{config_toml}");
-        registry::train_fresh(dir, tr.as_mut(), &config_toml, &mut bar).context("train")?;
-        return finish(&bar, tr.as_ref(), dir);
+        return fresh_in(dir, plan.build()?, &mut bar);
     }
     let (mut tr, config_toml) = plan(args, steps)?.build()?;
+    crate::record::ensure_writable_dir(&args.out)?;
     let now = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
         .map(|d| d.as_secs())
@@ -292,12 +392,13 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
     let dir = crate::record::claim_run_dir(&args.out, &name)?;
     outln!("run directory {}", dir.display());
     outln!("config:\n{config_toml}");
-    registry::train_fresh(&dir, tr.as_mut(), &config_toml, &mut bar).context("train")?;
+    registry::train_fresh(&dir, tr.as_mut(), &config_toml, &mut bar)
+        .map_err(|e| explain(e, &dir, "train"))?;
     finish(&bar, tr.as_ref(), &dir)
 }
 
 /// The end of a resumed run.
-fn resumed(bar: &Bar, tr: &dyn Algorithm, dir: &std::path::Path) -> anyhow::Result<()> {
+fn resumed(bar: &Bar, tr: &dyn Algorithm, dir: &Path) -> anyhow::Result<()> {
     if let Some(b) = &bar.bar {
         b.finish_and_clear();
     }
@@ -311,7 +412,7 @@ fn resumed(bar: &Bar, tr: &dyn Algorithm, dir: &std::path::Path) -> anyhow::Resu
 }
 
 /// The end of a fresh run: counters, the text learning curve, the directory.
-fn finish(bar: &Bar, tr: &dyn Algorithm, dir: &std::path::Path) -> anyhow::Result<()> {
+fn finish(bar: &Bar, tr: &dyn Algorithm, dir: &Path) -> anyhow::Result<()> {
     if let Some(b) = &bar.bar {
         b.finish_and_clear();
     }

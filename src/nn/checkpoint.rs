@@ -4,10 +4,16 @@
 //! row-major as safetensors requires), the optimiser's state tensors (`adam.m.{name}`,
 //! `adam.v.{name}`, and its step counter `adam.t` as a U64 tensor of shape `[1]`), and exactly one
 //! metadata key, `"config"`, whose value is the JSON of [`CheckpointMeta`] (config, step, RNG
-//! state, optimiser kind). Identical state gives identical bytes. Loading checks every name,
-//! dtype and shape before writing anything, and names the tensor that differs; a truncated or
-//! foreign file is an [`NnError::Checkpoint`], never a panic. It does not know about run
-//! directories or file naming.
+//! state, optimiser kind) with one more member in front, `"crc32"`: the CRC-32 of the rest of
+//! that JSON and of every tensor ([`checksum`]), 8 lowercase hex digits. Identical state gives
+//! identical bytes (one key: safetensors writes the metadata map in hash order).
+//!
+//! Loading checks the file's integrity first (the header parses, the tensors' offsets cover the
+//! file exactly, the CRC-32 matches: a truncated file or a flipped byte anywhere is caught),
+//! then every name, dtype and shape before writing anything, and names the tensor that differs;
+//! a truncated, damaged or foreign file is an [`NnError::Checkpoint`], never a panic. Files
+//! written before the checksum (only `"config"`) still load, without that check. [`verify`]
+//! does the integrity checks alone. It does not know about run directories or file naming.
 
 use std::collections::{BTreeSet, HashMap};
 use std::path::Path;
@@ -24,6 +30,42 @@ use super::scalar::Scalar;
 
 /// The one metadata key of a checkpoint.
 pub const META_KEY: &str = "config";
+
+/// How the metadata JSON of a checkpoint with a checksum starts: `{"crc32":"` then the 8 hex
+/// digits and `",` (files written before the checksum start with `{"config":`).
+const CRC_PREFIX: &str = "{\"crc32\":\"";
+
+/// The metadata JSON `json` (an object with at least one member) with the checksum `crc` as
+/// its first member.
+fn with_crc(json: &str, crc: u32) -> String {
+    format!("{CRC_PREFIX}{crc:08x}\",{}", &json[1..])
+}
+
+/// Splits the stored metadata JSON into the JSON the checksum covers and the checksum (`None`
+/// for a file written before it). A prefix that is neither form (a changed byte in it) is an
+/// error.
+fn split_crc(stored: &str) -> std::result::Result<(String, Option<u32>), String> {
+    if let Some(rest) = stored.strip_prefix(CRC_PREFIX) {
+        let hex = rest
+            .get(..8)
+            .filter(|h| h.bytes().all(|b| b.is_ascii_hexdigit()));
+        let body = rest.get(8..).and_then(|r| r.strip_prefix("\","));
+        return match (hex.and_then(|h| u32::from_str_radix(h, 16).ok()), body) {
+            (Some(crc), Some(body)) => Ok((format!("{{{body}"), Some(crc))),
+            _ => Err(format!(
+                "damaged: its \"crc32\" member is not 8 hex digits: {stored:.40}…"
+            )),
+        };
+    }
+    if stored.starts_with("{\"config\":") {
+        return Ok((stored.to_string(), None));
+    }
+    Err(format!(
+        "damaged or not a smal checkpoint: its metadata starts {:?}, not {CRC_PREFIX:?} or {:?}",
+        stored.get(..20).unwrap_or(stored),
+        "{\"config\":"
+    ))
+}
 
 /// The exact state of a `ChaCha8Rng`: seed, stream and word position.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
@@ -104,6 +146,33 @@ fn matrix_bytes<T: Scalar>(m: &DMatrix<T>) -> Vec<u8> {
     out
 }
 
+/// The CRC-32 (IEEE) of a checkpoint's content: the `"config"` JSON's bytes, then for each
+/// tensor in name order its name, dtype, shape and data (lengths as u64 little-endian, so that
+/// no two contents give the same byte stream). Independent of where safetensors lays the
+/// tensors out in the file.
+pub fn checksum<'a>(
+    meta_json: &str,
+    tensors: impl IntoIterator<Item = (&'a str, Dtype, &'a [usize], &'a [u8])>,
+) -> u32 {
+    let mut h = crc32fast::Hasher::new();
+    let mut field = |bytes: &[u8]| {
+        h.update(&(bytes.len() as u64).to_le_bytes());
+        h.update(bytes);
+    };
+    field(meta_json.as_bytes());
+    for (name, dtype, shape, data) in tensors {
+        field(name.as_bytes());
+        field(format!("{dtype:?}").as_bytes());
+        let dims: Vec<u8> = shape
+            .iter()
+            .flat_map(|&d| (d as u64).to_le_bytes())
+            .collect();
+        field(&dims);
+        field(data);
+    }
+    h.finalize()
+}
+
 /// Serialises `store`, the optimiser's state and `meta` to safetensors bytes.
 ///
 /// `meta.optimizer` is overwritten with the optimiser's kind (or `None`).
@@ -153,8 +222,14 @@ pub fn to_bytes<T: Scalar>(
         what: "checkpoint metadata".to_string(),
         message: e.to_string(),
     })?;
+    let crc = checksum(
+        &json,
+        owned
+            .iter()
+            .map(|(n, d, s, b)| (n.as_str(), *d, s.as_slice(), b.as_slice())),
+    );
     let mut info = HashMap::new();
-    info.insert(META_KEY.to_string(), json);
+    info.insert(META_KEY.to_string(), with_crc(&json, crc));
     safetensors::serialize(views, Some(info)).map_err(|e| NnError::InvalidArgument {
         what: "checkpoint serialisation".to_string(),
         message: e.to_string(),
@@ -178,22 +253,32 @@ pub fn save<T: Scalar>(
     })
 }
 
-/// Reads only the metadata of a checkpoint at `path`.
+/// Reads only the metadata of a checkpoint at `path` (the header must parse and the tensors'
+/// offsets cover the file; the checksum is not computed: see [`verify`]).
 pub fn read_meta(path: &Path) -> Result<CheckpointMeta> {
-    let bytes = std::fs::read(path).map_err(|e| NnError::Checkpoint {
-        path: path.to_path_buf(),
-        message: e.to_string(),
-    })?;
-    meta_from_bytes(&bytes, path)
+    let bytes = read_file(path)?;
+    Ok(header(&bytes, path)?.0)
 }
 
-fn meta_from_bytes(bytes: &[u8], path: &Path) -> Result<CheckpointMeta> {
+fn read_file(path: &Path) -> Result<Vec<u8>> {
+    std::fs::read(path).map_err(|e| NnError::Checkpoint {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    })
+}
+
+/// The metadata, its JSON text and the stored checksum (None in files written before it).
+fn header(bytes: &[u8], path: &Path) -> Result<(CheckpointMeta, String, Option<u32>)> {
     let err = |message: String| NnError::Checkpoint {
         path: path.to_path_buf(),
         message,
     };
-    let (_, header) = SafeTensors::read_metadata(bytes)
-        .map_err(|e| err(format!("not a safetensors file: {e}")))?;
+    let (_, header) = SafeTensors::read_metadata(bytes).map_err(|e| {
+        err(format!(
+            "not a safetensors file, or truncated ({} bytes): {e}",
+            bytes.len()
+        ))
+    })?;
     let info = header
         .metadata()
         .as_ref()
@@ -205,24 +290,62 @@ fn meta_from_bytes(bytes: &[u8], path: &Path) -> Result<CheckpointMeta> {
             "metadata keys {keys:?}, expected exactly [\"{META_KEY}\"]"
         )));
     }
-    serde_json::from_str(&info[META_KEY]).map_err(|e| err(format!("metadata \"{META_KEY}\": {e}")))
+    let stored = &info[META_KEY];
+    let (json, crc) = split_crc(stored).map_err(err)?;
+    let meta =
+        serde_json::from_str(stored).map_err(|e| err(format!("metadata \"{META_KEY}\": {e}")))?;
+    Ok((meta, json, crc))
+}
+
+/// Checks a checkpoint's bytes as [`verify`] does; returns the metadata and the tensors.
+fn checked<'b>(bytes: &'b [u8], path: &Path) -> Result<(CheckpointMeta, SafeTensors<'b>)> {
+    let (meta, json, crc) = header(bytes, path)?;
+    let st = SafeTensors::deserialize(bytes).map_err(|e| NnError::Checkpoint {
+        path: path.to_path_buf(),
+        message: format!("not a safetensors file: {e}"),
+    })?;
+    if let Some(stored) = crc {
+        let mut tensors = st.tensors();
+        tensors.sort_by(|a, b| a.0.cmp(&b.0));
+        let got = checksum(
+            &json,
+            tensors
+                .iter()
+                .map(|(n, v)| (n.as_str(), v.dtype(), v.shape(), v.data())),
+        );
+        if got != stored {
+            return Err(NnError::Checkpoint {
+                path: path.to_path_buf(),
+                message: format!(
+                    "damaged: its content's CRC-32 is {got:08x}, the file says {stored:08x} (a \
+                     changed byte)"
+                ),
+            });
+        }
+    }
+    Ok((meta, st))
+}
+
+/// Checks the integrity of the checkpoint at `path` without loading it: the header parses,
+/// the tensors' offsets cover the file exactly (a truncated or extended file fails) and, in
+/// files that have one, the CRC-32 matches. Returns the metadata.
+pub fn verify(path: &Path) -> Result<CheckpointMeta> {
+    let bytes = read_file(path)?;
+    Ok(checked(&bytes, path)?.0)
 }
 
 /// Restores `store` (and the optimiser's state, if given) from checkpoint bytes; returns the metadata.
 ///
-/// Every expected tensor must be present with the model's dtype and shape, and no other tensor
-/// may be present; nothing is written unless all checks pass. `path` is used in errors only.
+/// The bytes must pass [`verify`]'s checks; every expected tensor must be present with the
+/// model's dtype and shape, and no other tensor may be present; nothing is written unless all
+/// checks pass. `path` is used in errors only.
 pub fn from_bytes<T: Scalar>(
     bytes: &[u8],
     path: &Path,
     store: &mut ParamStore<T>,
     mut optim: Option<&mut dyn OptimizerState<T>>,
 ) -> Result<CheckpointMeta> {
-    let meta = meta_from_bytes(bytes, path)?;
-    let st = SafeTensors::deserialize(bytes).map_err(|e| NnError::Checkpoint {
-        path: path.to_path_buf(),
-        message: format!("not a safetensors file: {e}"),
-    })?;
+    let (meta, st) = checked(bytes, path)?;
     if let Some(o) = optim.as_deref() {
         if meta.optimizer.as_deref() != Some(o.kind()) {
             return Err(NnError::Checkpoint {
@@ -326,9 +449,6 @@ pub fn load<T: Scalar>(
     store: &mut ParamStore<T>,
     optim: Option<&mut dyn OptimizerState<T>>,
 ) -> Result<CheckpointMeta> {
-    let bytes = std::fs::read(path).map_err(|e| NnError::Checkpoint {
-        path: path.to_path_buf(),
-        message: e.to_string(),
-    })?;
+    let bytes = read_file(path)?;
     from_bytes(&bytes, path, store, optim)
 }

@@ -407,10 +407,12 @@ impl Sweep {
         ]
     }
 
-    /// Makes every run directory with its `train.toml`. A directory whose `train.toml` differs
+    /// Makes every run directory with its `train.toml`, after trying that the output directory
+    /// can be written in (it is made if need be). A directory whose `train.toml` differs
     /// (the sweep file, its base or its budget changed since the run started) is refused,
     /// leaving it as it is.
     pub fn prepare(&self) -> Result<()> {
+        crate::record::ensure_writable_dir(&self.out)?;
         for run in &self.runs {
             let dir = self.dir(run);
             let path = dir.join("train.toml");

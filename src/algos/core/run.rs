@@ -1,6 +1,7 @@
 //! The run-directory machinery shared by every algorithm: `config.toml`, `episodes.csv`,
-//! `updates.csv` and `ckpt_<step>.safetensors` (atomic; only the newest resumable one is
-//! kept, it carries the replay buffer), plain log lines and resume.
+//! `updates.csv` and `ckpt_<step>.safetensors` (atomic; only the newest two resumable ones are
+//! kept, they carry the replay buffer: the previous one is where a resume goes when the newest
+//! is damaged), plain log lines and resume.
 //!
 //! Any [`Algorithm`] runs into a directory through [`drive`] ([`crate::algos::registry`] starts
 //! and resumes runs with it). A checkpoint's metadata (the single `"config"` key of
@@ -16,7 +17,11 @@ use crate::record::{self, RecordError};
 impl From<RecordError> for AlgoError {
     fn from(e: RecordError) -> Self {
         match e {
-            RecordError::Io { path, source } => AlgoError::Io { path, source },
+            RecordError::Io { path, source }
+            | RecordError::Unwritable {
+                path,
+                error: source,
+            } => AlgoError::Io { path, source },
             RecordError::Format { path, message } => AlgoError::Checkpoint { path, message },
         }
     }
@@ -118,10 +123,14 @@ fn meta_json(path: &Path) -> Result<serde_json::Value> {
 
 /// Whether a checkpoint is a resume point (taken at an episode boundary with the buffer).
 pub fn is_resumable(path: &Path) -> Result<bool> {
-    Ok(meta_json(path)?
-        .get("resumable")
+    Ok(resumable_flag(&meta_json(path)?))
+}
+
+/// The `"resumable"` flag of a checkpoint's metadata JSON (false without one).
+pub fn resumable_flag(meta: &serde_json::Value) -> bool {
+    meta.get("resumable")
         .and_then(|v| v.as_bool())
-        .unwrap_or(false))
+        .unwrap_or(false)
 }
 
 /// The algorithm that wrote a checkpoint: its `"algo"` metadata entry, or `smal` without one.
@@ -133,18 +142,55 @@ pub fn algo_of(path: &Path) -> Result<String> {
         .to_string())
 }
 
-/// The newest checkpoint of a run directory from which a run can resume.
-pub fn last_resumable(dir: &Path) -> Result<PathBuf> {
+/// The checkpoints of a run directory a resume may start from, newest first: those whose
+/// metadata says they are resumable, and those whose metadata cannot be read (a damaged file
+/// may have been a resume point; [`crate::algos::registry::resume`] tries each in turn and
+/// says why it skips one).
+pub fn resume_candidates(dir: &Path) -> Result<Vec<PathBuf>> {
+    let mut out = Vec::new();
     for (_, path) in record::checkpoints(dir)?.into_iter().rev() {
-        if is_resumable(&path)? {
-            return Ok(path);
+        if is_resumable(&path).unwrap_or(true) {
+            out.push(path);
         }
     }
-    Err(AlgoError::Checkpoint {
+    Ok(out)
+}
+
+/// The error of a run directory without a resume point.
+pub fn no_resume_point(dir: &Path) -> AlgoError {
+    AlgoError::Checkpoint {
         path: dir.to_path_buf(),
         message: "no resumable checkpoint (taken at an episode boundary with the replay buffer)"
             .into(),
-    })
+    }
+}
+
+/// Removes the resumable checkpoints of `dir` before `step` except the newest intact one (the
+/// fallback of a resume); damaged files before `step` (see `nn::checkpoint::verify`) go too
+/// and are returned with what is wrong with them. Non-resumable checkpoints (a run's final,
+/// mid-episode one) stay.
+fn prune_checkpoints(dir: &Path, step: u64) -> Result<Vec<(PathBuf, String)>> {
+    let mut kept_previous = false;
+    let mut damaged = Vec::new();
+    for (s, old) in record::checkpoints(dir)?.into_iter().rev() {
+        if s >= step {
+            continue;
+        }
+        match crate::nn::checkpoint::verify(&old) {
+            Ok(meta) if !resumable_flag(&meta.config) => continue,
+            Ok(_) if !kept_previous => {
+                kept_previous = true;
+                continue;
+            }
+            Ok(_) => {}
+            Err(e) => damaged.push((old.clone(), e.to_string())),
+        }
+        std::fs::remove_file(&old).map_err(|source| RecordError::Io {
+            path: old.clone(),
+            source,
+        })?;
+    }
+    Ok(damaged)
 }
 
 /// Creates the run directory of a fresh run and writes `config.toml` into it.
@@ -212,15 +258,14 @@ impl Observer for RunFiles<'_> {
     fn checkpoint(&mut self, step: u64, bytes: Vec<u8>, resumable: bool) -> Result<()> {
         let path = self.dir.join(record::checkpoint_name(step));
         record::atomic_write(&path, &bytes)?;
-        // a resumable checkpoint carries the replay buffer (large): keep only the newest one
+        // a resumable checkpoint carries the replay buffer (large): keep it and the previous
+        // one, the fallback should this one be damaged
         if resumable {
-            for (s, old) in record::checkpoints(&self.dir)? {
-                if s < step && is_resumable(&old)? {
-                    std::fs::remove_file(&old).map_err(|source| RecordError::Io {
-                        path: old.clone(),
-                        source,
-                    })?;
-                }
+            for (bad, why) in prune_checkpoints(&self.dir, step)? {
+                self.progress.line(&format!(
+                    "warning: removed the damaged checkpoint {}: {why}",
+                    bad.display()
+                ));
             }
         }
         self.progress.line(&format!(
@@ -270,7 +315,7 @@ pub fn fmt_task(v: f64) -> String {
 }
 
 /// Runs `tr` in `dir`: new metrics files for a fresh run, or (`resumed`) the files cut back to
-/// the trainer's step and appended to.
+/// the trainer's step and appended to. Temporary files a killed write left are removed first.
 pub fn drive(
     dir: &Path,
     tr: &mut dyn Algorithm,
@@ -283,6 +328,7 @@ pub fn drive(
         update_header(&tr.update_columns()),
     );
     let (ep_path, up_path) = (dir.join("episodes.csv"), dir.join("updates.csv"));
+    record::remove_temp_files(dir)?;
     let (episodes, updates) = if resumed {
         let s = tr.counters().step;
         (
