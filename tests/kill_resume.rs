@@ -13,28 +13,6 @@ use std::time::{Duration, Instant};
 mod common;
 use common::{smal, strip_sps};
 
-/// Tiny SMAL settings on the tiny `signal` env (3 agents, 5-step episodes): a resume point
-/// every 200 env steps, a run of a few thousand steps in about a second.
-const TINY: &str = r#"
-[env]
-n_agents = 3
-episode_len = 5
-
-[smal]
-hidden = 16
-h_dim = 3
-m_dim = 3
-g_dim = 4
-warmup = 20
-update_every = 10
-batch = 8
-buffer = 2000
-shards = 3
-checkpoint_every = 200
-log_every = 1000
-pg = { rollout = 20, anneal_lr = false }
-"#;
-
 const SEED: &str = "5";
 
 /// `smal train` arguments of a run of `steps` into exactly `dir`.
@@ -191,7 +169,7 @@ const KILL_STEPS: u64 = 3000;
 fn a_run_killed_at_random_moments_and_resumed_ends_byte_for_byte_as_one_run_straight_through() {
     let tmp = tempfile::tempdir().unwrap();
     let cwd = tmp.path();
-    common::write(cwd, "c.toml", TINY);
+    common::write(cwd, "c.toml", &common::tiny_signal(200));
     let clock = Instant::now();
     let (ok, out, err) = run(cwd, &train_args(&cwd.join("straight"), KILL_STEPS));
     assert!(ok, "{out}\n{err}");
@@ -274,7 +252,7 @@ fn copy_dir(from: &Path, to: &Path) -> PathBuf {
 
 /// The straight run to `FULL` and a run to `PART` in `cwd`.
 fn fixtures(cwd: &Path) -> ((Vec<u8>, Vec<u8>, String), PathBuf) {
-    common::write(cwd, "c.toml", TINY);
+    common::write(cwd, "c.toml", &common::tiny_signal(200));
     let (ok, out, err) = run(cwd, &train_args(&cwd.join("straight"), FULL));
     assert!(ok, "{out}\n{err}");
     let part = cwd.join("part");

@@ -8,27 +8,6 @@ use std::path::Path;
 mod common;
 use common::smal;
 
-/// Tiny SMAL settings on the tiny `signal` env.
-const TINY: &str = r#"
-[env]
-n_agents = 3
-episode_len = 5
-
-[smal]
-hidden = 16
-h_dim = 3
-m_dim = 3
-g_dim = 4
-warmup = 20
-update_every = 10
-batch = 8
-buffer = 2000
-shards = 3
-checkpoint_every = 50
-log_every = 1000
-pg = { rollout = 20, anneal_lr = false }
-"#;
-
 /// `smal train` of 100 steps with `seed` and the extra arguments `more`.
 fn train(cwd: &Path, seed: &str, more: &[&str]) -> (bool, String, String) {
     let mut a = vec![
@@ -48,7 +27,10 @@ fn root(dir: &Path) -> bool {
 /// Every way to name an output directory refuses `bad` (a path that cannot be written in),
 /// naming it, before anything trains.
 fn refused_everywhere(cwd: &Path, bad: &str) {
-    let sweep = format!("steps = 20\n{TINY}\n[axes]\nenv = \"signal\"\nseeds = [0]\n");
+    let sweep = format!(
+        "steps = 20\n{}\n[axes]\nenv = \"signal\"\nseeds = [0]\n",
+        common::tiny_signal(50)
+    );
     common::write(cwd, "s.toml", &sweep);
     let cases: [(&str, Vec<&str>); 3] = [
         ("--out", vec!["train", "--out", bad]),
@@ -77,7 +59,7 @@ fn refused_everywhere(cwd: &Path, bad: &str) {
 fn an_output_directory_that_cannot_be_written_is_refused_before_training_naming_it() {
     let tmp = tempfile::tempdir().unwrap();
     let cwd = tmp.path();
-    common::write(cwd, "c.toml", TINY);
+    common::write(cwd, "c.toml", &common::tiny_signal(50));
     // under a regular file: fails for everyone, root included
     common::write(cwd, "file.txt", "not a directory");
     refused_everywhere(cwd, "file.txt/runs");
@@ -99,7 +81,7 @@ fn an_output_directory_that_cannot_be_written_is_refused_before_training_naming_
 fn a_run_directory_is_never_overwritten_and_force_starts_afresh() {
     let tmp = tempfile::tempdir().unwrap();
     let cwd = tmp.path();
-    common::write(cwd, "c.toml", TINY);
+    common::write(cwd, "c.toml", &common::tiny_signal(50));
     let (ok, out, err) = train(cwd, "3", &["--run-dir", "r"]);
     assert!(ok, "{out}\n{err}");
     let log = common::write(&cwd.join("r"), "train.log", "a sweep's log\n");

@@ -14,30 +14,11 @@ use smal::sweep::{Status, Sweep, SweepFile};
 mod common;
 use common::smal;
 
-/// Tiny SMAL settings on the tiny `signal` env (3 agents, 5-step episodes), a resume point
-/// every 200 env steps.
-const TINY: &str = r#"
-[env]
-n_agents = 3
-episode_len = 5
-
-[smal]
-hidden = 16
-h_dim = 3
-m_dim = 3
-g_dim = 4
-warmup = 20
-update_every = 10
-batch = 8
-buffer = 2000
-shards = 3
-checkpoint_every = 200
-log_every = 1000
-pg = { rollout = 20, anneal_lr = false }
-"#;
-
 fn sweep_text(steps: u64, axes: &str) -> String {
-    format!("steps = {steps}\n{TINY}\n[axes]\nenv = \"signal\"\n{axes}\n")
+    format!(
+        "steps = {steps}\n{}\n[axes]\nenv = \"signal\"\n{axes}\n",
+        common::tiny_signal(200)
+    )
 }
 
 fn parse(text: &str) -> smal::sweep::Result<Sweep> {

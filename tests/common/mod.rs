@@ -76,3 +76,29 @@ pub fn on_threads<R: Send>(threads: usize, f: impl FnOnce(&Path) -> R + Send) ->
     let tmp = tempfile::tempdir().unwrap();
     pool.install(|| f(tmp.path()))
 }
+
+/// Tiny SMAL settings on the tiny `signal` env (3 agents, 5-step episodes), a resume point
+/// every `checkpoint_every` env steps: a run of a few thousand steps takes about a second.
+pub fn tiny_signal(checkpoint_every: usize) -> String {
+    format!(
+        r#"
+[env]
+n_agents = 3
+episode_len = 5
+
+[smal]
+hidden = 16
+h_dim = 3
+m_dim = 3
+g_dim = 4
+warmup = 20
+update_every = 10
+batch = 8
+buffer = 2000
+shards = 3
+checkpoint_every = {checkpoint_every}
+log_every = 1000
+pg = {{ rollout = 20, anneal_lr = false }}
+"#
+    )
+}
