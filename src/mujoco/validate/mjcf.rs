@@ -1,7 +1,7 @@
 //! MJCF value checks: numbers finite and in range, limited ranges ordered.
 
 use super::xml::Element;
-use super::{strip_path, MeshRef, Result, Sources};
+use super::{MeshRef, Result, Sources};
 
 /// Attributes that hold real numbers wherever 2.2.2's schema has them (units as in MJCF: m,
 /// rad or degrees per `<compiler angle>`, kg, s, N). Every number in them must be finite.
@@ -265,12 +265,7 @@ pub(super) fn mesh_files(root: &Element) -> Vec<MeshRef<'_>> {
     for asset in root.children.iter().filter(|c| c.name == "asset") {
         for m in asset.children.iter().filter(|c| c.name == "mesh") {
             if let Some(file) = m.attr("file") {
-                let file = if strip { strip_path(file) } else { file };
-                out.push(MeshRef {
-                    elem: m,
-                    file: file.to_string(),
-                    meshdir: meshdir.clone(),
-                });
+                out.push(MeshRef::new(m, file, strip, &meshdir));
             }
         }
     }

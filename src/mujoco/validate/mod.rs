@@ -196,6 +196,18 @@ pub(super) struct MeshRef<'a> {
     meshdir: String,
 }
 
+impl<'a> MeshRef<'a> {
+    /// The mesh file `file` that `elem` names, its folder stripped when `strip`
+    /// (`<compiler strippath>`), looked up under `meshdir`.
+    fn new(elem: &'a Element, file: &str, strip: bool, meshdir: &str) -> Self {
+        MeshRef {
+            elem,
+            file: if strip { strip_path(file) } else { file }.to_string(),
+            meshdir: meshdir.to_string(),
+        }
+    }
+}
+
 fn check_meshes(meshes: &[MeshRef], resolver: &Resolver, sources: &Sources) -> Result<()> {
     for m in meshes {
         let full = resolver.full_name(&m.meshdir, &m.file);

@@ -1,7 +1,7 @@
 //! URDF checks: the links form one tree, and the mesh files its geometry names.
 
 use super::xml::Element;
-use super::{strip_path, MeshRef};
+use super::MeshRef;
 use crate::mujoco::{MjError, Result, UrdfInfo};
 use std::path::Path;
 
@@ -136,12 +136,7 @@ pub(super) fn mesh_files(root: &Element) -> Vec<MeshRef<'_>> {
             for geometry in g.children.iter().filter(|c| c.name == "geometry") {
                 for m in geometry.children.iter().filter(|c| c.name == "mesh") {
                     if let Some(file) = m.attr("filename") {
-                        let file = if strip { strip_path(file) } else { file };
-                        out.push(MeshRef {
-                            elem: m,
-                            file: file.to_string(),
-                            meshdir: meshdir.clone(),
-                        });
+                        out.push(MeshRef::new(m, file, strip, &meshdir));
                     }
                 }
             }
