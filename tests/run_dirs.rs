@@ -140,3 +140,39 @@ fn a_run_directory_is_never_overwritten_and_force_starts_afresh() {
     let (ok, _, err) = train(cwd, "3", &["--out", "runs", "--force"]);
     assert!(!ok && err.contains("--run-dir"), "{err}");
 }
+
+#[test]
+fn a_runs_own_config_starts_that_run_again_and_flags_win_over_it() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    common::write(dir, "c.toml", &common::tiny_signal(1000));
+    let (ok, _, err) = train(dir, "3", &["--out", "first"]);
+    assert!(ok, "{err}");
+    let first = common::only_run(&dir.join("first"));
+    let saved = first.join("config.toml");
+    let saved = saved.to_str().unwrap();
+    // no flag: algo, env, seed and steps come from the file's [run]
+    let (ok, _, err) = smal(dir, &["train", "--config", saved, "--out", "again"]);
+    assert!(ok, "{err}");
+    let again = common::only_run(&dir.join("again"));
+    let name = again.file_name().unwrap().to_str().unwrap().to_string();
+    assert!(name.starts_with("signal__smal__3__"), "{name}");
+    let episodes = |d: &Path| std::fs::read_to_string(d.join("episodes.csv")).unwrap();
+    assert_eq!(episodes(&again), episodes(&first));
+    // a flag wins over [run]
+    let (ok, _, err) = smal(
+        dir,
+        &[
+            "train", "--config", saved, "--seed", "4", "--steps", "50", "--out", "other",
+        ],
+    );
+    assert!(ok, "{err}");
+    let other = common::only_run(&dir.join("other"));
+    let name = other.file_name().unwrap().to_str().unwrap().to_string();
+    assert!(name.starts_with("signal__smal__4__"), "{name}");
+    let cfg: toml::Table = std::fs::read_to_string(other.join("config.toml"))
+        .unwrap()
+        .parse()
+        .unwrap();
+    assert_eq!(cfg["run"]["steps"].as_integer(), Some(50));
+}

@@ -62,7 +62,7 @@ fn a_sweep_expands_into_the_product_with_stable_names() {
     assert_eq!(cfg["smal"]["pg"]["rollout"].as_integer(), Some(20));
     assert_eq!(cfg["env"]["n_agents"].as_integer(), Some(3));
     assert_eq!((r.seed, r.steps, r.algo), (2, 100, "smal"));
-    // `[run]` says what the command line says (smal train ignores it when reading)
+    // `[run]` says what the command line says
     assert_eq!(cfg["run"]["seed"].as_integer(), Some(2));
     assert_eq!(cfg["run"]["steps"].as_integer(), Some(100));
 

@@ -172,10 +172,99 @@ pub fn tables() -> Vec<&'static str> {
     tables
 }
 
-/// A run config file, as `smal train --config` reads it: `[run]` (written into run
-/// directories; ignored when read), `[env]`, and at most one algorithm table.
+/// The `[run]` table of a run config file: what a run directory's `config.toml` records of
+/// the command that started it. `smal train --config` uses each key the command line does not
+/// give (a flag wins over the file), so a run's own `config.toml` starts the same run again.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct RunKeys {
+    /// the algorithm (`--algo`), a registered name
+    pub algo: Option<String>,
+    /// the env (`--env`): a name or a model file
+    pub env: Option<String>,
+    /// the seed (`--seed`)
+    pub seed: Option<u64>,
+    /// the budget in env steps (`--steps`), ≥ 1
+    pub steps: Option<u64>,
+}
+
+impl RunKeys {
+    /// The keys of `[run]`.
+    pub const KEYS: [&'static str; 4] = ["algo", "env", "seed", "steps"];
+
+    /// Reads a `[run]` table; errors name the key as `run.KEY`.
+    fn from_table(t: toml::Table) -> Result<RunKeys> {
+        let mut run = RunKeys::default();
+        for (key, value) in t {
+            let at = format!("run.{key}");
+            let count = |least: i64| match &value {
+                toml::Value::Integer(n) if *n >= least => Ok(*n as u64),
+                toml::Value::Integer(n) => Err(AlgoError::config(
+                    &at,
+                    format!("must be an integer ≥ {least}, got {n}"),
+                )),
+                v => Err(AlgoError::config(
+                    &at,
+                    format!("must be an integer ≥ {least}, got {}", v.type_str()),
+                )),
+            };
+            let text = || match &value {
+                toml::Value::String(s) => Ok(s.clone()),
+                v => Err(AlgoError::config(
+                    &at,
+                    format!("must be a string, got {}", v.type_str()),
+                )),
+            };
+            match key.as_str() {
+                "algo" => {
+                    let name = text()?;
+                    find(&name).map_err(|e| match e {
+                        AlgoError::Config { message, .. } => AlgoError::config(&at, message),
+                        e => e,
+                    })?;
+                    run.algo = Some(name);
+                }
+                "env" => {
+                    let name = text()?;
+                    let known = crate::envs::registry::ALL_ENVS;
+                    let tiny = ["signal", "share"];
+                    if !known.contains(&name.as_str())
+                        && !tiny.contains(&name.as_str())
+                        && !crate::envs::registry::is_model_path(&name)
+                    {
+                        let hint = crate::config_file::did_you_mean(&name, known)
+                            .map(|m| format!(": did you mean `{m}`?"))
+                            .unwrap_or_default();
+                        return Err(AlgoError::config(
+                            &at,
+                            format!(
+                                "unknown env `{name}`{hint} (the envs are {}, or a path to an \
+                                 MJCF/URDF model file)",
+                                known.join(", ")
+                            ),
+                        ));
+                    }
+                    run.env = Some(name);
+                }
+                "seed" => run.seed = Some(count(0)?),
+                "steps" => run.steps = Some(count(1)?),
+                _ => {
+                    let hint = crate::config_file::did_you_mean(&key, Self::KEYS)
+                        .map(|m| format!(": did you mean `{m}`?"))
+                        .unwrap_or_else(|| format!("; expected one of {}", Self::KEYS.join(", ")));
+                    return Err(AlgoError::config(&at, format!("unknown key `{key}`{hint}")));
+                }
+            }
+        }
+        Ok(run)
+    }
+}
+
+/// A run config file, as `smal train --config` reads it: `[run]` ([`RunKeys`]), `[env]`, and
+/// at most one algorithm table.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct RunFile {
+    /// the `[run]` table
+    pub run: RunKeys,
     /// the env's config table
     pub env: toml::Table,
     /// the algorithm table given: its name (`algo` or an algorithm's table) and keys
@@ -203,7 +292,7 @@ impl RunFile {
                 ));
             };
             match key.as_str() {
-                "run" => {}
+                "run" => file.run = RunKeys::from_table(t)?,
                 "env" => file.env = t,
                 k if k == "algo" || tables.contains(&k) => {
                     if let Some((prev, _)) = &file.algo {

@@ -36,7 +36,8 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
     } else {
         args.run.clone()
     };
-    let mut tr = registry::restore(&ckpt).with_context(|| format!("load {}", ckpt.display()))?;
+    let mut tr =
+        registry::restore(&ckpt).with_context(|| format!("checkpoint {}", ckpt.display()))?;
     let (algo, step) = (tr.name(), tr.counters().step);
     let ev = evaluate(tr.as_mut(), args.episodes, args.seed)?;
     let out = args.out.clone().unwrap_or_else(|| {

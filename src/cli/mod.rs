@@ -68,10 +68,34 @@ pub fn main() -> ExitCode {
     match run(cli) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("error: {e:#}");
+            eprintln!("error: {}", error_text(&e));
             ExitCode::FAILURE
         }
     }
+}
+
+/// An error and its causes, joined by `: ` as `{:#}` joins them, without the causes whose text
+/// the line already holds: a library error that shows its source in its own message (`cannot
+/// read FILE: stream did not contain valid UTF-8`) is not followed by that source again, and a
+/// context that names a file is not repeated by an inner error that names it too.
+pub fn error_text(e: &anyhow::Error) -> String {
+    let mut text = String::new();
+    for cause in e.chain() {
+        let part = cause.to_string();
+        if text.contains(&part) {
+            continue;
+        }
+        if text.is_empty() {
+            text = part;
+        } else if part.contains(&text) {
+            // the cause says all the context said, and more
+            text = part;
+        } else {
+            text.push_str(": ");
+            text.push_str(&part);
+        }
+    }
+    text
 }
 
 /// Runs a parsed command line on a worker of a rayon pool (as many threads as cores, or
@@ -101,5 +125,32 @@ fn run_command(cli: Cli) -> anyhow::Result<()> {
         Command::Sweep(a) => sweep::run(&a),
         Command::Plot(a) => plot::run(&a),
         Command::Reproduce(a) => reproduce::run(&a),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::error_text;
+    use anyhow::Context as _;
+
+    #[test]
+    fn a_cause_already_shown_is_not_repeated() {
+        let io = std::io::Error::new(std::io::ErrorKind::InvalidData, "not UTF-8");
+        #[derive(Debug, thiserror::Error)]
+        #[error("cannot read f.toml: {source}")]
+        struct Read {
+            source: std::io::Error,
+        }
+        let e = anyhow::Error::from(Read { source: io });
+        assert_eq!(error_text(&e), "cannot read f.toml: not UTF-8");
+        let e: anyhow::Result<()> = Err(anyhow::anyhow!("tensor w: expected [4, 4]"));
+        let e = e.context("load x.safetensors").unwrap_err();
+        assert_eq!(
+            error_text(&e),
+            "load x.safetensors: tensor w: expected [4, 4]"
+        );
+        let e: anyhow::Result<()> = Err(anyhow::anyhow!("checkpoint x.safetensors: damaged"));
+        let e = e.context("x.safetensors").unwrap_err();
+        assert_eq!(error_text(&e), "checkpoint x.safetensors: damaged");
     }
 }

@@ -25,20 +25,23 @@ use std::path::{Path, PathBuf};
 #[derive(Debug, clap::Args)]
 pub struct TrainArgs {
     /// the algorithm (ignored with --resume: the run's own): smal, maddpg, cmaddpg, ic3net,
-    /// trpo
-    #[arg(long, default_value = "smal", value_parser = algo_name)]
-    pub algo: String,
-    /// env name (waterworld, multiant, …; signal and share are the tiny test envs)
-    #[arg(long, default_value = "waterworld")]
-    pub env: String,
-    /// TOML file with `[env]` and the algorithm's table (`[smal]`, `[maddpg]`, `[ic3net]`,
-    /// `[trpo]`, or `[algo]`)
+    /// trpo [default: the config's `[run] algo`, else smal]
+    #[arg(long, value_parser = algo_name)]
+    pub algo: Option<String>,
+    /// env name (waterworld, multiant, …; signal and share are the tiny test envs) or a model
+    /// file [default: the config's `[run] env`, else waterworld]
+    #[arg(long)]
+    pub env: Option<String>,
+    /// TOML file with `[env]`, the algorithm's table (`[smal]`, `[maddpg]`, `[ic3net]`,
+    /// `[trpo]`, or `[algo]`) and `[run]` (`algo`, `env`, `seed`, `steps`: used where no flag
+    /// gives them, so a run directory's `config.toml` starts that run again)
     #[arg(long)]
     pub config: Option<PathBuf>,
-    /// the run's seed
-    #[arg(long, default_value_t = 0)]
-    pub seed: u64,
-    /// total env steps (default 200 000; with --resume, the stored budget)
+    /// the run's seed [default: the config's `[run] seed`, else 0]
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// total env steps [default: the config's `[run] steps`, else 200 000; with --resume, the
+    /// stored budget]
     #[arg(long)]
     pub steps: Option<u64>,
     /// parent directory of the run directory
@@ -143,48 +146,73 @@ pub fn locate(
     }
 }
 
-/// The fresh run of `args`: reads the config file and resolves the algorithm's table.
-fn plan(args: &TrainArgs, steps: u64) -> anyhow::Result<Plan> {
+/// The steps of a run without `--steps` or `[run] steps`.
+const DEFAULT_STEPS: u64 = 200_000;
+
+/// The fresh run of `args`: reads the config file and resolves the algorithm's table; the
+/// algorithm, env, seed and budget are the flags', else the config's `[run]`, else defaults.
+fn plan(args: &TrainArgs) -> anyhow::Result<Plan> {
     let source = args.config.as_deref().map(ConfigFile::read).transpose()?;
     let file = match &source {
         Some(src) => RunFile::from_table(src.table.clone()).map_err(|e| match e {
-            // an unknown or doubled table: the error's key is the table's name
+            // an unknown or doubled table: the error's key is the table's name; a `[run]`
+            // key's: `run.KEY`
             AlgoError::Config { key, message } => {
-                anyhow::Error::from(src.value_error(&key, "", &message))
+                let (table, k) = key.split_once('.').unwrap_or((key.as_str(), ""));
+                anyhow::Error::from(src.value_error(table, k, &message))
             }
             e => e.into(),
         })?,
         None => RunFile::default(),
     };
-    let kind = registry::find(&args.algo)?;
+    let algo = args
+        .algo
+        .clone()
+        .or(file.run.algo.clone())
+        .unwrap_or_else(|| "smal".into());
+    let env = args
+        .env
+        .clone()
+        .or(file.run.env.clone())
+        .unwrap_or_else(|| "waterworld".into());
+    let seed = args.seed.or(file.run.seed).unwrap_or(0);
+    let steps = args.steps.or(file.run.steps).unwrap_or(DEFAULT_STEPS);
+    let kind = registry::find(&algo)?;
     let section = match &file.algo {
         Some((name, _)) => name.clone(),
         None => kind.table().to_string(),
     };
     let table = match file.algo {
         Some((name, t)) if name == "algo" || name == kind.table() => t,
-        Some((name, _)) => bail!(
-            "config has a [{name}] table but --algo is {}: use [{}] or [algo]",
-            kind.name(),
-            kind.table()
-        ),
+        Some((name, _)) => {
+            let message = format!(
+                "a [{name}] table, but the algorithm is {} (--algo, or the config's [run] \
+                 algo): pass --algo for [{name}], or name the table [{}] or [algo]",
+                kind.name(),
+                kind.table()
+            );
+            return Err(match &source {
+                Some(src) => src.value_error(&name, "", &message).into(),
+                None => anyhow::anyhow!(message),
+            });
+        }
         None => toml::Table::new(),
     };
     let resolved = kind
-        .resolve(&args.env, &table)
+        .resolve(&env, &table)
         .map_err(|e| locate(e, source.as_ref(), &section, &format!("config [{section}]")))?;
     let spec = RunSpec {
-        env: args.env.clone(),
+        env: env.clone(),
         env_toml: toml::to_string(&file.env)?,
-        seed: args.seed,
+        seed,
         steps,
         algo: resolved.clone(),
     };
     let mut saved = toml::Table::new();
     let mut run_table = toml::Table::new();
     run_table.insert("algo".into(), kind.name().into());
-    run_table.insert("env".into(), args.env.clone().into());
-    run_table.insert("seed".into(), toml::Value::Integer(args.seed as i64));
+    run_table.insert("env".into(), env.into());
+    run_table.insert("seed".into(), toml::Value::Integer(seed as i64));
     run_table.insert("steps".into(), toml::Value::Integer(steps as i64));
     saved.insert("run".into(), toml::Value::Table(run_table));
     saved.insert("env".into(), toml::Value::Table(file.env));
@@ -315,7 +343,6 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
         // clap's `requires` lets it through beside --out, which conflicts with --run-dir
         bail!("--force needs --run-dir DIR: --out always makes a new run directory");
     }
-    let steps = args.steps.unwrap_or(200_000);
     let mut bar = Bar {
         bar: std::io::stderr().is_terminal().then(|| {
             let b = indicatif::ProgressBar::new(args.steps.unwrap_or(0));
@@ -339,7 +366,8 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
     if let Some(dir) = &args.run_dir {
         // the config is checked, and a new directory's trainer built, before anything is made
         // on disk
-        let plan = plan(args, steps)?;
+        let plan = plan(args)?;
+        let steps = plan.spec.steps;
         if !dir.exists() {
             let built = plan.build()?;
             crate::record::ensure_writable_dir(dir)?;
@@ -382,13 +410,15 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
         }
         return fresh_in(dir, plan.build()?, &mut bar);
     }
-    let (mut tr, config_toml) = plan(args, steps)?.build()?;
+    let plan = plan(args)?;
+    let (env, seed) = (plan.spec.env.clone(), plan.spec.seed);
+    let (mut tr, config_toml) = plan.build()?;
     crate::record::ensure_writable_dir(&args.out)?;
     let now = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
         .map(|d| d.as_secs())
         .unwrap_or(0);
-    let name = crate::record::run_name(&args.env, tr.name(), args.seed, now);
+    let name = crate::record::run_name(&env, tr.name(), seed, now);
     let dir = crate::record::claim_run_dir(&args.out, &name)?;
     outln!("run directory {}", dir.display());
     outln!("config:\n{config_toml}");

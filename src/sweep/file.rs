@@ -223,6 +223,9 @@ impl SweepFile {
                         })
                         .collect::<Result<_>>()?;
                     distinct(path, &here, &list.to_vec())?;
+                    if seeds.is_empty() {
+                        return Err(key_err(path, here, "is empty: list at least one seed"));
+                    }
                 }
                 _ => flatten(path, vec![key.clone()], value, &mut flat)?,
             }
@@ -311,9 +314,12 @@ impl SweepFile {
                 path: bpath.clone(),
                 message: e.to_string(),
             })?;
+            // a base's `[run]` (a run's own config.toml as the base) is checked, not used:
+            // the sweep's `steps` and axes say what runs
             let RunFile {
                 env: base_env,
                 algo,
+                run: _,
             } = rf;
             if let Some((t, keys)) = algo {
                 if !read_by_sweep(&t) {

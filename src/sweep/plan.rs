@@ -32,7 +32,7 @@ pub struct Run {
     /// the values of the config axes that apply to the run, by dotted key, in key order
     pub values: Vec<(String, toml::Value)>,
     /// the run's config file (`train.toml`): `[run]` (algo, env, seed, steps: what the command
-    /// line says, ignored when read), `[env]` and the algorithm's table, merged from the base
+    /// line says too), `[env]` and the algorithm's table, merged from the base
     /// tables and the run's axis values, as `smal train --config` reads it
     pub config_toml: String,
 }
@@ -312,8 +312,8 @@ impl Sweep {
                         kind.resolve(env, &algo_table).map_err(run_err)?;
                     }
                     for &seed in &file.seeds {
-                        // `[run]` documents the run (smal train ignores it when reading) and
-                        // makes a changed budget a changed config
+                        // `[run]` documents the run (the command line gives the same values)
+                        // and makes a changed budget a changed config
                         let mut run_table = toml::Table::new();
                         run_table.insert("algo".into(), algo.into());
                         run_table.insert("env".into(), env.clone().into());

@@ -49,7 +49,7 @@ struct ObjCounts {
     vn: usize,
 }
 
-/// OBJ: vertex coordinates finite; every face has at least 3 corners, each with a vertex index
+/// OBJ: vertex coordinates finite, at least 3 per vertex and normal; every face has at least 3 corners, each with a vertex index
 /// in range (1..=v, or -1..=-(v so far)); normal and texture indices in range, and present on
 /// every corner when the file has any (2.2.2 indexes those arrays whenever they are not empty).
 fn check_obj(text: &str) -> Result<(), Defect> {
@@ -76,6 +76,19 @@ fn check_obj(text: &str) -> Result<(), Defect> {
                 };
                 *n += 1;
                 let index = *n;
+                let tokens: Vec<&str> = tokens.collect();
+                // `v x y z [w]` (or with r g b), `vn x y z`, `vt u [v [w]]`
+                let least = if tag == "vt" { 1 } else { 3 };
+                if tokens.len() < least {
+                    return Err(defect(
+                        format!("{what} {index} (line {lineno})"),
+                        format!(
+                            "has {} coordinate(s), needs at least {least} (\"{}\")",
+                            tokens.len(),
+                            line.trim()
+                        ),
+                    ));
+                }
                 for t in tokens {
                     let ok = t.parse::<f64>().map(f64::is_finite).unwrap_or(false);
                     if !ok {

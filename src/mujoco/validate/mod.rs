@@ -6,8 +6,10 @@
 //!   masses, densities and inertias ≥ 0, `<option timestep>` > 0, limited ranges ordered
 //!   (`range`, `ctrlrange`, `forcerange`, `actrange`); `<include>` files are followed the way
 //!   2.2.2 resolves them (relative to the main model's folder).
-//! - URDF ([`urdf`]): one tree of links (at least one link, joints between defined links, one
-//!   parent per link, no cycle, one root), and the MJCF checks on its `<mujoco>` section.
+//! - URDF ([`urdf`]): link and joint names unique, joint types URDF's, numbers finite, of the
+//!   right count and in range (masses, sizes, efforts ≥ 0), limits ordered; one tree of links
+//!   (at least one link, joints between defined links, one parent per link, no cycle, one
+//!   root); and the MJCF checks on its `<mujoco>` section.
 //! - meshes ([`mesh`]): every OBJ and STL file the model references, resolved as 2.2.2 does
 //!   (`<compiler meshdir>` and `strippath`, relative to the model's folder, the VFS first):
 //!   OBJ face indices in range (2.2.2 reads past its vertex array otherwise), STL binary size
@@ -15,7 +17,8 @@
 //!
 //! What it does not do: anything MuJoCo already reports well. A file that is missing, that is
 //! not well-formed XML, or a value that is not a number is left alone, so MuJoCo's own message
-//! names it. No check refuses a model MuJoCo would compile and simulate correctly.
+//! names it (except in URDF files, whose reader in 2.2.2 checks less: it crashes on an unknown
+//! joint type, so there non-numbers are refused here too). No check refuses a model MuJoCo would compile and simulate correctly.
 
 mod mesh;
 mod mjcf;
@@ -172,6 +175,7 @@ pub(crate) fn check_model(name: &str, display: &Path, files: Files) -> Result<()
         let meshes = mjcf::mesh_files(&root);
         check_meshes(&meshes, &resolver, &sources)
     } else if root.name.eq_ignore_ascii_case("robot") {
+        urdf::check(&root, &sources)?;
         if let Some(section) = root.children.iter().find(|c| c.name == "mujoco") {
             mjcf::check(section, &sources)?;
         }

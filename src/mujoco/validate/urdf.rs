@@ -1,9 +1,149 @@
-//! URDF checks: the links form one tree, and the mesh files its geometry names.
+//! URDF checks: names unique, joint types known, numbers finite and in range, limits ordered
+//! ([`check`]); the links form one tree ([`UrdfInfo::check_tree`]); and the mesh files its
+//! geometry names ([`mesh_files`]).
 
 use super::xml::Element;
-use super::MeshRef;
+use super::{MeshRef, Sources};
 use crate::mujoco::{MjError, Result, UrdfInfo};
 use std::path::Path;
+
+/// The joint types of the URDF specification.
+const JOINT_TYPES: &[&str] = &[
+    "revolute",
+    "continuous",
+    "prismatic",
+    "fixed",
+    "floating",
+    "planar",
+];
+
+/// The numeric attributes of URDF elements, by element: `(element, attribute, count, must be
+/// >= 0)`. Units as in URDF: m, rad, kg, kg m^2, N or N m, m/s or rad/s.
+const NUMBERS: &[(&str, &str, usize, bool)] = &[
+    ("origin", "xyz", 3, false),
+    ("origin", "rpy", 3, false),
+    ("axis", "xyz", 3, false),
+    ("mass", "value", 1, true),
+    ("inertia", "ixx", 1, false),
+    ("inertia", "ixy", 1, false),
+    ("inertia", "ixz", 1, false),
+    ("inertia", "iyy", 1, false),
+    ("inertia", "iyz", 1, false),
+    ("inertia", "izz", 1, false),
+    ("box", "size", 3, true),
+    ("cylinder", "radius", 1, true),
+    ("cylinder", "length", 1, true),
+    ("sphere", "radius", 1, true),
+    ("mesh", "scale", 3, false),
+    ("limit", "lower", 1, false),
+    ("limit", "upper", 1, false),
+    ("limit", "effort", 1, true),
+    ("limit", "velocity", 1, true),
+    ("dynamics", "damping", 1, true),
+    ("dynamics", "friction", 1, true),
+];
+
+/// Checks a URDF's elements before MuJoCo's URDF reader sees them: link and joint names unique,
+/// every joint's `type` one of URDF's (2.2.2 crashes on an unknown one), every number finite
+/// and of the right count, masses, sizes, efforts and velocities >= 0, and `<limit>`'s lower
+/// bound not above its upper. The first defect is the error.
+pub(super) fn check(root: &Element, sources: &Sources) -> Result<()> {
+    for tag in ["link", "joint"] {
+        let mut seen: Vec<&Element> = Vec::new();
+        for e in root.children.iter().filter(|c| c.name == tag) {
+            let Some(name) = e.attr("name") else {
+                return Err(sources.invalid(e, None, format!("a <{tag}> needs a name")));
+            };
+            if let Some(first) = seen.iter().find(|f| f.attr("name") == Some(name)) {
+                return Err(sources.invalid(
+                    e,
+                    Some("name"),
+                    format!(
+                        "\"{name}\" is already the name of the <{tag}> at line {}; each {tag} \
+                         needs its own name",
+                        first.line
+                    ),
+                ));
+            }
+            seen.push(e);
+        }
+    }
+    for joint in root.children.iter().filter(|c| c.name == "joint") {
+        match joint.attr("type") {
+            Some(t) if JOINT_TYPES.contains(&t) => {}
+            Some(t) => {
+                return Err(sources.invalid(
+                    joint,
+                    Some("type"),
+                    format!(
+                        "\"{t}\" is not a URDF joint type: one of {}",
+                        JOINT_TYPES.join(", ")
+                    ),
+                ))
+            }
+            None => {
+                return Err(sources.invalid(
+                    joint,
+                    None,
+                    format!("has no type: one of {}", JOINT_TYPES.join(", ")),
+                ))
+            }
+        }
+    }
+    let mut found = Ok(());
+    // the `<mujoco>` extension holds MJCF, which the MJCF checks see
+    for c in root.children.iter().filter(|c| c.name != "mujoco") {
+        c.walk(Some(root), &mut |e, _| {
+            if found.is_ok() {
+                found = check_numbers(e, sources);
+            }
+        });
+    }
+    found
+}
+
+/// The numeric attributes of `e` ([`NUMBERS`]), and a `<limit>`'s order.
+fn check_numbers(e: &Element, sources: &Sources) -> Result<()> {
+    for &(tag, attr, count, non_negative) in NUMBERS {
+        if e.name != tag {
+            continue;
+        }
+        let Some(value) = e.attr(attr) else { continue };
+        let bad = |problem: String| Err(sources.invalid(e, Some(attr), problem));
+        let vals: Option<Vec<f64>> = value
+            .split_whitespace()
+            .map(|t| t.parse::<f64>().ok())
+            .collect();
+        let Some(vals) = vals else {
+            return bad(format!("\"{value}\" is not a number"));
+        };
+        if vals.len() != count {
+            return bad(format!(
+                "\"{value}\" has {} number(s); {attr} takes {count}",
+                vals.len()
+            ));
+        }
+        if vals.iter().any(|x| !x.is_finite()) {
+            return bad(format!("\"{value}\" is not finite"));
+        }
+        if non_negative && vals.iter().any(|&x| x < 0.0) {
+            return bad(format!("\"{value}\" is negative; {attr} must be >= 0"));
+        }
+    }
+    if e.name == "limit" {
+        let num = |a: &str| e.attr(a).and_then(|v| v.trim().parse::<f64>().ok());
+        if let (Some(lo), Some(hi)) = (num("lower"), num("upper")) {
+            if lo > hi {
+                return Err(sources.invalid(
+                    e,
+                    Some("lower"),
+                    format!("{lo} is above upper {hi}: the limits are not ordered"),
+                ));
+            }
+        }
+    }
+    Ok(())
+}
 
 impl UrdfInfo {
     /// Checks that the links form one tree: at least one link, every joint between two defined

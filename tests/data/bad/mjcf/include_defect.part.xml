@@ -1,0 +1,1 @@
+<mujoco><option timestep="nan"/></mujoco>

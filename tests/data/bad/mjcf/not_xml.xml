@@ -1,0 +1,1 @@
+this is not an XML file

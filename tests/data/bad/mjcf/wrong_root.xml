@@ -1,0 +1,1 @@
+<model name="x"><worldbody/></model>

@@ -1,0 +1,3 @@
+<robot name="r">
+
+</robot>

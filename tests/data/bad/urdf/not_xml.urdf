@@ -1,0 +1,1 @@
+robot without brackets
