@@ -512,3 +512,32 @@ fn bundled_models_pass_validation_with_no_warning() {
     let ant = Model::load(common::ant_path()).unwrap();
     assert_eq!((ant.nq(), ant.nu()), (15, 8));
 }
+
+/// A file name whose part after the folder is empty or 1000 bytes or more: MuJoCo 2.2.2's VFS
+/// raises an engine error for it inside `mj_loadXML`, outside smal's trap, which ended the
+/// process (`Empty filename in VFS`, `Filename too long in VFS`). Each is refused first.
+#[test]
+fn file_names_the_vfs_cannot_hold_are_refused_before_mujoco() {
+    let long = format!("{}.xml", "a".repeat(1200));
+    for (extra, attr) in [
+        (r#"<include file="parts/"/>"#.to_string(), "<include> file"),
+        (format!(r#"<include file="{long}"/>"#), "<include> file"),
+        (
+            r#"<asset><mesh name="rock" file="meshes/"/></asset>"#.to_string(),
+            r#"<mesh name="rock"> file"#,
+        ),
+    ] {
+        let xml = mjcf(LEG, &extra);
+        let e = Model::from_xml_str("vfs_model.xml", &xml)
+            .map(|_| ())
+            .unwrap_err();
+        let text = e.to_string();
+        assert!(
+            matches!(e, MjError::Invalid { .. }) && text.contains(attr),
+            "{extra:.60}: {text}"
+        );
+    }
+    let mut vfs = Vfs::new().unwrap();
+    let e = vfs.add("dir/", b"x").unwrap_err().to_string();
+    assert!(e.contains("names a folder"), "{e}");
+}

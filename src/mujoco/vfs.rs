@@ -26,6 +26,14 @@ impl Vfs {
     pub fn add(&mut self, name: &str, bytes: &[u8]) -> Result<()> {
         let cname = CString::new(name)
             .map_err(|_| MjError::Vfs(format!("file name {name:?} contains a NUL byte")))?;
+        // 2.2.2 stores the name without its folder and raises an engine error (outside any
+        // trap: the process would end) when that is empty or too long
+        let base = name.rsplit(['/', '\\']).next().unwrap_or(name);
+        if base.is_empty() {
+            return Err(MjError::Vfs(format!(
+                "file name {name:?} names a folder, not a file"
+            )));
+        }
         if name.len() >= sys::mjMAXVFSNAME as usize {
             return Err(MjError::Vfs(format!("file name {name:?} is too long")));
         }

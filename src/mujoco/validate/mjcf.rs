@@ -156,6 +156,11 @@ pub(super) fn check(root: &Element, sources: &Sources) -> Result<()> {
 
 fn check_elem(e: &Element, in_default: bool, defaults: &Defaults, sources: &Sources) -> Result<()> {
     let bad = |attr: &str, problem: String| Err(sources.invalid(e, Some(attr), problem));
+    if let Some(file) = e.attr("file") {
+        if let Some(problem) = super::file_name_problem(file) {
+            return bad("file", problem);
+        }
+    }
     for (k, v) in &e.attrs {
         if !REAL_ATTRS.contains(&k.as_str()) {
             continue;

@@ -105,6 +105,25 @@ fn file_dir(name: &str) -> String {
     }
 }
 
+/// What is wrong with a file name a model gives (`<include file>`, `<mesh file>`, a URDF mesh's
+/// `filename`), as 2.2.2's VFS would take it: its name without the folder must be 1 to
+/// `mjMAXVFSNAME - 1` bytes, or the VFS lookup raises an engine error inside `mj_loadXML`
+/// (outside smal's error trap, so the process would end). `None`: nothing.
+pub(super) fn file_name_problem(file: &str) -> Option<String> {
+    let base = strip_path(file);
+    let most = mujoco_sys::mjMAXVFSNAME as usize - 1;
+    if base.is_empty() {
+        Some(format!("\"{file}\" names a folder, not a file"))
+    } else if base.len() > most {
+        Some(format!(
+            "the file name is {} bytes long; MuJoCo 2.2.2 takes at most {most} (without the folder)",
+            base.len()
+        ))
+    } else {
+        None
+    }
+}
+
 /// `mjuu_strippath`: the name after the last `/` or `\`.
 fn strip_path(name: &str) -> &str {
     name.rsplit(['/', '\\']).next().unwrap_or(name)

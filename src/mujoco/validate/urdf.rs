@@ -102,8 +102,13 @@ pub(super) fn check(root: &Element, sources: &Sources) -> Result<()> {
     found
 }
 
-/// The numeric attributes of `e` ([`NUMBERS`]), and a `<limit>`'s order.
+/// The numeric attributes of `e` ([`NUMBERS`]), a `<limit>`'s order, a `<mesh>`'s file name.
 fn check_numbers(e: &Element, sources: &Sources) -> Result<()> {
+    if e.name == "mesh" {
+        if let Some(problem) = e.attr("filename").and_then(super::file_name_problem) {
+            return Err(sources.invalid(e, Some("filename"), problem));
+        }
+    }
     for &(tag, attr, count, non_negative) in NUMBERS {
         if e.name != tag {
             continue;
