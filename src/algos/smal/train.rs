@@ -419,9 +419,15 @@ impl Trainer {
         let ns: Vec<usize> = recs.iter().map(|r| r.n()).collect();
         let layout = Layout::from_counts(&ns);
         let cols = layout.cols();
+        // one slice copy per record into the matrix's own buffer (an element-wise iterator
+        // chain here cost about 8% of an `ac` run on Waterworld)
         let cat = |f: &dyn Fn(&SmalRecord) -> &Vec<f32>, rows: usize| {
-            let data: Vec<f32> = recs.iter().flat_map(|r| f(r).iter().copied()).collect();
-            to_mat(&data, rows, cols)
+            let mut data = Vec::with_capacity(rows * cols);
+            for r in &recs {
+                data.extend_from_slice(f(r));
+            }
+            data.truncate(rows * cols);
+            DMatrix::from_vec(rows, cols, data)
         };
         let mut b = Batch {
             obs: cat(&|r| &r.obs, d.obs),
@@ -477,10 +483,10 @@ impl Trainer {
                 }
             }
         }
-        b.gate_noise = recs
-            .iter()
-            .flat_map(|r| r.extra.gate_noise.iter().copied())
-            .collect();
+        b.gate_noise = Vec::with_capacity(recs.iter().map(|r| r.extra.gate_noise.len()).sum());
+        for r in &recs {
+            b.gate_noise.extend_from_slice(&r.extra.gate_noise);
+        }
         let rng = &mut self.rng;
         let mut normal =
             |rows: usize| DMatrix::from_fn(rows, cols, |_, _| standard_normal(rng) as f32);
@@ -993,10 +999,6 @@ fn standardised(x: &[f64]) -> Vec<f64> {
         .sqrt()
         .max(1e-8);
     x.iter().map(|a| (a - mean) / std).collect()
-}
-
-fn to_mat(data: &[f32], rows: usize, cols: usize) -> DMatrix<f32> {
-    DMatrix::from_column_slice(rows, cols, &data[..rows * cols])
 }
 
 fn x_col(m: &DMatrix<f32>, c: usize, at: usize, len: usize) -> Vec<f32> {
