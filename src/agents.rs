@@ -97,8 +97,21 @@ pub struct AgentSpec {
     pub joints: Vec<String>,
 }
 
-/// The sidecar `<stem>.agents.toml`: an optional explicit partition and the generic env's
-/// options (`environments.md` section 4). Every field has a default; unknown keys are errors.
+/// `healthy_z_range` in a sidecar: `true` (derive it from the root's initial height),
+/// `false` (none) or `[low, high]` in m.
+#[derive(Clone, Copy, Debug, PartialEq, Deserialize)]
+#[serde(untagged)]
+pub enum HealthyZ {
+    /// `true`: derived ([`crate::envs::generic::HEALTHY_Z_LOW`] and `…_HIGH` times the root's
+    /// initial height); `false`: no range
+    Derive(bool),
+    /// an explicit range, m
+    Range([f64; 2]),
+}
+
+/// The sidecar `<stem>.agents.toml`: an optional explicit partition, the generic env's options
+/// (`environments.md` section 4) and, for URDF files, how to build the model. Every field has a
+/// default; unknown keys are errors.
 #[derive(Clone, Debug, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Sidecar {
@@ -106,20 +119,36 @@ pub struct Sidecar {
     pub agent: Vec<AgentSpec>,
     /// adjacency between agents: "all" (default), "ring", "none" or `[[i, j], …]`
     pub neighbours: Neighbours,
-    /// physics steps per env step (default 5)
-    pub frame_skip: usize,
+    /// physics steps per env step; none (default): the whole number of timesteps nearest to
+    /// `control_period` (at least 1)
+    pub frame_skip: Option<usize>,
+    /// target control period in s when `frame_skip` is not given (default 0.05)
+    pub control_period: f64,
     /// episode length in env steps (default 500)
     pub max_steps: usize,
     /// axis of forward progress: "x" (default), "y" or "z"
     pub forward_axis: String,
     /// weight of the control cost Σa² (default 0.5)
     pub ctrl_cost_weight: f64,
-    /// the root's healthy height range in m, `[low, high]`; none by default
-    pub healthy_z_range: Option<[f64; 2]>,
+    /// the root's healthy height range in m, `[low, high]`, or `true` / `false`; absent: derived
+    /// for a free-floating root (free joint), none otherwise
+    pub healthy_z_range: Option<HealthyZ>,
     /// reward per step while healthy (default 1.0; used only with a range)
     pub healthy_reward: f64,
+    /// a non-finite state (or a MuJoCo blow-up) ends the episode as terminated (default true);
+    /// false: as truncated
+    pub terminate_on_nonfinite: bool,
     /// scale of the reset noise on qpos (uniform) and qvel (normal) (default 0.1)
     pub reset_noise: f64,
+    /// URDF only: a free-floating base; absent: floating unless the file fixes its root link
+    /// to `world`
+    pub floating_base: Option<bool>,
+    /// URDF only: folders searched for `package://` packages (relative to the sidecar's folder),
+    /// before `ROS_PACKAGE_PATH`
+    pub package_path: Vec<PathBuf>,
+    /// URDF only: gear of joints without `<limit effort>`, N·m or N (default
+    /// [`crate::urdf::DEFAULT_EFFORT`])
+    pub default_effort: f64,
 }
 
 impl Default for Sidecar {
@@ -127,13 +156,18 @@ impl Default for Sidecar {
         Sidecar {
             agent: vec![],
             neighbours: Neighbours::default(),
-            frame_skip: 5,
+            frame_skip: None,
+            control_period: 0.05,
             max_steps: 500,
             forward_axis: "x".into(),
             ctrl_cost_weight: 0.5,
             healthy_z_range: None,
             healthy_reward: 1.0,
+            terminate_on_nonfinite: true,
             reset_noise: 0.1,
+            floating_base: None,
+            package_path: Vec::new(),
+            default_effort: crate::urdf::DEFAULT_EFFORT,
         }
     }
 }
@@ -146,8 +180,28 @@ impl Sidecar {
             message,
         };
         let s: Sidecar = toml::from_str(text).map_err(|e| err(e.to_string().trim().to_string()))?;
-        if s.frame_skip == 0 {
+        let mut s = s;
+        if s.frame_skip == Some(0) {
             return Err(err("frame_skip must be at least 1".into()));
+        }
+        if !(s.control_period.is_finite() && s.control_period > 0.0) {
+            return Err(err(format!(
+                "control_period must be a positive number of seconds, not {}",
+                s.control_period
+            )));
+        }
+        if !(s.default_effort.is_finite() && s.default_effort > 0.0) {
+            return Err(err(format!(
+                "default_effort must be a positive number (N·m or N), not {}",
+                s.default_effort
+            )));
+        }
+        // package folders are relative to the sidecar's folder
+        let base = path.parent().map(Path::to_path_buf).unwrap_or_default();
+        for p in &mut s.package_path {
+            if p.is_relative() {
+                *p = base.join(&*p);
+            }
         }
         if s.max_steps == 0 {
             return Err(err("max_steps must be at least 1".into()));
@@ -165,7 +219,7 @@ impl Sidecar {
                 )));
             }
         }
-        if let Some([lo, hi]) = s.healthy_z_range {
+        if let Some(HealthyZ::Range([lo, hi])) = s.healthy_z_range {
             if lo.is_nan() || hi.is_nan() || lo >= hi {
                 return Err(err(format!("healthy_z_range [{lo}, {hi}] is empty")));
             }
@@ -256,8 +310,9 @@ fn actuator_joints(model: &Model) -> Vec<Option<usize>> {
 
 fn no_actuators(model: &Model) -> AgentsError {
     let hint = if model.urdf().is_some() {
-        ": URDF carries no actuators into MuJoCo; convert it once (mujoco-compile robot.urdf \
-         robot_base.xml) and write an MJCF file that <include>s it and adds <actuator> elements"
+        ": MuJoCo reads no actuators from URDF; load the file through smal (smal inspect, \
+         smal train --env robot.urdf), which adds one <actuator> per joint, or write the MJCF \
+         with smal models urdf robot.urdf -o robot.xml"
             .to_string()
     } else {
         String::new()

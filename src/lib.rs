@@ -11,6 +11,7 @@
 //! |---|---|
 //! | [`mujoco`] | the safe layer over Debian's MuJoCo 2.2.2 (`mujoco-sys`); the only `unsafe` code |
 //! | [`models`] | the robot files bundled from `models/`, and resolution of a name or a path to a file |
+//! | [`urdf`] | URDF robots made trainable: an MJCF model with actuators, a floor and a start pose, compiled by MuJoCo |
 //! | [`agents`] | one agent per subtree of the root body, or an explicit partition from a TOML sidecar |
 //! | [`nn`] | networks, graph layers, distributions and optimisers on nalgebra, with hand-written backward passes |
 //! | [`envs`] | the multi-agent environments on one contract |
@@ -42,3 +43,4 @@ pub mod plot;
 pub mod record;
 pub mod reproduce;
 pub mod sweep;
+pub mod urdf;

@@ -6,8 +6,53 @@
 //! `<include>`s and meshes between bundled files resolve. Sidecars (`<stem>.agents.toml`) are
 //! found the same way.
 
+use crate::agents::{AgentsError, Sidecar};
 use crate::mujoco::{MjError, Model, Vfs};
+use crate::urdf::{MeshPaths, Urdf, UrdfError, UrdfOptions};
 use std::path::{Path, PathBuf};
+
+/// Errors of finding and loading a model with its sidecar.
+#[derive(Debug, thiserror::Error)]
+pub enum ModelsError {
+    /// MuJoCo could not load the file (or a check before it refused it).
+    #[error(transparent)]
+    Mujoco(#[from] MjError),
+    /// A URDF file could not be converted.
+    #[error(transparent)]
+    Urdf(#[from] UrdfError),
+    /// The sidecar is not valid.
+    #[error(transparent)]
+    Agents(#[from] AgentsError),
+}
+
+/// A loaded model with its sidecar and, for URDF, the conversion.
+pub struct Loaded {
+    /// the compiled model
+    pub model: Model,
+    /// the sidecar and the file it came from, if there is one
+    pub sidecar: Option<(Sidecar, PathBuf)>,
+    /// URDF files: the conversion and the root's lift, m
+    pub urdf: Option<(Urdf, f64)>,
+}
+
+impl Loaded {
+    /// The MJCF text smal compiled for a URDF file (mesh files named as `paths` says); `None`
+    /// for an MJCF file.
+    pub fn mjcf(&self, paths: MeshPaths) -> Option<String> {
+        self.urdf.as_ref().map(|(u, lift)| u.mjcf(*lift, paths))
+    }
+}
+
+impl Sidecar {
+    /// The URDF options of this sidecar.
+    pub fn urdf_options(&self) -> UrdfOptions {
+        UrdfOptions {
+            floating_base: self.floating_base,
+            package_path: self.package_path.clone(),
+            default_effort: self.default_effort,
+        }
+    }
+}
 
 include!(concat!(env!("OUT_DIR"), "/bundled_models.rs"));
 
@@ -65,8 +110,60 @@ impl Source {
         }
     }
 
-    /// Loads and compiles the model.
-    pub fn load(&self) -> Result<Model, MjError> {
+    /// Loads and compiles the model (a URDF file through [`crate::urdf`], with its sidecar's
+    /// options).
+    pub fn load(&self) -> Result<Model, ModelsError> {
+        Ok(self.open()?.model)
+    }
+
+    /// Reads the sidecar and loads the model: an MJCF file as it is, a URDF file converted with
+    /// the sidecar's URDF options.
+    pub fn open(&self) -> Result<Loaded, ModelsError> {
+        let sidecar = match self.sidecar()? {
+            Some((path, text)) => Some((Sidecar::parse(&path, &text)?, path)),
+            None => None,
+        };
+        let is_urdf = match self {
+            Source::File(p) => p
+                .extension()
+                .is_some_and(|e| e.eq_ignore_ascii_case("urdf")),
+            Source::Bundled(n) => n.to_ascii_lowercase().ends_with(".urdf"),
+        };
+        if !is_urdf {
+            return Ok(Loaded {
+                model: self.load_mjcf()?,
+                sidecar,
+                urdf: None,
+            });
+        }
+        let opts = sidecar
+            .as_ref()
+            .map(|(s, _)| s.urdf_options())
+            .unwrap_or_default();
+        let (path, text) = match self {
+            Source::File(p) => {
+                let text = std::fs::read_to_string(p).map_err(|e| MjError::Load {
+                    path: p.clone(),
+                    message: e.to_string(),
+                })?;
+                (p.clone(), text)
+            }
+            Source::Bundled(n) => (
+                PathBuf::from(format!("models/{n}")),
+                String::from_utf8_lossy(bundled(n).unwrap_or_default()).into_owned(),
+            ),
+        };
+        let built = crate::urdf::build(&path, &text, &opts)?;
+        warn_once(&path, built.urdf.warnings());
+        Ok(Loaded {
+            model: built.model,
+            sidecar,
+            urdf: Some((built.urdf, built.lift)),
+        })
+    }
+
+    /// Loads an MJCF file (or a URDF file as MuJoCo itself reads it).
+    fn load_mjcf(&self) -> Result<Model, MjError> {
         match self {
             Source::File(p) => Model::load(p),
             Source::Bundled(name) => {
@@ -111,6 +208,20 @@ impl Source {
                     )
                 }))
             }
+        }
+    }
+}
+
+/// Prints each conversion warning to stderr once per file and warning in this process (every
+/// env loads the model again; one line each is enough).
+fn warn_once(path: &Path, warnings: &[String]) {
+    static PRINTED: std::sync::Mutex<Option<std::collections::HashSet<(PathBuf, String)>>> =
+        std::sync::Mutex::new(None);
+    let mut printed = PRINTED.lock().unwrap_or_else(|e| e.into_inner());
+    let printed = printed.get_or_insert_with(Default::default);
+    for w in warnings {
+        if printed.insert((path.to_path_buf(), w.clone())) {
+            eprintln!("smal: warning: {}: {w}", path.display());
         }
     }
 }

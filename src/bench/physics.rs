@@ -19,6 +19,9 @@ pub enum BenchError {
     /// The model could not be loaded or stepped.
     #[error(transparent)]
     Mujoco(#[from] MjError),
+    /// The model or its sidecar could not be loaded.
+    #[error(transparent)]
+    Models(#[from] crate::models::ModelsError),
     /// `mujoco-testspeed` could not be run or its output not read.
     #[error("mujoco-testspeed: {0} (install the Debian package libmujoco-samples)")]
     Testspeed(String),

@@ -1,10 +1,13 @@
 //! `smal inspect MODEL`: what a model holds and which agents smal derives from it.
 
-use crate::agents::{Partition, PartitionSource, Sidecar};
+use crate::agents::{Partition, PartitionSource};
+use crate::envs::generic::Generic;
+use crate::envs::MultiAgentEnv;
 use crate::models::Source;
 use crate::mujoco::{Model, ObjType};
 use anyhow::Context;
 use std::fmt::Write;
+use std::sync::Arc;
 
 /// Arguments of `smal inspect`.
 #[derive(Debug, clap::Args)]
@@ -13,18 +16,79 @@ pub struct InspectArgs {
     pub model: String,
 }
 
-/// Loads the model and its partition and prints the report.
+/// Loads the model and its partition and prints the report: the model, its agents and, when
+/// the generic env can be built on it, the env's options and each agent's observation layout.
 pub fn run(args: &InspectArgs) -> anyhow::Result<()> {
     let source = Source::resolve(&args.model)?;
-    let model = source.load()?;
-    let sidecar = match source.sidecar()? {
-        Some((path, text)) => Some((Sidecar::parse(&path, &text)?, path)),
-        None => None,
-    };
-    let partition = Partition::for_model(&model, sidecar.as_ref().map(|(s, p)| (s, p.as_path())))
+    let loaded = source.open()?;
+    let sidecar = loaded.sidecar.as_ref().map(|(s, p)| (s, p.as_path()));
+    let partition = Partition::for_model(&loaded.model, sidecar)
         .with_context(|| format!("cannot derive agents of {}", source.display()))?;
-    super::outln!("{}", report(&source, &model, &partition).trim_end());
+    let mut text = report(&source, &loaded.model, &partition);
+    if let Some((urdf, lift)) = &loaded.urdf {
+        let _ = writeln!(
+            text,
+            "\nurdf      converted to MJCF (smal models urdf writes it): {} base, root lifted {lift:.4} m \
+             to clear the floor",
+            if urdf.floating() { "floating" } else { "fixed" }
+        );
+        for w in urdf.warnings() {
+            let _ = writeln!(text, "warning   {w}");
+        }
+    }
+    let options = loaded.sidecar.map(|(s, _)| s).unwrap_or_default();
+    match Generic::new(Arc::new(loaded.model), options, partition) {
+        Ok(env) => text.push_str(&env_report(&env)),
+        Err(e) => {
+            let _ = writeln!(text, "\nenv       the generic env cannot be built: {e}");
+        }
+    }
+    super::outln!("{}", text.trim_end());
     Ok(())
+}
+
+/// The generic env's options in force and each agent's observation layout.
+pub fn env_report(env: &Generic) -> String {
+    let mut s = String::new();
+    let spec = env.spec();
+    let healthy = match env.healthy_z_range() {
+        Some([lo, hi]) => format!("healthy_z_range [{lo:.4}, {hi:.4}] m"),
+        None => "no healthy_z_range".into(),
+    };
+    let _ = writeln!(
+        s,
+        "\nenv       frame_skip {} (dt {} s), max_steps {}, {healthy}, {} on a non-finite state; \
+         obs {}, act {}",
+        env.frame_skip(),
+        spec.dt,
+        spec.max_steps,
+        if env.options().terminate_on_nonfinite {
+            "terminate"
+        } else {
+            "truncate"
+        },
+        spec.obs_dim,
+        spec.act_dim
+    );
+    let _ = writeln!(s, "\nobservations");
+    for (i, slices) in env.obs_layout().iter().enumerate() {
+        let _ = writeln!(
+            s,
+            "  agent {i} {}: obs {}",
+            env.partition().agents[i].name,
+            spec.obs_dim
+        );
+        for sl in slices {
+            let _ = writeln!(
+                s,
+                "    {:>4}..{:<4} {}",
+                sl.start,
+                sl.start + sl.len,
+                sl.what
+            );
+        }
+    }
+    s
 }
 
 /// The text `smal inspect` prints.

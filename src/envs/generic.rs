@@ -1,17 +1,27 @@
-//! The generic robot env: any MJCF (or URDF-derived MJCF) file with actuators becomes a
-//! multi-agent env through the agent partition (`../shared/spec/environments.md` section 4).
+//! The generic robot env: any MJCF file with actuators, or any URDF file (converted by
+//! [`crate::urdf`]), becomes a multi-agent env through the agent partition
+//! (`../shared/spec/environments.md` section 4).
 //!
 //! Options come from the optional sidecar `<stem>.agents.toml` beside the model
-//! ([`crate::agents::Sidecar`]: partition, neighbours, frame_skip, max_steps, forward_axis,
-//! ctrl_cost_weight, healthy_z_range, healthy_reward, reset_noise).
+//! ([`crate::agents::Sidecar`]); the defaults come from the model:
+//! - **frame skip**: the whole number of timesteps nearest to `control_period` (0.05 s), at
+//!   least 1, unless `frame_skip` is given;
+//! - **healthy range**: for a free-floating root (a free joint), `[HEALTHY_Z_LOW·z0,
+//!   HEALTHY_Z_HIGH·z0]` with z0 the root body's initial height; none for other roots unless
+//!   `healthy_z_range = true` (derived the same way) or `[low, high]`;
+//! - **non-finite state**: a state that is not finite, or a MuJoCo blow-up, ends the episode as
+//!   terminated (`terminate_on_nonfinite = false`: as truncated), with zero reward that step.
 //!
-//! - **Observation** of agent i: its joints' qpos and qvel, each neighbour's joint qpos, then the
-//!   root's free-joint `qpos[2:7]` and `qvel[0:6]` (nothing for a fixed base); smaller agents are
-//!   zero-padded to the largest.
+//! - **Observation** of agent i ([`Generic::obs_layout`] names every slice): its joints' qpos
+//!   and qvel, each neighbour's joint qpos, zero padding up to the largest agent, then the
+//!   root state: for a free joint `qpos[2:7]` (z, quaternion) and `qvel[0:6]`; for slide and
+//!   hinge (and ball) joints on the root (planar robots) their qpos, except slides along a
+//!   horizontal axis (the x, y position, as Gymnasium leaves them out), then all their qvel;
+//!   nothing for a root without joints (a fixed base).
 //! - **Action**: [−1, 1] per actuator, mapped linearly onto its ctrlrange; padded entries of
 //!   agents with fewer actuators are ignored.
 //! - **Reward**: the root body's forward velocity (Δ xpos along `forward_axis` / dt) plus the
-//!   healthy term (with `healthy_z_range` set) split equally, minus the agent's own control cost
+//!   healthy term (with a healthy range) split equally, minus the agent's own control cost
 //!   `ctrl_cost_weight·Σa²`. Terms `forward`, `healthy`, `ctrl`. Unhealthy ends the episode.
 //! - **Task metrics**: Multi-Ant's ([`super::multiant::task_metrics`], shared by the robot
 //!   envs) for the root body along `forward_axis`: `forward_speed`, its mean velocity over the
@@ -20,12 +30,34 @@
 
 use super::robot::{Robot, N_TASK, TASK_DISTANCE, TASK_FORWARD_SPEED};
 use super::{check_actions, AgentId, EnvError, EnvSpec, MultiAgentEnv, Result, Step};
-use crate::agents::{Neighbours, Partition, Sidecar};
+use crate::agents::{HealthyZ, Neighbours, Partition, Sidecar};
 use crate::models::Source;
-use crate::mujoco::{JointType, Model};
+use crate::mujoco::{Data, JointType, Model, ObjType};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use std::sync::Arc;
+
+/// Lower end of the derived healthy range, as a fraction of the root's initial height.
+pub const HEALTHY_Z_LOW: f64 = 0.3;
+/// Upper end of the derived healthy range, as a multiple of the root's initial height.
+pub const HEALTHY_Z_HIGH: f64 = 2.0;
+
+/// The frame skip whose control period (frame_skip · timestep, s) is nearest to `period` s:
+/// `round(period / timestep)`, at least 1.
+pub fn frame_skip_for(timestep: f64, period: f64) -> usize {
+    ((period / timestep).round() as usize).max(1)
+}
+
+/// One slice of an agent's observation.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ObsSlice {
+    /// first index
+    pub start: usize,
+    /// number of entries
+    pub len: usize,
+    /// what it holds (`own qpos [hip_1, ankle_1]`, `root qvel [rootx, rootz, rooty]`, …)
+    pub what: String,
+}
 
 /// Names of the reward terms, in `Step::terms` order.
 pub const REWARD_TERMS: [&str; 3] = ["forward", "healthy", "ctrl"];
@@ -43,8 +75,14 @@ pub struct Generic {
     obs_neighbours: Vec<Vec<usize>>,
     /// adjacency pairs (i < j)
     pairs: Vec<(AgentId, AgentId)>,
-    /// qpos / dof address of the root's free joint, if it has one
-    root_free: Option<(usize, usize)>,
+    /// qpos addresses of the root state, in observation order
+    root_qpos: Vec<usize>,
+    /// dof addresses of the root state, in observation order
+    root_qvel: Vec<usize>,
+    /// the slices of each agent's observation
+    layout: Vec<Vec<ObsSlice>>,
+    /// the healthy range of the root's height in force, m
+    healthy_z: Option<[f64; 2]>,
     /// the root body id
     root: usize,
     /// 0, 1 or 2 for x, y, z
@@ -58,17 +96,13 @@ pub struct Generic {
 impl Generic {
     /// Loads a model (a path, or a bundled name) and its sidecar, and builds the env.
     pub fn open(model: &str) -> Result<Self> {
-        let source = Source::resolve(model)?;
-        let loaded = Arc::new(source.load()?);
-        let sidecar = match source.sidecar()? {
-            Some((path, text)) => {
-                let s = Sidecar::parse(&path, &text)?;
-                let partition = Partition::for_model(&loaded, Some((&s, &path)))?;
-                (s, partition)
-            }
-            None => (Sidecar::default(), Partition::derive(&loaded)?),
-        };
-        Self::new(loaded, sidecar.0, sidecar.1)
+        let loaded = Source::resolve(model)?.open()?;
+        let partition = Partition::for_model(
+            &loaded.model,
+            loaded.sidecar.as_ref().map(|(s, p)| (s, p.as_path())),
+        )?;
+        let sidecar = loaded.sidecar.map(|(s, _)| s).unwrap_or_default();
+        Self::new(Arc::new(loaded.model), sidecar, partition)
     }
 
     /// Builds the env from a loaded model, its options and its partition.
@@ -135,17 +169,16 @@ impl Generic {
             })
             .collect();
         let root = partition.root;
-        let root_free = (0..model.njnt())
-            .find(|&j| {
-                model.jnt_bodyid()[j] as usize == root && model.jnt_type(j) == JointType::Free
-            })
-            .map(|j| {
-                (
-                    model.jnt_qposadr()[j] as usize,
-                    model.jnt_dofadr()[j] as usize,
-                )
-            });
-        let obs_dim = (0..n)
+        let (root_qpos, root_qvel, root_what) = root_state(&model, root);
+        let root_free = (0..model.njnt()).any(|j| {
+            model.jnt_bodyid()[j] as usize == root && model.jnt_type(j) == JointType::Free
+        });
+        let joint_names = |qs: &[usize]| -> Vec<String> {
+            qs.iter()
+                .map(|&j| model.label(ObjType::Joint, j))
+                .collect::<Vec<_>>()
+        };
+        let own_len: Vec<usize> = (0..n)
             .map(|i| {
                 own_qpos[i].len()
                     + own_dof[i].len()
@@ -154,15 +187,75 @@ impl Generic {
                         .map(|&j| own_qpos[j].len())
                         .sum::<usize>()
             })
-            .max()
-            .unwrap_or(0)
-            + if root_free.is_some() { 11 } else { 0 };
+            .collect();
+        let padded = own_len.iter().copied().max().unwrap_or(0);
+        let obs_dim = padded + root_qpos.len() + root_qvel.len();
+        let mut layout = Vec::with_capacity(n);
+        for i in 0..n {
+            let mut slices = Vec::new();
+            let mut at = 0;
+            let mut push = |len: usize, what: String| {
+                if len > 0 {
+                    slices.push(ObsSlice {
+                        start: at,
+                        len,
+                        what,
+                    });
+                }
+                at += len;
+            };
+            let names = joint_names(&partition.agents[i].joints).join(", ");
+            push(own_qpos[i].len(), format!("own qpos [{names}]"));
+            push(own_dof[i].len(), format!("own qvel [{names}]"));
+            for &j in &obs_neighbours[i] {
+                push(
+                    own_qpos[j].len(),
+                    format!(
+                        "qpos of agent {j} {} [{}]",
+                        partition.agents[j].name,
+                        joint_names(&partition.agents[j].joints).join(", ")
+                    ),
+                );
+            }
+            push(padded - own_len[i], "zero padding".into());
+            push(root_qpos.len(), format!("root qpos {}", root_what.0));
+            push(root_qvel.len(), format!("root qvel {}", root_what.1));
+            layout.push(slices);
+        }
         let axis = match sidecar.forward_axis.as_str() {
             "y" => 1,
             "z" => 2,
             _ => 0,
         };
-        let robot = Robot::new(model.clone(), partition, sidecar.frame_skip)?;
+        let frame_skip = sidecar
+            .frame_skip
+            .unwrap_or_else(|| frame_skip_for(model.timestep(), sidecar.control_period));
+        let robot = Robot::new(model.clone(), partition, frame_skip)?;
+        let healthy_z = {
+            let derived = || -> Result<[f64; 2]> {
+                let mut d = Data::new(model.clone())?;
+                d.forward()?;
+                let z0 = d.xpos()[3 * root + 2];
+                if !(z0 > 0.0) {
+                    return Err(EnvError::Config {
+                        key: "healthy_z_range".into(),
+                        message: format!(
+                            "the root body {:?} starts at height {z0} m, so no range can be \
+                             derived from it: give [low, high]",
+                            model.label(ObjType::Body, root)
+                        ),
+                    });
+                }
+                Ok([HEALTHY_Z_LOW * z0, HEALTHY_Z_HIGH * z0])
+            };
+            match sidecar.healthy_z_range {
+                Some(HealthyZ::Range(r)) => Some(r),
+                Some(HealthyZ::Derive(false)) => None,
+                Some(HealthyZ::Derive(true)) => Some(derived()?),
+                None if root_free => derived().ok(),
+                None => None,
+            }
+        };
         let spec = EnvSpec {
             name: model.path().display().to_string(),
             obs_dim,
@@ -183,7 +276,10 @@ impl Generic {
             own_dof,
             obs_neighbours,
             pairs,
-            root_free,
+            root_qpos,
+            root_qvel,
+            layout,
+            healthy_z,
             root,
             axis,
             rng: ChaCha8Rng::seed_from_u64(0),
@@ -191,6 +287,22 @@ impl Generic {
             actions: Vec::new(),
             running: false,
         })
+    }
+
+    /// The slices of each agent's observation, shape (n_agents,) of slices in order; they cover
+    /// `0..obs_dim`.
+    pub fn obs_layout(&self) -> &[Vec<ObsSlice>] {
+        &self.layout
+    }
+
+    /// The healthy range of the root body's height in force, m (from the sidecar or derived).
+    pub fn healthy_z_range(&self) -> Option<[f64; 2]> {
+        self.healthy_z
+    }
+
+    /// Physics steps per env step in force.
+    pub fn frame_skip(&self) -> usize {
+        self.robot.frame_skip
     }
 
     /// The options in force.
@@ -219,7 +331,7 @@ impl Generic {
 
     fn healthy(&self) -> bool {
         let finite = self.robot.finite();
-        match self.sidecar.healthy_z_range {
+        match self.healthy_z {
             Some([lo, hi]) => finite && (lo..=hi).contains(&self.root_pos(2)),
             None => finite,
         }
@@ -229,7 +341,7 @@ impl Generic {
         let d = &self.robot.data;
         let (qpos, qvel) = (d.qpos(), d.qvel());
         let obs_dim = self.spec.obs_dim;
-        let tail = if self.root_free.is_some() { 11 } else { 0 };
+        let tail = self.root_qpos.len() + self.root_qvel.len();
         let obs = &mut self.step.obs;
         obs.clear();
         for i in 0..self.own_qpos.len() {
@@ -240,10 +352,8 @@ impl Generic {
                 obs.extend(self.own_qpos[j].iter().map(|&a| qpos[a]));
             }
             obs.resize(start + obs_dim - tail, 0.0);
-            if let Some((qa, da)) = self.root_free {
-                obs.extend_from_slice(&qpos[qa + 2..qa + 7]);
-                obs.extend_from_slice(&qvel[da..da + 6]);
-            }
+            obs.extend(self.root_qpos.iter().map(|&a| qpos[a]));
+            obs.extend(self.root_qvel.iter().map(|&a| qvel[a]));
         }
     }
 }
@@ -288,7 +398,7 @@ impl MultiAgentEnv for Generic {
         let healthy = self.healthy();
         let moved = self.root_pos(self.axis) - before;
         let forward = moved / self.spec.dt;
-        let healthy_r = match (self.sidecar.healthy_z_range, healthy) {
+        let healthy_r = match (self.healthy_z, healthy) {
             (Some(_), true) => self.sidecar.healthy_reward,
             _ => 0.0,
         };
@@ -310,9 +420,17 @@ impl MultiAgentEnv for Generic {
         self.step.finish_rewards(n_terms);
 
         // --- termination ---
-        let terminated = !blowup && !healthy;
+        let (terminated, cut) = if blowup {
+            (
+                self.sidecar.terminate_on_nonfinite,
+                !self.sidecar.terminate_on_nonfinite,
+            )
+        } else {
+            (!healthy, false)
+        };
         self.step
-            .end_together(terminated, blowup, self.sidecar.max_steps);
+            .end_together(terminated, cut, self.sidecar.max_steps);
+        self.step.blowup = blowup;
         if !terminated {
             self.observe();
         }
@@ -335,4 +453,56 @@ impl MultiAgentEnv for Generic {
     fn state_bytes(&self) -> Vec<u8> {
         self.robot.state_bytes(&self.rng)
     }
+}
+
+/// The root state of the observation: (qpos addresses, dof addresses, (what the qpos hold,
+/// what the qvel hold)). A free joint gives qpos[2:7] and qvel[0:6]; slide, hinge and ball
+/// joints on the root body give their qpos, except slides along a horizontal axis (z of the
+/// axis in the world below 0.5 in size: a position in the ground plane), then all their qvel.
+fn root_state(model: &Model, root: usize) -> (Vec<usize>, Vec<usize>, (String, String)) {
+    let mut qpos = Vec::new();
+    let mut qvel = Vec::new();
+    let mut qnames = Vec::new();
+    let mut vnames = Vec::new();
+    // the root is a child of the world: its frame is body_quat
+    let q = &model.body_quat()[4 * root..4 * root + 4];
+    let world_z = |a: &[f64]| {
+        // z row of the rotation of quaternion q applied to a
+        let (w, x, y, z) = (q[0], q[1], q[2], q[3]);
+        2.0 * (x * z - w * y) * a[0]
+            + 2.0 * (y * z + w * x) * a[1]
+            + (1.0 - 2.0 * (x * x + y * y)) * a[2]
+    };
+    for j in (0..model.njnt()).filter(|&j| model.jnt_bodyid()[j] as usize == root) {
+        let t = model.jnt_type(j);
+        let qa = model.jnt_qposadr()[j] as usize;
+        let da = model.jnt_dofadr()[j] as usize;
+        let name = model.label(ObjType::Joint, j);
+        match t {
+            JointType::Free => {
+                qpos.extend(qa + 2..qa + 7);
+                qnames.push(format!("{name} z, quaternion (w, x, y, z)"));
+                vnames.push(format!(
+                    "{name} linear velocity (world), angular velocity (local)"
+                ));
+            }
+            JointType::Slide if world_z(&model.jnt_axis()[3 * j..3 * j + 3]).abs() < 0.5 => {
+                vnames.push(name);
+            }
+            _ => {
+                qpos.extend(qa..qa + t.nq());
+                qnames.push(name.clone());
+                vnames.push(name);
+            }
+        }
+        qvel.extend(da..da + t.nv());
+    }
+    (
+        qpos,
+        qvel,
+        (
+            format!("[{}]", qnames.join(", ")),
+            format!("[{}]", vnames.join(", ")),
+        ),
+    )
 }

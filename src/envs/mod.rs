@@ -76,6 +76,20 @@ pub enum EnvError {
     /// The robot's agents could not be derived.
     #[error(transparent)]
     Agents(#[from] AgentsError),
+    /// A URDF robot could not be converted.
+    #[error(transparent)]
+    Urdf(#[from] crate::urdf::UrdfError),
+}
+
+impl From<crate::models::ModelsError> for EnvError {
+    fn from(e: crate::models::ModelsError) -> Self {
+        use crate::models::ModelsError as M;
+        match e {
+            M::Mujoco(e) => EnvError::Mujoco(e),
+            M::Urdf(e) => EnvError::Urdf(e),
+            M::Agents(e) => EnvError::Agents(e),
+        }
+    }
 }
 
 /// Result type of the environments.

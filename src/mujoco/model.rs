@@ -30,6 +30,8 @@ pub enum ObjType {
     Sensor,
     /// `mjOBJ_KEY`
     Key,
+    /// `mjOBJ_TENDON`
+    Tendon,
 }
 
 impl ObjType {
@@ -43,6 +45,7 @@ impl ObjType {
             ObjType::Actuator => o::mjOBJ_ACTUATOR,
             ObjType::Sensor => o::mjOBJ_SENSOR,
             ObjType::Key => o::mjOBJ_KEY,
+            ObjType::Tendon => o::mjOBJ_TENDON,
         })
         .0 as i32
     }
@@ -57,6 +60,7 @@ impl ObjType {
             ObjType::Actuator => "actuator",
             ObjType::Sensor => "sensor",
             ObjType::Key => "keyframe",
+            ObjType::Tendon => "tendon",
         }
     }
 }
@@ -533,6 +537,7 @@ impl Model {
             ObjType::Actuator => self.nu(),
             ObjType::Sensor => self.m().nsensor as usize,
             ObjType::Key => self.nkey(),
+            ObjType::Tendon => self.ntendon(),
         }
     }
 
@@ -754,6 +759,90 @@ impl Model {
             let all = super::slice_mut(m.hfield_data, m.nhfielddata as usize);
             all.get_mut(adr..adr + r * c)
         }
+    }
+
+    /// Kind of each geom (`mjtGeom`: 0 plane, 2 sphere, 3 capsule, 4 ellipsoid, 5 cylinder,
+    /// 6 box, 7 mesh), shape (ngeom,).
+    pub fn geom_type(&self) -> &[i32] {
+        // SAFETY: geom_type holds ngeom ints.
+        unsafe { slice(self.m().geom_type, self.ngeom()) }
+    }
+    /// Geom sizes (m; meaning per kind, as in MJCF `size`), shape (ngeom, 3) flattened.
+    pub fn geom_size(&self) -> &[f64] {
+        // SAFETY: geom_size holds ngeom x 3 values.
+        unsafe { slice(self.m().geom_size, 3 * self.ngeom()) }
+    }
+    /// Mesh of each mesh geom (−1 for other kinds), shape (ngeom,).
+    pub fn geom_dataid(&self) -> &[i32] {
+        // SAFETY: geom_dataid holds ngeom ints.
+        unsafe { slice(self.m().geom_dataid, self.ngeom()) }
+    }
+    /// Contact type bits of each geom, shape (ngeom,).
+    pub fn geom_contype(&self) -> &[i32] {
+        // SAFETY: geom_contype holds ngeom ints.
+        unsafe { slice(self.m().geom_contype, self.ngeom()) }
+    }
+    /// Contact affinity bits of each geom, shape (ngeom,).
+    pub fn geom_conaffinity(&self) -> &[i32] {
+        // SAFETY: geom_conaffinity holds ngeom ints.
+        unsafe { slice(self.m().geom_conaffinity, self.ngeom()) }
+    }
+    /// Number of meshes (`nmesh`).
+    pub fn nmesh(&self) -> usize {
+        self.m().nmesh as usize
+    }
+    /// Vertices of mesh `k` in its geom's frame, m, shape (nvert, 3) flattened; `None` when
+    /// `k >= nmesh`.
+    pub fn mesh_vertices(&self, k: usize) -> Option<&[f32]> {
+        if k >= self.nmesh() {
+            return None;
+        }
+        // SAFETY: mesh_vertadr and mesh_vertnum hold nmesh ints; mesh_vert holds nmeshvert x 3
+        // floats, of which mesh k owns vertnum x 3 from its address (sizes as in mjmodel.h).
+        unsafe {
+            let adr = slice(self.m().mesh_vertadr, self.nmesh())[k] as usize;
+            let num = slice(self.m().mesh_vertnum, self.nmesh())[k] as usize;
+            let all = slice(self.m().mesh_vert, 3 * self.m().nmeshvert as usize);
+            all.get(3 * adr..3 * (adr + num))
+        }
+    }
+    /// Joint axes in the body frame, shape (njnt, 3) flattened.
+    pub fn jnt_axis(&self) -> &[f64] {
+        // SAFETY: jnt_axis holds njnt x 3 values.
+        unsafe { slice(self.m().jnt_axis, 3 * self.njnt()) }
+    }
+    /// Body orientations relative to the parent body (w, x, y, z), shape (nbody, 4) flattened.
+    pub fn body_quat(&self) -> &[f64] {
+        // SAFETY: body_quat holds nbody x 4 values.
+        unsafe { slice(self.m().body_quat, 4 * self.nbody()) }
+    }
+    /// Number of tendons (`ntendon`).
+    pub fn ntendon(&self) -> usize {
+        self.m().ntendon as usize
+    }
+    /// The path of tendon `t`: (wrap kind, object id) per element, kind as `mjtWrap` (1 joint,
+    /// 2 pulley, 3 site, 4 sphere geom, 5 cylinder geom); empty when `t >= ntendon`.
+    pub fn tendon_wraps(&self, t: usize) -> Vec<(i32, i32)> {
+        if t >= self.ntendon() {
+            return Vec::new();
+        }
+        let nwrap = self.m().nwrap as usize;
+        // SAFETY: tendon_adr and tendon_num hold ntendon ints; wrap_type and wrap_objid hold
+        // nwrap ints (sizes as in mjmodel.h).
+        unsafe {
+            let adr = slice(self.m().tendon_adr, self.ntendon())[t] as usize;
+            let num = slice(self.m().tendon_num, self.ntendon())[t] as usize;
+            let kind = slice(self.m().wrap_type, nwrap);
+            let obj = slice(self.m().wrap_objid, nwrap);
+            (adr..(adr + num).min(nwrap))
+                .map(|w| (kind[w], obj[w]))
+                .collect()
+        }
+    }
+    /// Body of each site, shape (nsite,).
+    pub fn site_bodyid(&self) -> &[i32] {
+        // SAFETY: site_bodyid holds nsite ints.
+        unsafe { slice(self.m().site_bodyid, self.nsite()) }
     }
 
     /// Whether `other` is this very model (same `mjModel`).
