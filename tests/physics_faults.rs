@@ -1,4 +1,5 @@
-//! A model made to blow up (motors with a gear of 1e14): every episode is truncated at its
+//! A model made to blow up (motors with a gear of 1e14): every episode ends (terminated, the
+//! generic env's default for a non-finite state) at its
 //! first step, counted in `episodes.csv`'s `physics_faults` column and in `smal eval`'s CSV,
 //! warned about once per run with the episode and step, and training goes on to its budget.
 

@@ -1,0 +1,256 @@
+//! The generic env on the robots real files hold: root state for every kind of root (free,
+//! slide and hinge), the defaults taken from the model (frame skip, healthy range, termination
+//! on a non-finite state) and their sidecar overrides, and the observation layout.
+
+mod common;
+
+use common::{root, write};
+use smal::envs::generic::{frame_skip_for, Generic, HEALTHY_Z_HIGH, HEALTHY_Z_LOW};
+use smal::envs::{EnvError, MultiAgentEnv};
+use std::path::{Path, PathBuf};
+
+/// A planar two-legged robot as Gymnasium's walker2d builds it: the torso rooted by slide x,
+/// slide z and hinge y, two legs of a hip and a knee; `root_joints` replaces the root joints.
+fn planar(timestep: f64, root_joints: &str) -> String {
+    format!(
+        r#"<mujoco model="planar">
+  <compiler autolimits="true"/>
+  <option timestep="{timestep}"/>
+  <worldbody>
+    <geom name="floor" type="plane" size="10 10 0.1"/>
+    <body name="torso" pos="0 0 1.2">
+      {root_joints}
+      <geom type="capsule" fromto="0 0 -0.2 0 0 0.2" size="0.05"/>
+      <body name="thigh_r" pos="0 0 -0.2">
+        <joint name="hip_r" type="hinge" axis="0 -1 0" range="-2 0.5"/>
+        <geom type="capsule" fromto="0 0 0 0 0 -0.45" size="0.04"/>
+        <body name="shin_r" pos="0 0 -0.45">
+          <joint name="knee_r" type="hinge" axis="0 -1 0" range="-2 0"/>
+          <geom type="capsule" fromto="0 0 0 0 0 -0.5" size="0.03"/>
+        </body>
+      </body>
+      <body name="thigh_l" pos="0 0 -0.2">
+        <joint name="hip_l" type="hinge" axis="0 -1 0" range="-2 0.5"/>
+        <geom type="capsule" fromto="0 0 0 0 0 -0.45" size="0.04"/>
+        <body name="shin_l" pos="0 0 -0.45">
+          <joint name="knee_l" type="hinge" axis="0 -1 0" range="-2 0"/>
+          <geom type="capsule" fromto="0 0 0 0 0 -0.5" size="0.03"/>
+        </body>
+      </body>
+    </body>
+  </worldbody>
+  <actuator>
+    <motor joint="hip_r" gear="100" ctrllimited="true" ctrlrange="-1 1"/>
+    <motor joint="knee_r" gear="100" ctrllimited="true" ctrlrange="-1 1"/>
+    <motor joint="hip_l" gear="100" ctrllimited="true" ctrlrange="-1 1"/>
+    <motor joint="knee_l" gear="100" ctrllimited="true" ctrlrange="-1 1"/>
+  </actuator>
+</mujoco>"#
+    )
+}
+
+const WALKER_ROOT: &str = r#"<joint name="rootx" type="slide" axis="1 0 0" limited="false"/>
+      <joint name="rootz" type="slide" axis="0 0 1" limited="false"/>
+      <joint name="rooty" type="hinge" axis="0 1 0" limited="false"/>"#;
+
+const SWIMMER_ROOT: &str = r#"<joint name="slider_x" type="slide" axis="1 0 0" limited="false"/>
+      <joint name="slider_y" type="slide" axis="0 1 0" limited="false"/>
+      <joint name="rot" type="hinge" axis="0 0 1" limited="false"/>"#;
+
+/// Writes `model.xml` (and `model.agents.toml` when `sidecar` is given) in `dir`.
+fn files(dir: &Path, xml: &str, sidecar: Option<&str>) -> PathBuf {
+    if let Some(s) = sidecar {
+        write(dir, "model.agents.toml", s);
+    }
+    write(dir, "model.xml", xml)
+}
+
+fn open(path: &Path) -> Generic {
+    Generic::open(path.to_str().unwrap()).unwrap()
+}
+
+#[test]
+fn a_planar_root_observes_its_qpos_without_x_and_its_qvel() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = files(dir.path(), &planar(0.002, WALKER_ROOT), None);
+    let mut env = open(&path);
+    // 2 legs: own 2 q + 2 q̇, the other leg's 2 q, root [rootz, rooty] and [rootx, rootz, rooty]
+    assert_eq!(env.spec().obs_dim, 6 + 2 + 3);
+    let layout = env.obs_layout()[0].clone();
+    let what: Vec<&str> = layout.iter().map(|s| s.what.as_str()).collect();
+    assert_eq!(
+        what,
+        [
+            "own qpos [hip_r, knee_r]",
+            "own qvel [hip_r, knee_r]",
+            "qpos of agent 1 thigh_l [hip_l, knee_l]",
+            "root qpos [rootz, rooty]",
+            "root qvel [rootx, rootz, rooty]",
+        ]
+    );
+    let step = env.reset(3).unwrap().clone();
+    let (qpos, qvel) = (env.data().qpos().to_vec(), env.data().qvel().to_vec());
+    let row = step.obs_row(0, env.spec().obs_dim);
+    // qpos: rootx 0, rootz 1, rooty 2; the tail is qpos[1:3] then qvel[0:3]
+    assert_eq!(common::bits(&row[6..8]), common::bits(&qpos[1..3]));
+    assert_eq!(common::bits(&row[8..11]), common::bits(&qvel[0..3]));
+    // the slices cover the observation exactly
+    let end = layout.last().map(|s| s.start + s.len).unwrap();
+    assert_eq!(end, env.spec().obs_dim);
+}
+
+#[test]
+fn a_swimmer_root_leaves_out_both_ground_plane_positions() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = files(dir.path(), &planar(0.01, SWIMMER_ROOT), None);
+    let env = open(&path);
+    let tail: Vec<&str> = env.obs_layout()[0]
+        .iter()
+        .rev()
+        .take(2)
+        .map(|s| s.what.as_str())
+        .collect();
+    assert_eq!(
+        tail,
+        ["root qvel [slider_x, slider_y, rot]", "root qpos [rot]"]
+    );
+}
+
+#[test]
+fn a_free_root_observes_z_quaternion_and_six_velocities_as_before() {
+    let env = open(&common::ant_path());
+    let layout = &env.obs_layout()[0];
+    let n = layout.len();
+    assert_eq!((layout[n - 2].len, layout[n - 1].len), (5, 6));
+    assert_eq!(env.spec().obs_dim, 21);
+}
+
+#[test]
+fn frame_skip_comes_from_the_control_period_unless_given() {
+    assert_eq!(frame_skip_for(0.01, 0.05), 5);
+    assert_eq!(frame_skip_for(0.002, 0.05), 25);
+    assert_eq!(frame_skip_for(0.003, 0.05), 17);
+    assert_eq!(frame_skip_for(0.1, 0.05), 1);
+    let dir = tempfile::tempdir().unwrap();
+    let xml = planar(0.002, WALKER_ROOT);
+    let env = open(&files(dir.path(), &xml, None));
+    assert_eq!(env.frame_skip(), 25);
+    assert!((env.spec().dt - 0.05).abs() < 1e-12);
+    let env = open(&files(dir.path(), &xml, Some("control_period = 0.02\n")));
+    assert_eq!(env.frame_skip(), 10);
+    let env = open(&files(dir.path(), &xml, Some("frame_skip = 3\n")));
+    assert_eq!(env.frame_skip(), 3);
+    // the bundled ant keeps Gymnasium's 5 (timestep 0.01)
+    assert_eq!(open(&common::ant_path()).frame_skip(), 5);
+    for bad in [
+        "control_period = 0\n",
+        "control_period = -1\n",
+        "frame_skip = 0\n",
+    ] {
+        let e = Generic::open(files(dir.path(), &xml, Some(bad)).to_str().unwrap())
+            .err()
+            .unwrap();
+        assert!(e.to_string().contains("model.agents.toml"), "{bad}: {e}");
+    }
+}
+
+#[test]
+fn the_healthy_range_is_derived_for_a_free_root_and_on_request() {
+    // free root (the ant, torso at 0.75 m): on by default
+    let env = open(&common::ant_path());
+    let [lo, hi] = env.healthy_z_range().unwrap();
+    assert!(
+        (lo - HEALTHY_Z_LOW * 0.75).abs() < 1e-12 && (hi - HEALTHY_Z_HIGH * 0.75).abs() < 1e-12
+    );
+    let dir = tempfile::tempdir().unwrap();
+    let xml = planar(0.002, WALKER_ROOT);
+    // planar root: off unless asked
+    assert_eq!(open(&files(dir.path(), &xml, None)).healthy_z_range(), None);
+    let env = open(&files(dir.path(), &xml, Some("healthy_z_range = true\n")));
+    let [lo, hi] = env.healthy_z_range().unwrap();
+    assert!((lo - HEALTHY_Z_LOW * 1.2).abs() < 1e-12 && (hi - HEALTHY_Z_HIGH * 1.2).abs() < 1e-12);
+    let env = open(&files(
+        dir.path(),
+        &xml,
+        Some("healthy_z_range = [0.8, 2.0]\n"),
+    ));
+    assert_eq!(env.healthy_z_range(), Some([0.8, 2.0]));
+    // a free root with the range switched off
+    let ant = std::fs::read_to_string(common::ant_path()).unwrap();
+    let env = open(&files(dir.path(), &ant, Some("healthy_z_range = false\n")));
+    assert_eq!(env.healthy_z_range(), None);
+    // a root at height 0 cannot derive one
+    let low = xml.replace("pos=\"0 0 1.2\"", "pos=\"0 0 0\"");
+    let e = Generic::open(
+        files(dir.path(), &low, Some("healthy_z_range = true\n"))
+            .to_str()
+            .unwrap(),
+    )
+    .err()
+    .unwrap();
+    assert!(
+        matches!(&e, EnvError::Config { key, .. } if key == "healthy_z_range"),
+        "{e}"
+    );
+    for bad in [
+        "healthy_z_range = [1, 0.5]\n",
+        "healthy_z_range = \"yes\"\n",
+    ] {
+        let e = Generic::open(files(dir.path(), &xml, Some(bad)).to_str().unwrap())
+            .err()
+            .unwrap();
+        assert!(e.to_string().contains("healthy_z_range"), "{bad}: {e}");
+    }
+}
+
+#[test]
+fn leaving_the_healthy_range_terminates() {
+    let dir = tempfile::tempdir().unwrap();
+    // the torso starts at 1.2 m, below this range: unhealthy at the first step
+    let xml = planar(0.002, WALKER_ROOT);
+    let path = files(
+        dir.path(),
+        &xml,
+        Some(
+            "healthy_z_range = [1.25, 2.0]
+",
+        ),
+    );
+    let mut env = open(&path);
+    env.reset(0).unwrap();
+    let s = env.step(&vec![0.0; 2 * env.spec().act_dim]).unwrap();
+    assert_eq!(s.terminated, [true, true]);
+    assert!(!s.truncated && !s.blowup && s.done());
+    // inside the range it runs on
+    let path = files(
+        dir.path(),
+        &xml,
+        Some(
+            "healthy_z_range = [0.5, 2.0]
+",
+        ),
+    );
+    let mut env = open(&path);
+    env.reset(0).unwrap();
+    let s = env.step(&vec![0.0; 2 * env.spec().act_dim]).unwrap();
+    assert_eq!(s.terminated, [false, false]);
+}
+
+#[test]
+fn a_non_finite_state_terminates_by_default_and_truncates_when_asked() {
+    let dir = tempfile::tempdir().unwrap();
+    let boom = std::fs::read_to_string(root().join("tests/data/boom.xml")).unwrap();
+    for (sidecar, terminated) in [
+        (None, true),
+        (Some("terminate_on_nonfinite = false\n"), false),
+    ] {
+        let mut env = open(&files(dir.path(), &boom, sidecar));
+        env.reset(0).unwrap();
+        let s = env.step(&vec![1.0; 2 * env.spec().act_dim]).unwrap();
+        assert!(s.blowup, "boom.xml blows up at once");
+        assert_eq!(s.terminated, vec![terminated; 2]);
+        assert_eq!(s.truncated, !terminated);
+        assert!(s.reward.iter().all(|&r| r == 0.0));
+        assert!(s.done());
+    }
+}
