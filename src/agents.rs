@@ -1,11 +1,15 @@
 //! Agents from any robot: which bodies, joints and actuators each agent owns.
 //!
 //! Derived on the compiled model (the truth after MuJoCo fused bodies): the root is the world's
-//! child with a free joint (else the single child of the world); there is one agent per child
-//! body of the root whose subtree holds an actuated joint, in body-id order, owning that
-//! subtree's joints and the actuators that drive them (actuator → joint → body → subtree). On
-//! the bundled ant this gives the four legs with `[hip_k, ankle_k]` each, although the file lists
-//! its actuators in another order.
+//! child whose tree the actuators act on (props with free joints of their own, a ball, a
+//! target, are other trees and are left alone); there is one agent per child body of the root
+//! whose subtree an actuator acts on, in body-id order, owning that subtree's joints and those
+//! actuators (actuator → joint, tendon or site → bodies → subtree). A tendon's actuator belongs
+//! to the subtree holding its joints (fixed tendon) or the bodies on its path (spatial tendon,
+//! the root's own bodies aside); one spanning two subtrees is an error. Actuators that act on
+//! the root body alone (a cart's slide) form one more agent, first, named after the root. On
+//! the bundled ant this gives the four legs with `[hip_k, ankle_k]` each, although the file
+//! lists its actuators in another order.
 //!
 //! An explicit partition comes from the sidecar `<stem>.agents.toml` beside the model
 //! (`[[agent]] name, joints`); the sidecar also carries the generic env's options, all with
@@ -292,20 +296,106 @@ fn subtree(model: &Model, b: usize) -> Vec<usize> {
         .collect()
 }
 
-/// The joint driven by each actuator (`None` for a non-joint transmission), shape (nu,).
-fn actuator_joints(model: &Model) -> Vec<Option<usize>> {
+/// What each actuator acts on, shape (nu,): (the bodies it moves, the joints it drives).
+///
+/// A joint transmission: its joint and that joint's body. A tendon: a fixed tendon's joints and
+/// their bodies; a spatial tendon's sites' and wrapping geoms' bodies and those bodies'
+/// joints. A site or slider-crank transmission: the site's body and its joints.
+fn actuator_targets(model: &Model) -> Vec<(Vec<usize>, Vec<usize>)> {
     let trntype = model.actuator_trntype();
     let trnid = model.actuator_trnid();
+    let jnt_body = model.jnt_bodyid();
+    let body_joints = |bodies: &[usize]| -> Vec<usize> {
+        (0..model.njnt())
+            .filter(|&j| bodies.contains(&(jnt_body[j] as usize)))
+            .collect()
+    };
     (0..model.nu())
         .map(|a| {
-            // mjTRN_JOINT = 0, mjTRN_JOINTINPARENT = 1
-            if trntype[a] <= 1 && trnid[2 * a] >= 0 {
-                Some(trnid[2 * a] as usize)
-            } else {
-                None
-            }
+            let id = trnid[2 * a];
+            let (mut bodies, mut joints) = match (trntype[a], usize::try_from(id)) {
+                // mjTRN_JOINT, mjTRN_JOINTINPARENT
+                (0 | 1, Ok(j)) if j < model.njnt() => (vec![jnt_body[j] as usize], vec![j]),
+                // mjTRN_TENDON
+                (3, Ok(t)) => {
+                    let mut bodies = Vec::new();
+                    let mut joints = Vec::new();
+                    for (kind, obj) in model.tendon_wraps(t) {
+                        let Ok(o) = usize::try_from(obj) else {
+                            continue;
+                        };
+                        match kind {
+                            // mjWRAP_JOINT
+                            1 if o < model.njnt() => {
+                                joints.push(o);
+                                bodies.push(jnt_body[o] as usize);
+                            }
+                            // mjWRAP_SITE
+                            3 if o < model.nsite() => bodies.push(model.site_bodyid()[o] as usize),
+                            // mjWRAP_SPHERE, mjWRAP_CYLINDER
+                            4 | 5 if o < model.ngeom() => {
+                                bodies.push(model.geom_bodyid()[o] as usize)
+                            }
+                            _ => {}
+                        }
+                    }
+                    if joints.is_empty() {
+                        joints = body_joints(&bodies);
+                    }
+                    (bodies, joints)
+                }
+                // mjTRN_SLIDERCRANK, mjTRN_SITE
+                (2 | 4, Ok(s)) if s < model.nsite() => {
+                    let b = model.site_bodyid()[s] as usize;
+                    (vec![b], body_joints(&[b]))
+                }
+                _ => (vec![], vec![]),
+            };
+            bodies.sort_unstable();
+            bodies.dedup();
+            joints.sort_unstable();
+            joints.dedup();
+            (bodies, joints)
         })
         .collect()
+}
+
+/// What an actuator drives, for messages and `smal inspect`: the joint's name (`hip`), or
+/// `tendon "finger"`, `site "s"`.
+pub fn transmission_label(model: &Model, a: usize) -> String {
+    let id = model.actuator_trnid()[2 * a].max(0) as usize;
+    match model.actuator_trntype()[a] {
+        0 | 1 => model.label(ObjType::Joint, id),
+        3 => format!("tendon {:?}", model.label(ObjType::Tendon, id)),
+        _ => format!("site {:?}", model.label(ObjType::Site, id)),
+    }
+}
+
+/// The world's child above body `b` (`b` itself for a world child), `None` for the world.
+fn top_body(model: &Model, b: usize) -> Option<usize> {
+    let parent = model.body_parentid();
+    let mut x = b;
+    if x == 0 {
+        return None;
+    }
+    while parent[x] != 0 {
+        x = parent[x] as usize;
+    }
+    Some(x)
+}
+
+/// The child of `root` above body `b`; `None` when `b` is `root` or not below it.
+fn child_of(model: &Model, root: usize, b: usize) -> Option<usize> {
+    let parent = model.body_parentid();
+    let mut x = b;
+    while x != 0 {
+        let p = parent[x] as usize;
+        if p == root {
+            return Some(x);
+        }
+        x = p;
+    }
+    None
 }
 
 fn no_actuators(model: &Model) -> AgentsError {
@@ -323,9 +413,38 @@ fn no_actuators(model: &Model) -> AgentsError {
     }
 }
 
-/// Finds the root body: the world child with a free joint, else the single world child.
-fn find_root(model: &Model) -> Result<usize, AgentsError> {
+/// Finds the root body: the world's child whose tree holds every body the actuators act on
+/// (props with their own free joints, a static table, are other trees); when no actuator acts
+/// on a body below the world, the world child with a free joint, else the single world child.
+fn find_root(model: &Model, targets: &[(Vec<usize>, Vec<usize>)]) -> Result<usize, AgentsError> {
     let parent = model.body_parentid();
+    let structure = |message: String| AgentsError::Structure {
+        path: model.path().to_path_buf(),
+        message,
+        sidecar: crate::models::sidecar_path(model.path()),
+    };
+    let mut owners: Vec<usize> = targets
+        .iter()
+        .flat_map(|(bodies, _)| bodies.iter().filter_map(|&b| top_body(model, b)))
+        .collect();
+    owners.sort_unstable();
+    owners.dedup();
+    match owners.as_slice() {
+        [r] => return Ok(*r),
+        [] => {}
+        many => {
+            let names: Vec<String> = many
+                .iter()
+                .map(|&b| model.label(ObjType::Body, b))
+                .collect();
+            return Err(structure(format!(
+                "the actuators act on {} separate trees below the world ({}): smal takes one \
+                 robot per file",
+                many.len(),
+                names.join(", ")
+            )));
+        }
+    }
     let children: Vec<usize> = (1..model.nbody()).filter(|&b| parent[b] == 0).collect();
     let free: Vec<usize> = children
         .iter()
@@ -336,11 +455,6 @@ fn find_root(model: &Model) -> Result<usize, AgentsError> {
             })
         })
         .collect();
-    let structure = |message: String| AgentsError::Structure {
-        path: model.path().to_path_buf(),
-        message,
-        sidecar: crate::models::sidecar_path(model.path()),
-    };
     match (free.as_slice(), children.as_slice()) {
         ([r], _) => Ok(*r),
         ([], [r]) => Ok(*r),
@@ -354,56 +468,95 @@ fn find_root(model: &Model) -> Result<usize, AgentsError> {
 }
 
 impl Partition {
-    /// Derives the agents from the model's body tree.
+    /// Derives the agents from the model's body tree: one agent per child subtree of the root
+    /// that an actuator acts on, in body-id order, owning the subtree; before them, when some
+    /// actuators act on the root body alone (a cart's slide), an agent of their own named after
+    /// the root, owning those actuators' joints. An actuator belongs to the subtree holding
+    /// every body it acts on apart from the root (a tendon: its joints' or its path's bodies).
     pub fn derive(model: &Model) -> Result<Self, AgentsError> {
         if model.nu() == 0 {
             return Err(no_actuators(model));
         }
-        let root = find_root(model)?;
-        let act_joint = actuator_joints(model);
+        let targets = actuator_targets(model);
+        let root = find_root(model, &targets)?;
         let structure = |message: String| AgentsError::Structure {
             path: model.path().to_path_buf(),
             message,
             sidecar: crate::models::sidecar_path(model.path()),
         };
-        if let Some(a) = act_joint.iter().position(|j| j.is_none()) {
-            return Err(structure(format!(
-                "actuator {:?} does not drive a joint",
-                model.label(ObjType::Actuator, a)
-            )));
+        // which child subtree (None: the root itself) each actuator belongs to
+        let mut home: Vec<Option<usize>> = Vec::with_capacity(model.nu());
+        for (a, (bodies, _)) in targets.iter().enumerate() {
+            if bodies.is_empty() {
+                return Err(structure(format!(
+                    "actuator {:?} acts on no body of the model",
+                    model.label(ObjType::Actuator, a)
+                )));
+            }
+            let mut subtrees: Vec<usize> = bodies
+                .iter()
+                .filter(|&&b| b != root && b != 0)
+                .filter_map(|&b| child_of(model, root, b))
+                .collect();
+            subtrees.sort_unstable();
+            subtrees.dedup();
+            match subtrees.as_slice() {
+                [] => home.push(None),
+                [c] => home.push(Some(*c)),
+                many => {
+                    let names: Vec<String> = many
+                        .iter()
+                        .map(|&b| model.label(ObjType::Body, b))
+                        .collect();
+                    return Err(structure(format!(
+                        "actuator {:?} ({}) spans the subtrees of {}, which would be separate agents",
+                        model.label(ObjType::Actuator, a),
+                        transmission_label(model, a),
+                        names.join(", ")
+                    )));
+                }
+            }
         }
+        let order = |acts: &mut Vec<usize>| {
+            acts.sort_by_key(|&a| (targets[a].1.first().copied(), a));
+        };
         let parent = model.body_parentid();
         let jnt_body = model.jnt_bodyid();
         let mut agents = Vec::new();
-        let mut owned = vec![false; model.nu()];
-        for child in (1..model.nbody()).filter(|&b| parent[b] as usize == root) {
-            let bodies = subtree(model, child);
-            let joints: Vec<usize> = (0..model.njnt())
-                .filter(|&j| bodies.contains(&(jnt_body[j] as usize)))
+        let mut on_root: Vec<usize> = (0..model.nu()).filter(|&a| home[a].is_none()).collect();
+        if !on_root.is_empty() {
+            order(&mut on_root);
+            let mut joints: Vec<usize> = on_root
+                .iter()
+                .flat_map(|&a| targets[a].1.iter().copied())
                 .collect();
+            joints.sort_unstable();
+            joints.dedup();
+            agents.push(Agent {
+                name: model.label(ObjType::Body, root),
+                bodies: vec![root],
+                joints,
+                actuators: on_root,
+            });
+        }
+        for child in (1..model.nbody()).filter(|&b| parent[b] as usize == root) {
             let mut actuators: Vec<usize> = (0..model.nu())
-                .filter(|&a| act_joint[a].is_some_and(|j| joints.contains(&j)))
+                .filter(|&a| home[a] == Some(child))
                 .collect();
             if actuators.is_empty() {
                 continue;
             }
-            actuators.sort_by_key(|&a| (act_joint[a], a));
-            for &a in &actuators {
-                owned[a] = true;
-            }
+            order(&mut actuators);
+            let bodies = subtree(model, child);
+            let joints: Vec<usize> = (0..model.njnt())
+                .filter(|&j| bodies.contains(&(jnt_body[j] as usize)))
+                .collect();
             agents.push(Agent {
                 name: model.label(ObjType::Body, child),
                 bodies,
                 joints,
                 actuators,
             });
-        }
-        if let Some(a) = owned.iter().position(|o| !o) {
-            return Err(structure(format!(
-                "actuator {:?} drives a joint of the root body {:?}, outside every child subtree",
-                model.label(ObjType::Actuator, a),
-                model.label(ObjType::Body, root)
-            )));
         }
         Ok(Partition {
             root,
@@ -421,8 +574,8 @@ impl Partition {
         if model.nu() == 0 {
             return Err(no_actuators(model));
         }
-        let root = find_root(model)?;
-        let act_joint = actuator_joints(model);
+        let targets = actuator_targets(model);
+        let root = find_root(model, &targets)?;
         let jnt_body = model.jnt_bodyid();
         let mut owner: Vec<Option<String>> = vec![None; model.nu()];
         let mut agents = Vec::new();
@@ -441,10 +594,14 @@ impl Partition {
             }
             joints.sort_unstable();
             joints.dedup();
+            // an agent owns an actuator when it owns every joint the actuator drives
             let mut actuators: Vec<usize> = (0..model.nu())
-                .filter(|&a| act_joint[a].is_some_and(|j| joints.contains(&j)))
+                .filter(|&a| {
+                    let js = &targets[a].1;
+                    !js.is_empty() && js.iter().all(|j| joints.contains(j))
+                })
                 .collect();
-            actuators.sort_by_key(|&a| (act_joint[a], a));
+            actuators.sort_by_key(|&a| (targets[a].1.first().copied(), a));
             for &a in &actuators {
                 if let Some(first) = &owner[a] {
                     return Err(AgentsError::DuplicateActuator {

@@ -254,3 +254,205 @@ fn a_non_finite_state_terminates_by_default_and_truncates_when_asked() {
         assert!(s.done());
     }
 }
+
+/// A torso with two legs (hip, knee each) that `extra_world` and `extra_actuators` add to: a
+/// prop, a second robot, tendons.
+fn scene(extra_world: &str, tendons: &str, actuators: &str) -> String {
+    format!(
+        r#"<mujoco model="scene">
+  <compiler autolimits="true"/>
+  <worldbody>
+    <geom name="floor" type="plane" size="10 10 0.1"/>
+    {extra_world}
+    <body name="torso" pos="0 0 0.5">
+      <freejoint name="root"/>
+      <geom type="sphere" size="0.1"/>
+      <site name="torso_site" pos="0.1 0 0"/>
+      <body name="leg_a" pos="0.1 0 0">
+        <joint name="hip_a" type="hinge" axis="0 1 0" range="-1 1"/>
+        <geom type="capsule" fromto="0 0 0 0.2 0 0" size="0.02"/>
+        <body name="shin_a" pos="0.2 0 0">
+          <joint name="knee_a" type="hinge" axis="0 1 0" range="-1 1"/>
+          <geom type="capsule" fromto="0 0 0 0 0 -0.2" size="0.02"/>
+          <site name="shin_a_site" pos="0 0 -0.1"/>
+        </body>
+      </body>
+      <body name="leg_b" pos="-0.1 0 0">
+        <joint name="hip_b" type="hinge" axis="0 1 0" range="-1 1"/>
+        <geom type="capsule" fromto="0 0 0 -0.2 0 0" size="0.02"/>
+        <body name="shin_b" pos="-0.2 0 0">
+          <joint name="knee_b" type="hinge" axis="0 1 0" range="-1 1"/>
+          <geom type="capsule" fromto="0 0 0 0 0 -0.2" size="0.02"/>
+        </body>
+      </body>
+    </body>
+  </worldbody>
+  <tendon>{tendons}</tendon>
+  <actuator>
+    <motor joint="hip_a" ctrlrange="-1 1"/>
+    <motor joint="hip_b" ctrlrange="-1 1"/>
+    {actuators}
+  </actuator>
+</mujoco>"#
+    )
+}
+
+fn agents_of(m: &smal::mujoco::Model, p: &smal::agents::Partition) -> Vec<(String, Vec<String>)> {
+    use smal::mujoco::ObjType;
+    p.agents
+        .iter()
+        .map(|a| {
+            (
+                a.name.clone(),
+                a.actuators
+                    .iter()
+                    .map(|&k| m.label(ObjType::Actuator, k))
+                    .collect(),
+            )
+        })
+        .collect()
+}
+
+fn compile(name: &str, xml: &str) -> smal::mujoco::Model {
+    smal::mujoco::Model::from_xml_str(name, xml).unwrap()
+}
+
+#[test]
+fn props_with_their_own_free_joints_are_not_the_robot() {
+    use smal::agents::Partition;
+    let props = r#"<body name="ball" pos="1 0 0.2"><freejoint name="ball_free"/><geom type="sphere" size="0.1"/></body>
+    <body name="table" pos="-2 0 0.3"><geom type="box" size="0.3 0.3 0.3"/></body>"#;
+    let m = compile("props.xml", &scene(props, "", ""));
+    let p = Partition::derive(&m).unwrap();
+    assert_eq!(m.label(smal::mujoco::ObjType::Body, p.root), "torso");
+    assert_eq!(
+        agents_of(&m, &p),
+        [
+            ("leg_a".to_string(), vec!["actuator 0".to_string()]),
+            ("leg_b".to_string(), vec!["actuator 1".to_string()]),
+        ]
+    );
+    // the env follows the robot, not the ball
+    let dir = tempfile::tempdir().unwrap();
+    let env = open(&files(dir.path(), &scene(props, "", ""), None));
+    assert_eq!(
+        env.data()
+            .model()
+            .label(smal::mujoco::ObjType::Body, env.root()),
+        "torso"
+    );
+    // two robots are refused, naming both trees
+    let other = r#"<body name="other" pos="3 0 0.5"><freejoint/><geom type="sphere" size="0.1"/>
+      <body name="arm" pos="0.1 0 0"><joint name="elbow" type="hinge"/><geom type="capsule" fromto="0 0 0 0.2 0 0" size="0.02"/></body></body>"#;
+    let m = compile(
+        "two.xml",
+        &scene(other, "", r#"<motor joint="elbow" ctrlrange="-1 1"/>"#),
+    );
+    let e = Partition::derive(&m).unwrap_err().to_string();
+    assert!(
+        e.contains("2 separate trees")
+            && e.contains("torso")
+            && e.contains("other")
+            && e.contains("two.agents.toml"),
+        "{e}"
+    );
+}
+
+#[test]
+fn a_tendon_actuator_belongs_to_the_agent_owning_the_tendon() {
+    use smal::agents::{Partition, Sidecar};
+    // a fixed tendon coupling leg a's hip and knee, a spatial tendon from the torso to shin a
+    let tendons = r#"<fixed name="couple_a"><joint joint="hip_a" coef="1"/><joint joint="knee_a" coef="-1"/></fixed>
+    <spatial name="pull_a"><site site="torso_site"/><site site="shin_a_site"/></spatial>"#;
+    let acts = r#"<motor tendon="couple_a" ctrlrange="-1 1"/><motor tendon="pull_a" ctrlrange="-1 1"/>
+    <motor joint="knee_b" ctrlrange="-1 1"/>"#;
+    let m = compile("tendons.xml", &scene("", tendons, acts));
+    let p = Partition::derive(&m).unwrap();
+    let a = agents_of(&m, &p);
+    assert_eq!(a[0].0, "leg_a");
+    assert_eq!(a[0].1.len(), 3, "{a:?}");
+    assert!(
+        a[0].1.contains(&"actuator 2".to_string()) && a[0].1.contains(&"actuator 3".to_string())
+    );
+    assert_eq!(
+        a[1],
+        (
+            "leg_b".into(),
+            vec!["actuator 1".into(), "actuator 4".into()]
+        )
+    );
+    // a sidecar agent owning both joints of the fixed tendon owns its actuator
+    let side = Path::new("tendons.agents.toml");
+    let s = Sidecar::parse(
+        side,
+        "[[agent]]\nname = \"a\"\njoints = [\"hip_a\", \"knee_a\"]\n[[agent]]\nname = \"b\"\njoints = [\"hip_b\", \"knee_b\"]\n",
+    )
+    .unwrap();
+    let p = Partition::from_sidecar(&m, &s, side).unwrap();
+    assert!(p.agents[0].actuators.contains(&2), "{:?}", p.agents[0]);
+    // a tendon across two legs is refused, naming the actuator, the tendon and both legs
+    let across = r#"<fixed name="across"><joint joint="knee_a" coef="1"/><joint joint="knee_b" coef="1"/></fixed>"#;
+    let m = compile(
+        "across.xml",
+        &scene(
+            "",
+            across,
+            r#"<motor name="sync" tendon="across" ctrlrange="-1 1"/>"#,
+        ),
+    );
+    let e = Partition::derive(&m).unwrap_err().to_string();
+    for want in [
+        "\"sync\"",
+        "tendon \"across\"",
+        "leg_a",
+        "leg_b",
+        "across.agents.toml",
+    ] {
+        assert!(e.contains(want), "{want}: {e}");
+    }
+    // the env trains with tendon actuators
+    let dir = tempfile::tempdir().unwrap();
+    let mut env = open(&files(dir.path(), &scene("", tendons, acts), None));
+    env.reset(1).unwrap();
+    let n = env.spec().max_agents * env.spec().act_dim;
+    let s = env.step(&vec![0.5; n]).unwrap();
+    assert!(s.reward.iter().all(|r| r.is_finite()));
+}
+
+#[test]
+fn actuators_on_the_root_body_form_an_agent_of_their_own_first() {
+    use smal::agents::Partition;
+    // a cart on a rail with an unactuated pole: one agent, the cart
+    let cartpole = r#"<mujoco model="cartpole"><compiler autolimits="true"/><worldbody>
+      <body name="cart"><joint name="slider" type="slide" axis="1 0 0" range="-2 2"/><geom type="box" size="0.2 0.1 0.05"/>
+        <body name="pole"><joint name="hinge" type="hinge" axis="0 1 0"/><geom type="capsule" fromto="0 0 0 0 0 0.6" size="0.02"/></body>
+      </body></worldbody>
+      <actuator><motor name="push" joint="slider" gear="10" ctrlrange="-1 1"/></actuator></mujoco>"#;
+    let m = compile("cartpole.xml", cartpole);
+    let p = Partition::derive(&m).unwrap();
+    assert_eq!(
+        agents_of(&m, &p),
+        [("cart".to_string(), vec!["push".to_string()])]
+    );
+    assert_eq!(
+        p.agents[0].bodies,
+        [m.id(smal::mujoco::ObjType::Body, "cart").unwrap()]
+    );
+    // the root's actuators come first, then the subtrees
+    let xml = scene("", "", "").replace(
+        r#"<site name="torso_site" pos="0.1 0 0"/>"#,
+        r#"<site name="torso_site" pos="0.1 0 0"/><joint name="waist" type="hinge" axis="0 0 1"/>"#,
+    ).replace("<freejoint name=\"root\"/>", "").replace(
+        r#"<motor joint="hip_a" ctrlrange="-1 1"/>"#,
+        r#"<motor joint="hip_a" ctrlrange="-1 1"/><motor name="twist" joint="waist" ctrlrange="-1 1"/>"#,
+    );
+    let m = compile("waist.xml", &xml);
+    let p = Partition::derive(&m).unwrap();
+    let names: Vec<String> = p.agents.iter().map(|a| a.name.clone()).collect();
+    assert_eq!(names, ["torso", "leg_a", "leg_b"]);
+    assert_eq!(agents_of(&m, &p)[0].1, ["twist"]);
+    // and the cart-pole is an env
+    let dir = tempfile::tempdir().unwrap();
+    let env = open(&files(dir.path(), cartpole, None));
+    assert_eq!((env.spec().max_agents, env.spec().act_dim), (1, 1));
+}

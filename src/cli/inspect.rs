@@ -178,16 +178,11 @@ pub fn report(source: &Source, model: &Model, partition: &Partition) -> String {
     let _ = writeln!(s, "\nactuators ({})", model.nu());
     let _ = writeln!(
         s,
-        "  {:>3}  {:<14} {:<12} {:>7}  ctrlrange",
-        "id", "name", "joint", "gear"
+        "  {:>3}  {:<14} {:<22} {:>7}  ctrlrange",
+        "id", "name", "drives", "gear"
     );
     for a in 0..model.nu() {
-        let trn = model.actuator_trnid()[2 * a];
-        let joint = if model.actuator_trntype()[a] <= 1 && trn >= 0 {
-            model.label(ObjType::Joint, trn as usize)
-        } else {
-            "-".into()
-        };
+        let joint = crate::agents::transmission_label(model, a);
         let range = if model.actuator_ctrllimited()[a] != 0 {
             let r = &model.actuator_ctrlrange()[2 * a..2 * a + 2];
             format!("[{}, {}]", r[0], r[1])
@@ -196,7 +191,7 @@ pub fn report(source: &Source, model: &Model, partition: &Partition) -> String {
         };
         let _ = writeln!(
             s,
-            "  {:>3}  {:<14} {:<12} {:>7}  {}",
+            "  {:>3}  {:<14} {:<22} {:>7}  {}",
             a,
             model.label(ObjType::Actuator, a),
             joint,
@@ -208,7 +203,8 @@ pub fn report(source: &Source, model: &Model, partition: &Partition) -> String {
     // agents
     let how = match &partition.source {
         PartitionSource::Derived => format!(
-            "derived: one per child subtree of root body {:?}",
+            "derived: one per child subtree of root body {:?} with actuators, and one for \
+             actuators on the root itself",
             model.label(ObjType::Body, partition.root)
         ),
         PartitionSource::Sidecar(p) => format!("from {}", p.display()),
@@ -219,11 +215,10 @@ pub fn report(source: &Source, model: &Model, partition: &Partition) -> String {
             .actuators
             .iter()
             .map(|&a| {
-                let j = model.actuator_trnid()[2 * a] as usize;
                 format!(
                     "{} -> {}",
                     model.label(ObjType::Actuator, a),
-                    model.label(ObjType::Joint, j)
+                    crate::agents::transmission_label(model, a)
                 )
             })
             .collect();
