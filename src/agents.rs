@@ -360,6 +360,21 @@ fn actuator_targets(model: &Model) -> Vec<(Vec<usize>, Vec<usize>)> {
         .collect()
 }
 
+/// The joints that decide an actuator's agent: those it drives off the root body, or all of
+/// them when it drives only the root's.
+fn deciding_joints(model: &Model, joints: &[usize], root: usize) -> Vec<usize> {
+    let off: Vec<usize> = joints
+        .iter()
+        .copied()
+        .filter(|&j| model.jnt_bodyid()[j] as usize != root)
+        .collect();
+    if off.is_empty() {
+        joints.to_vec()
+    } else {
+        off
+    }
+}
+
 /// What an actuator drives, for messages and `smal inspect`: the joint's name (`hip`), or
 /// `tendon "finger"`, `site "s"`.
 pub fn transmission_label(model: &Model, a: usize) -> String {
@@ -517,8 +532,12 @@ impl Partition {
                 }
             }
         }
+        let deciding: Vec<Vec<usize>> = targets
+            .iter()
+            .map(|(_, js)| deciding_joints(model, js, root))
+            .collect();
         let order = |acts: &mut Vec<usize>| {
-            acts.sort_by_key(|&a| (targets[a].1.first().copied(), a));
+            acts.sort_by_key(|&a| (deciding[a].first().copied(), a));
         };
         let parent = model.body_parentid();
         let jnt_body = model.jnt_bodyid();
@@ -577,6 +596,10 @@ impl Partition {
         let targets = actuator_targets(model);
         let root = find_root(model, &targets)?;
         let jnt_body = model.jnt_bodyid();
+        let deciding: Vec<Vec<usize>> = targets
+            .iter()
+            .map(|(_, js)| deciding_joints(model, js, root))
+            .collect();
         let mut owner: Vec<Option<String>> = vec![None; model.nu()];
         let mut agents = Vec::new();
         for spec in &sidecar.agent {
@@ -594,14 +617,15 @@ impl Partition {
             }
             joints.sort_unstable();
             joints.dedup();
-            // an agent owns an actuator when it owns every joint the actuator drives
+            // an agent owns an actuator when it owns every joint the actuator drives (off the
+            // root body: a spatial tendon from the torso needs no agent to own the torso)
             let mut actuators: Vec<usize> = (0..model.nu())
                 .filter(|&a| {
-                    let js = &targets[a].1;
+                    let js = &deciding[a];
                     !js.is_empty() && js.iter().all(|j| joints.contains(j))
                 })
                 .collect();
-            actuators.sort_by_key(|&a| (targets[a].1.first().copied(), a));
+            actuators.sort_by_key(|&a| (deciding[a].first().copied(), a));
             for &a in &actuators {
                 if let Some(first) = &owner[a] {
                     return Err(AgentsError::DuplicateActuator {

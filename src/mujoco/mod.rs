@@ -21,6 +21,7 @@
 mod data;
 mod error;
 mod model;
+mod newer;
 mod validate;
 mod vfs;
 

@@ -223,6 +223,47 @@ impl UrdfInfo {
     }
 }
 
+/// For a schema error of 2.2.2 about an element or attribute that a later MuJoCo added: which
+/// one, and the first release that has it. `None` for any other error (a typo stays MuJoCo's
+/// message alone).
+fn too_new(message: &str) -> Option<String> {
+    let later = "and smal runs MuJoCo 2.2.2; the file was written for a later MuJoCo: remove or \
+                 replace it";
+    if let Some(kw) = message
+        .split("invalid keyword: '")
+        .nth(1)
+        .and_then(|r| r.split('\'').next())
+    {
+        let (_, map, version) = super::newer::NEWER_KEYWORDS
+            .iter()
+            .find(|(k, _, _)| *k == kw)?;
+        return Some(format!(
+            "the value `{kw}` ({map}) is too new: it came with MuJoCo {version}, {later}"
+        ));
+    }
+    let element = message
+        .split("Element '")
+        .nth(1)
+        .and_then(|r| r.split('\'').next())?;
+    let attribute = message
+        .split("unrecognized attribute: '")
+        .nth(1)
+        .and_then(|r| r.split('\'').next());
+    if attribute.is_none() && !message.contains("unrecognized element") {
+        return None;
+    }
+    let (_, _, version) = super::newer::NEWER
+        .iter()
+        .find(|(e, a, _)| *e == element && *a == attribute)?;
+    let what = match attribute {
+        Some(a) => format!("attribute `{a}` of <{element}>"),
+        None => format!("element <{element}>"),
+    };
+    Some(format!(
+        "the {what} is too new: it came with MuJoCo {version}, {later}"
+    ))
+}
+
 /// The distinct lines of a warning log, in order, each with its count when it repeats
 /// (`XML contains a 'NaN'. Please check it carefully. (3 times)`).
 fn summarize_warnings(log: &str) -> Vec<String> {
@@ -362,6 +403,9 @@ impl Model {
                 } else {
                     message
                 };
+                if let Some(why) = too_new(&message) {
+                    message.push_str(&format!(" ({why})"));
+                }
                 if !warnings.is_empty() {
                     message.push_str(&format!(
                         " (MuJoCo warned while loading: {})",
