@@ -212,13 +212,18 @@ fn rollout_records_and_replays_and_names_the_agent_of_a_bad_row() {
             .map(|l| l.replace(&spec, "random"))
             .as_deref()
     );
-    // a row with a missing action entry is refused, naming the agent
+    // the action columns are named by actuator, in the model's order
     let text_csv = std::fs::read_to_string(&csv).unwrap();
-    let header = text_csv.lines().next().unwrap().replace("a0,a1,", "a0,");
-    let mut bad = vec![header];
-    for line in text_csv.lines().skip(1) {
+    let header = text_csv.lines().next().unwrap().to_string();
+    assert!(
+        header.starts_with("episode,t,agent,act/hip_4,act/ankle_4,act/hip_1,"),
+        "{header}"
+    );
+    // a file without one actuator's column is refused, naming the actuator and its agent
+    let mut bad = Vec::new();
+    for line in text_csv.lines() {
         let mut f: Vec<&str> = line.split(',').collect();
-        f.remove(4);
+        f.remove(3);
         bad.push(f.join(","));
     }
     std::fs::write(&csv, bad.join("\n")).unwrap();
@@ -228,10 +233,7 @@ fn rollout_records_and_replays_and_names_the_agent_of_a_bad_row() {
     );
     let (_, stderr) = text(&out);
     assert_eq!(out.status.code(), Some(1));
-    assert!(
-        stderr.contains("agent 0") && stderr.contains("has 1 values"),
-        "{stderr}"
-    );
+    assert!(stderr.contains("actuator \"hip_4\" (agent 3)"), "{stderr}");
 }
 
 #[test]

@@ -456,3 +456,136 @@ fn actuators_on_the_root_body_form_an_agent_of_their_own_first() {
     let env = open(&files(dir.path(), cartpole, None));
     assert_eq!((env.spec().max_agents, env.spec().act_dim), (1, 1));
 }
+
+/// The ant as a generic robot, 3 steps per episode, no termination, no reset noise.
+fn short_ant(dir: &Path) -> PathBuf {
+    let ant = std::fs::read_to_string(common::ant_path()).unwrap();
+    files(
+        dir,
+        &ant,
+        Some("max_steps = 3\nhealthy_z_range = false\nreset_noise = 0\n"),
+    )
+}
+
+#[test]
+fn rollout_csvs_name_actions_by_actuator_and_replay_in_either_order() {
+    use smal::envs::rollout::{rollout, ActionOrder, Policy};
+    let dir = tempfile::tempdir().unwrap();
+    let path = short_ant(dir.path());
+    let mut env = open(&path);
+    let mut csv = Vec::new();
+    let first = rollout(&mut env, &Policy::Random, 2, 5, Some(&mut csv)).unwrap();
+    let text = String::from_utf8(csv).unwrap();
+    let header: Vec<&str> = text.lines().next().unwrap().split(',').collect();
+    assert_eq!(
+        header[3..11],
+        [
+            "act/hip_4",
+            "act/ankle_4",
+            "act/hip_1",
+            "act/ankle_1",
+            "act/hip_2",
+            "act/ankle_2",
+            "act/hip_3",
+            "act/ankle_3"
+        ]
+    );
+    // agent 0 (front_left_leg) fills hip_1 and ankle_1 only
+    let row: Vec<&str> = text.lines().nth(1).unwrap().split(',').collect();
+    assert_eq!(row[2], "0");
+    let filled: Vec<usize> = (3..11).filter(|&c| !row[c].is_empty()).collect();
+    assert_eq!(filled, [5, 6]);
+    // the named file replays bit for bit, whichever order is asked for
+    let file = write(dir.path(), "r.csv", &text);
+    for order in [ActionOrder::Agent, ActionOrder::Actuator] {
+        let p = Policy::from_csv(&file, order).unwrap();
+        let again = rollout(&mut env, &p, 2, 5, None).unwrap();
+        assert_eq!(first, again, "{order:?}");
+    }
+    // one row per step in actuator order (Gymnasium's layout), a0..a7 positional
+    let mut gym = String::from("episode,t,a0,a1,a2,a3,a4,a5,a6,a7\n");
+    for line in text.lines().skip(1) {
+        let f: Vec<&str> = line.split(',').collect();
+        if f[2] == "0" {
+            // gather the step's 8 values from its 4 agent rows
+            let step: Vec<Vec<&str>> = text
+                .lines()
+                .skip(1)
+                .map(|l| l.split(',').collect::<Vec<_>>())
+                .filter(|g| g[0] == f[0] && g[1] == f[1])
+                .collect();
+            let values: Vec<&str> = (3..11)
+                .map(|c| step.iter().map(|g| g[c]).find(|v| !v.is_empty()).unwrap())
+                .collect();
+            gym.push_str(&format!("{},{},{}\n", f[0], f[1], values.join(",")));
+        }
+    }
+    let gym_file = write(dir.path(), "gym.csv", &gym);
+    let p = Policy::from_csv(&gym_file, ActionOrder::Actuator).unwrap();
+    assert_eq!(rollout(&mut env, &p, 2, 5, None).unwrap(), first);
+    // a0 in actuator order is hip_4, which agent 3 (right_back_leg) drives
+    let mut one = String::from("episode,t,a0,a1,a2,a3,a4,a5,a6,a7\n");
+    for t in 1..=3 {
+        one.push_str(&format!("0,{t},0.5,0,0,0,0,0,0,0\n"));
+    }
+    let p = Policy::from_csv(&write(dir.path(), "one.csv", &one), ActionOrder::Actuator).unwrap();
+    rollout(&mut env, &p, 1, 0, None).unwrap();
+    assert_eq!(env.data().ctrl(), [0.5, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]);
+    assert_eq!(env.partition().agents[3].name, "right_back_leg");
+}
+
+#[test]
+fn actions_by_actuator_that_do_not_fit_are_refused_naming_the_problem() {
+    use smal::envs::rollout::{rollout, ActionOrder, Policy};
+    let dir = tempfile::tempdir().unwrap();
+    let mut env = open(&short_ant(dir.path()));
+    let run = |text: &str, order: ActionOrder, env: &mut dyn MultiAgentEnv| {
+        let p = Policy::from_csv(&write(dir.path(), "bad.csv", text), order)?;
+        rollout(env, &p, 1, 0, None)
+    };
+    let e = run(
+        "episode,t,a0,a1\n0,1,0,0\n",
+        ActionOrder::Actuator,
+        &mut env,
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(
+        e.contains("bad.csv") && e.contains("has 2 action columns") && e.contains("8 actuators"),
+        "{e}"
+    );
+    let e = run(
+        "episode,t,act/knee_9\n0,1,0\n",
+        ActionOrder::Agent,
+        &mut env,
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("act/knee_9 names no actuator"), "{e}");
+    let e = run(
+        "episode,t,act/hip_1\n0,1,0.1\n",
+        ActionOrder::Agent,
+        &mut env,
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("actuator \"ankle_1\" (agent 0)"), "{e}");
+    let e = run(
+        "episode,t,agent,act/hip_1\n0,1,0,0.1\n0,1,1,0.2\n",
+        ActionOrder::Agent,
+        &mut env,
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("an earlier row gave as 0.1"), "{e}");
+    // an env without actuators cannot take actions by actuator
+    let mut ww = smal::envs::registry::make("waterworld", None).unwrap();
+    let e = run(
+        "episode,t,a0,a1\n0,1,0,0\n",
+        ActionOrder::Actuator,
+        ww.as_mut(),
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("has no actuators"), "{e}");
+}

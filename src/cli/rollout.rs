@@ -1,7 +1,7 @@
 //! `smal rollout`: drive any env with a fixed policy and record every step.
 
 use crate::envs::registry;
-use crate::envs::rollout::{mean_std, rollout, Policy};
+use crate::envs::rollout::{mean_std, rollout, ActionOrder, Policy};
 use anyhow::Context;
 use std::io::Write;
 
@@ -17,6 +17,11 @@ pub struct RolloutArgs {
     /// zero, random, or actions:FILE.csv (a recorded rollout)
     #[arg(long, default_value = "random")]
     pub policy: String,
+    /// order of the a0, a1, … columns of actions:FILE.csv: `agent` (an agent's action slots,
+    /// one row per step and agent) or `actuator` (the model's actuators in its order, one row
+    /// per step, as Gymnasium records actions); `act/<actuator>` columns are read by name
+    #[arg(long, value_enum, default_value_t = ActionOrder::Agent)]
+    pub action_order: ActionOrder,
     /// number of episodes
     #[arg(long, default_value_t = 1)]
     pub episodes: usize,
@@ -52,7 +57,7 @@ pub fn run(args: &RolloutArgs) -> anyhow::Result<()> {
     };
     let mut env = registry::make(&args.env, config.as_deref())
         .with_context(|| format!("cannot build env {:?}", args.env))?;
-    let policy = Policy::parse(&args.policy)?;
+    let policy = Policy::parse(&args.policy, args.action_order)?;
     let mut file = match &args.out {
         Some(p) => Some(std::io::BufWriter::new(
             std::fs::File::create(p).with_context(|| format!("cannot create {}", p.display()))?,

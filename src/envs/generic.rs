@@ -453,6 +453,10 @@ impl MultiAgentEnv for Generic {
     fn state_bytes(&self) -> Vec<u8> {
         self.robot.state_bytes(&self.rng)
     }
+
+    fn actuators(&self) -> Option<super::ActuatorMap> {
+        Some(self.robot.actuator_map())
+    }
 }
 
 /// The root state of the observation: (qpos addresses, dof addresses, (what the qpos hold,

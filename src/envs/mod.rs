@@ -285,6 +285,17 @@ impl Step {
     }
 }
 
+/// Which MuJoCo actuator each action entry drives, for envs made of a robot.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct ActuatorMap {
+    /// actuator names in the model's actuator order, shape (nu,); an unnamed actuator is named
+    /// after the joint it drives, else `actuator<k>`
+    pub names: Vec<String>,
+    /// per agent id: the actuator index of each of its action slots, in slot order (slots past
+    /// the end are padding, ignored by the env), shape (max_agents,) of (≤ act_dim,)
+    pub slots: Vec<Vec<usize>>,
+}
+
 /// A cooperative multi-agent environment.
 pub trait MultiAgentEnv: Send {
     /// What the env is.
@@ -313,6 +324,13 @@ pub trait MultiAgentEnv: Send {
     /// env has no such plane (the default).
     fn positions(&self) -> Vec<[f64; 2]> {
         Vec::new()
+    }
+
+    /// The actuator behind each action slot of each agent, for envs made of a MuJoCo robot
+    /// (so actions can be named and given in the model's actuator order); `None` otherwise
+    /// (the default).
+    fn actuators(&self) -> Option<ActuatorMap> {
+        None
     }
 }
 

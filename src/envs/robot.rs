@@ -3,7 +3,7 @@
 //! blow-up detection. Observations and rewards are the envs' own.
 
 use crate::agents::Partition;
-use crate::envs::{EnvError, Result, TaskMetric};
+use crate::envs::{ActuatorMap, EnvError, Result, TaskMetric};
 use crate::mujoco::{Data, MjError, Model, ObjType};
 use rand::RngExt;
 use rand_chacha::ChaCha8Rng;
@@ -89,6 +89,46 @@ impl Robot {
             ctrl_half,
             init_qpos,
         })
+    }
+
+    /// The actuator behind each agent's action slots (agent ids are partition indices). An
+    /// unnamed actuator is named after the joint it drives (Gymnasium's files name none), else
+    /// `actuator<k>`; a name taken twice becomes `actuator<k>` the second time.
+    pub fn actuator_map(&self) -> ActuatorMap {
+        let m = &self.model;
+        let mut names: Vec<String> = Vec::with_capacity(m.nu());
+        for a in 0..m.nu() {
+            let own = m
+                .name(ObjType::Actuator, a)
+                .ok()
+                .flatten()
+                .map(str::to_string);
+            let joint = || {
+                let j = m.actuator_trnid()[2 * a];
+                (m.actuator_trntype()[a] <= 1 && j >= 0)
+                    .then(|| {
+                        m.name(ObjType::Joint, j as usize)
+                            .ok()
+                            .flatten()
+                            .map(str::to_string)
+                    })
+                    .flatten()
+            };
+            let name = own
+                .or_else(joint)
+                .filter(|n| !names.contains(n))
+                .unwrap_or_else(|| format!("actuator{a}"));
+            names.push(name);
+        }
+        ActuatorMap {
+            names,
+            slots: self
+                .partition
+                .agents
+                .iter()
+                .map(|a| a.actuators.clone())
+                .collect(),
+        }
     }
 
     /// Seconds per env step.

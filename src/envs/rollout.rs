@@ -3,18 +3,49 @@
 //! The CSV has one row per step and acting agent:
 //!
 //! `episode,t,agent,a0..a{act_dim−1},reward,reward/<term>…,task/<name>…,terminated,truncated`,
-//! with `t` counting from 1. The reward terms are the agent's; the task metrics are the step's
-//! values ([`super::Step::task`]), the same on every agent row of a step (sum them over one row
-//! per step, not over agents). The same file can be read back as a recorded action sequence
+//! with `t` counting from 1. For an env made of a MuJoCo robot ([`MultiAgentEnv::actuators`])
+//! the action columns are named by actuator instead, `act/<actuator>` for every actuator in the
+//! model's order, and each agent's row fills the columns of its own actuators (the others stay
+//! empty). The reward terms are the agent's; the task metrics are the step's values
+//! ([`super::Step::task`]), the same on every agent row of a step (sum them over one row per
+//! step, not over agents). The same file can be read back as a recorded action sequence
 //! ([`Policy::from_csv`]), so any env can be replayed against a reference implementation.
+//!
+//! Recorded actions come in two orders ([`ActionOrder`]): per agent (`a0…` are an agent's
+//! action slots, one row per step and agent; the default), or per actuator (one row per step,
+//! `a0…a{nu−1}` the model's actuators in its order, as Gymnasium records them; an `agent`
+//! column is not needed). `act/<actuator>` columns are read by name in either order.
 
 use super::vec::copy_seed;
-use super::{AgentId, EnvError, MultiAgentEnv, Result};
+use super::{ActuatorMap, AgentId, EnvError, MultiAgentEnv, Result};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::collections::BTreeMap;
 use std::io::Write;
 use std::path::Path;
+
+/// The order of the action columns of a recorded file.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, clap::ValueEnum)]
+pub enum ActionOrder {
+    /// `a0…` are one agent's action slots, one row per step and agent
+    #[default]
+    Agent,
+    /// `a0…a{nu−1}` are the model's actuators in its order, one row per step
+    Actuator,
+}
+
+/// Recorded actions by actuator: per (episode, t), one value per actuator column (`None` where
+/// a row left it empty).
+#[derive(Clone, Debug, PartialEq)]
+pub struct ByActuator {
+    /// the actuator names of `act/<name>` columns, or `None` for positional `a0…` columns in
+    /// the model's actuator order
+    pub names: Option<Vec<String>>,
+    /// values per (episode, t), one per column
+    pub steps: BTreeMap<(usize, usize), Vec<Option<f64>>>,
+    /// the file, for messages
+    pub path: std::path::PathBuf,
+}
 
 /// A fixed policy.
 #[derive(Clone, Debug)]
@@ -23,18 +54,20 @@ pub enum Policy {
     Zero,
     /// every entry uniform in [−1, 1], from a seeded stream per episode
     Random,
-    /// recorded actions keyed by (episode, t, agent)
+    /// recorded actions keyed by (episode, t, agent), in the agent's slot order
     Actions(BTreeMap<(usize, usize, AgentId), Vec<f64>>),
+    /// recorded actions by actuator
+    Actuators(ByActuator),
 }
 
 impl Policy {
-    /// Parses `zero`, `random` or `actions:FILE.csv`.
-    pub fn parse(spec: &str) -> Result<Self> {
+    /// Parses `zero`, `random` or `actions:FILE.csv` (columns in `order`).
+    pub fn parse(spec: &str, order: ActionOrder) -> Result<Self> {
         match spec {
             "zero" => Ok(Policy::Zero),
             "random" => Ok(Policy::Random),
             _ => match spec.strip_prefix("actions:") {
-                Some(path) => Self::from_csv(Path::new(path)),
+                Some(path) => Self::from_csv(Path::new(path), order),
                 None => Err(EnvError::Config {
                     key: "policy".into(),
                     message: format!("{spec:?}: use zero, random or actions:FILE.csv"),
@@ -43,9 +76,11 @@ impl Policy {
         }
     }
 
-    /// Reads recorded actions: a header with `episode`, `t`, `agent` and `a0`, `a1`, … columns
-    /// (other columns are ignored), one row per step and agent.
-    pub fn from_csv(path: &Path) -> Result<Self> {
+    /// Reads recorded actions: a header with `episode`, `t` and either `act/<actuator>`
+    /// columns (read by name) or `a0`, `a1`, … columns (an agent's slots with an `agent`
+    /// column, or the actuators in model order with [`ActionOrder::Actuator`]); other columns
+    /// are ignored.
+    pub fn from_csv(path: &Path, order: ActionOrder) -> Result<Self> {
         let err = |message: String| EnvError::Config {
             key: "policy".into(),
             message: format!("{}: {message}", path.display()),
@@ -59,14 +94,30 @@ impl Policy {
                 .position(|c| *c == name)
                 .ok_or_else(|| err(format!("no {name:?} column in the header")))
         };
-        let (ce, ct, ca) = (find("episode")?, find("t")?, find("agent")?);
-        let act_cols: Vec<usize> = (0..)
-            .map_while(|k| cols.iter().position(|c| *c == format!("a{k}")))
+        let (ce, ct) = (find("episode")?, find("t")?);
+        let named: Vec<(usize, String)> = cols
+            .iter()
+            .enumerate()
+            .filter_map(|(i, c)| c.strip_prefix("act/").map(|n| (i, n.to_string())))
             .collect();
+        let act_cols: Vec<usize> = if named.is_empty() {
+            (0..)
+                .map_while(|k| cols.iter().position(|c| *c == format!("a{k}")))
+                .collect()
+        } else {
+            named.iter().map(|(i, _)| *i).collect()
+        };
         if act_cols.is_empty() {
-            return Err(err("no a0 column in the header".into()));
+            return Err(err("no a0 or act/<actuator> column in the header".into()));
         }
-        let mut map = BTreeMap::new();
+        let by_actuator = !named.is_empty() || order == ActionOrder::Actuator;
+        let ca = if by_actuator {
+            None
+        } else {
+            Some(find("agent")?)
+        };
+        let mut slots = BTreeMap::new();
+        let mut steps: BTreeMap<(usize, usize), Vec<Option<f64>>> = BTreeMap::new();
         for (i, line) in lines {
             if line.trim().is_empty() {
                 continue;
@@ -81,14 +132,121 @@ impl Policy {
                     .parse::<f64>()
                     .map_err(|e| err(format!("line {}: column {}: {e}", i + 1, cols[c])))
             };
-            let key = (num(ce)? as usize, num(ct)? as usize, num(ca)? as AgentId);
-            let a = act_cols
-                .iter()
-                .map(|&c| num(c))
-                .collect::<Result<Vec<_>>>()?;
-            map.insert(key, a);
+            let (e, t) = (num(ce)? as usize, num(ct)? as usize);
+            match ca {
+                Some(ca) => {
+                    let a = act_cols
+                        .iter()
+                        .map(|&c| num(c))
+                        .collect::<Result<Vec<_>>>()?;
+                    slots.insert((e, t, num(ca)? as AgentId), a);
+                }
+                None => {
+                    let row = steps
+                        .entry((e, t))
+                        .or_insert_with(|| vec![None; act_cols.len()]);
+                    for (k, &c) in act_cols.iter().enumerate() {
+                        if get(c)?.is_empty() {
+                            continue;
+                        }
+                        let v = num(c)?;
+                        match row[k] {
+                            Some(old) if old.to_bits() != v.to_bits() => {
+                                return Err(err(format!(
+                                    "line {}: column {} gives {v} for episode {e}, t {t}, \
+                                     which an earlier row gave as {old}",
+                                    i + 1,
+                                    cols[c]
+                                )))
+                            }
+                            _ => row[k] = Some(v),
+                        }
+                    }
+                }
+            }
         }
-        Ok(Policy::Actions(map))
+        if by_actuator {
+            Ok(Policy::Actuators(ByActuator {
+                names: (!named.is_empty()).then(|| named.into_iter().map(|(_, n)| n).collect()),
+                steps,
+                path: path.to_path_buf(),
+            }))
+        } else {
+            Ok(Policy::Actions(slots))
+        }
+    }
+}
+
+impl ByActuator {
+    /// For each actuator of `map` (model order), the column of this file that holds it.
+    fn columns(&self, map: &ActuatorMap) -> Result<Vec<Option<usize>>> {
+        let err = |message: String| EnvError::Config {
+            key: "policy".into(),
+            message: format!("{}: {message}", self.path.display()),
+        };
+        match &self.names {
+            Some(names) => {
+                if let Some(n) = names.iter().find(|n| !map.names.contains(n)) {
+                    return Err(err(format!(
+                        "column act/{n} names no actuator of the model (actuators: {})",
+                        map.names.join(", ")
+                    )));
+                }
+                Ok(map
+                    .names
+                    .iter()
+                    .map(|a| names.iter().position(|n| n == a))
+                    .collect())
+            }
+            None => {
+                let width = self.steps.values().next().map_or(0, Vec::len);
+                if width != map.names.len() {
+                    return Err(err(format!(
+                        "has {width} action columns a0…, but the model has {} actuators \
+                         ({}): in actuator order there is one column per actuator",
+                        map.names.len(),
+                        map.names.join(", ")
+                    )));
+                }
+                Ok((0..width).map(Some).collect())
+            }
+        }
+    }
+
+    /// The action row of agent `id` at (episode `e`, step `t`), shape (act_dim,); padded slots 0.
+    fn row(
+        &self,
+        map: &ActuatorMap,
+        columns: &[Option<usize>],
+        (e, t, id): (usize, usize, AgentId),
+        act_dim: usize,
+        out: &mut Vec<f64>,
+    ) -> Result<()> {
+        let err = |message: String| EnvError::Config {
+            key: "policy".into(),
+            message: format!("{}: {message}", self.path.display()),
+        };
+        let values = self
+            .steps
+            .get(&(e, t))
+            .ok_or_else(|| err(format!("no recorded actions for episode {e}, t {t}")))?;
+        let slots = map
+            .slots
+            .get(id as usize)
+            .ok_or_else(|| err(format!("the env has no agent {id}")))?;
+        for k in 0..act_dim {
+            let v = match slots.get(k) {
+                None => 0.0,
+                Some(&a) => columns[a].and_then(|c| values[c]).ok_or_else(|| {
+                    err(format!(
+                        "no value for actuator {:?} (agent {id}) at episode {e}, t {t}",
+                        map.names[a]
+                    ))
+                })?,
+            };
+            out.push(v);
+        }
+        Ok(())
     }
 }
 
@@ -126,10 +284,35 @@ pub fn rollout(
         key: "out".into(),
         message: e.to_string(),
     };
+    let map = env.actuators();
+    let columns = match (policy, &map) {
+        (Policy::Actuators(by), Some(m)) => by.columns(m)?,
+        (Policy::Actuators(by), None) => {
+            return Err(EnvError::Config {
+                key: "policy".into(),
+                message: format!(
+                    "{}: actions by actuator need an env made of a MuJoCo robot; {} has no \
+                     actuators",
+                    by.path.display(),
+                    spec.name
+                ),
+            })
+        }
+        _ => Vec::new(),
+    };
     if let Some(w) = out.as_deref_mut() {
         let mut header = String::from("episode,t,agent");
-        for k in 0..spec.act_dim {
-            header.push_str(&format!(",a{k}"));
+        match &map {
+            Some(m) => {
+                for n in &m.names {
+                    header.push_str(&format!(",act/{n}"));
+                }
+            }
+            None => {
+                for k in 0..spec.act_dim {
+                    header.push_str(&format!(",a{k}"));
+                }
+            }
         }
         header.push_str(",reward");
         for t in &spec.reward_terms {
@@ -188,6 +371,10 @@ pub fn rollout(
                         }
                         actions.extend_from_slice(a);
                     }
+                    Policy::Actuators(by) => {
+                        let m = map.as_ref().expect("checked above");
+                        by.row(m, &columns, (e, t, id), spec.act_dim, &mut actions)?;
+                    }
                 }
             }
             let step = env.step(&actions)?;
@@ -203,8 +390,25 @@ pub fn rollout(
                 for (k, &id) in step.acted.iter().enumerate() {
                     let mut line = format!("{e},{t},{id}");
                     // acted agents were alive at the start: their actions are in alive order
-                    for a in &actions[k * spec.act_dim..(k + 1) * spec.act_dim] {
-                        line.push_str(&format!(",{a}"));
+                    let row = &actions[k * spec.act_dim..(k + 1) * spec.act_dim];
+                    match &map {
+                        Some(m) => {
+                            let mut cells = vec![String::new(); m.names.len()];
+                            if let Some(slots) = m.slots.get(id as usize) {
+                                for (slot, &a) in slots.iter().enumerate() {
+                                    cells[a] = format!("{}", row[slot]);
+                                }
+                            }
+                            for c in cells {
+                                line.push(',');
+                                line.push_str(&c);
+                            }
+                        }
+                        None => {
+                            for a in row {
+                                line.push_str(&format!(",{a}"));
+                            }
+                        }
                     }
                     line.push_str(&format!(",{}", step.reward[k]));
                     for v in &step.agent_terms[k * n_terms..(k + 1) * n_terms] {

@@ -518,6 +518,10 @@ impl MultiAgentEnv for MultiAnt {
     fn state_bytes(&self) -> Vec<u8> {
         self.robot.state_bytes(&self.rng)
     }
+
+    fn actuators(&self) -> Option<crate::envs::ActuatorMap> {
+        Some(self.robot.actuator_map())
+    }
 }
 
 /// (cos θ, sin θ) of body `hip`'s position relative to the torso, in the torso's frame, of a
