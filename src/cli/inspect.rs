@@ -202,11 +202,21 @@ pub fn report(source: &Source, model: &Model, partition: &Partition) -> String {
 
     // agents
     let how = match &partition.source {
-        PartitionSource::Derived => format!(
-            "derived: one per child subtree of root body {:?} with actuators, and one for \
-             actuators on the root itself",
-            model.label(ObjType::Body, partition.root)
-        ),
+        PartitionSource::Derived => {
+            let on_root = partition
+                .agents
+                .first()
+                .is_some_and(|a| a.bodies == [partition.root]);
+            format!(
+                "derived: one per child subtree of root body {:?} with actuators{}",
+                model.label(ObjType::Body, partition.root),
+                if on_root {
+                    ", first one for the actuators on the root itself"
+                } else {
+                    ""
+                }
+            )
+        }
         PartitionSource::Sidecar(p) => format!("from {}", p.display()),
     };
     let _ = writeln!(s, "\nagents ({}, {how})", partition.agents.len());
