@@ -236,7 +236,7 @@ impl Generic {
                 let mut d = Data::new(model.clone())?;
                 d.forward()?;
                 let z0 = d.xpos()[3 * root + 2];
-                if !(z0 > 0.0) {
+                if z0.is_nan() || z0 <= 0.0 {
                     return Err(EnvError::Config {
                         key: "healthy_z_range".into(),
                         message: format!(
