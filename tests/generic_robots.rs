@@ -192,6 +192,7 @@ fn the_healthy_range_is_derived_for_a_free_root_and_on_request() {
         matches!(&e, EnvError::Config { key, .. } if key == "healthy_z_range"),
         "{e}"
     );
+    assert!(e.to_string().contains("model.agents.toml"), "{e}");
     for bad in [
         "healthy_z_range = [1, 0.5]\n",
         "healthy_z_range = \"yes\"\n",

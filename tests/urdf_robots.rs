@@ -229,6 +229,18 @@ fn a_massless_moving_link_gets_the_minimum_with_a_warning() {
     let foot = b.model.id(ObjType::Body, "foot_l").unwrap();
     assert_eq!(b.model.body_mass()[foot], 0.0);
     assert!(!b.urdf.warnings().iter().any(|w| w.contains("foot_l")));
+    // a <mujoco> block is reported as unused
+    let text = std::fs::read_to_string(&path).unwrap().replace(
+        "<robot name=\"testbot\">",
+        "<robot name=\"testbot\"><mujoco><compiler meshdir=\"x\"/></mujoco>",
+    );
+    let with_block = write(dir.path(), "block.urdf", &text);
+    let b2 = build(&with_block, &opts).unwrap();
+    assert!(b2
+        .urdf
+        .warnings()
+        .iter()
+        .any(|w| w.contains("<mujoco> block")));
     // MuJoCo's own URDF reader refuses the same file
     let raw = Model::load(&path);
     assert!(raw.is_err(), "MuJoCo loaded a massless moving link");

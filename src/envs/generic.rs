@@ -240,9 +240,11 @@ impl Generic {
                     return Err(EnvError::Config {
                         key: "healthy_z_range".into(),
                         message: format!(
-                            "the root body {:?} starts at height {z0} m, so no range can be \
-                             derived from it: give [low, high]",
-                            model.label(ObjType::Body, root)
+                            "{}: the root body {:?} starts at height {z0} m, so no range can \
+                             be derived from it: give [low, high] in {}",
+                            model.path().display(),
+                            model.label(ObjType::Body, root),
+                            crate::models::sidecar_path(model.path()).display()
                         ),
                     });
                 }

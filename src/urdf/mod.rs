@@ -33,7 +33,8 @@
 //!   folder part of URDF mesh paths). Collision meshes must be STL, OBJ or MSH (what 2.2.2
 //!   reads); visual meshes in other formats are left out with a warning.
 //!
-//! What it does not do: transmissions, gazebo tags, xacro (convert with `xacro` first).
+//! What it does not do: transmissions, gazebo tags, xacro (convert with `xacro` first); a
+//! `<mujoco>` block (settings for MuJoCo's own URDF reader) is not used, with a warning.
 
 use crate::mujoco::{Data, MjError, Model, UrdfInfo, Vfs};
 use std::collections::{HashMap, HashSet};
@@ -443,7 +444,15 @@ impl Urdf {
             path: path.to_path_buf(),
             message: e.to_string(),
         })?;
-        Converter::new(path, &robot, opts).run()
+        let mut urdf = Converter::new(path, &robot, opts).run()?;
+        if text.contains("<mujoco") {
+            urdf.warnings.push(
+                "the <mujoco> block is for MuJoCo's own URDF reader and is not used: smal writes \
+                 the MJCF itself (edit the output of smal models urdf instead)"
+                    .into(),
+            );
+        }
+        Ok(urdf)
     }
 
     /// Whether the base floats (a free joint on the root body).
