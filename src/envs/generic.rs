@@ -43,7 +43,7 @@ pub const HEALTHY_Z_LOW: f64 = 0.3;
 pub const HEALTHY_Z_HIGH: f64 = 2.0;
 
 /// The frame skip whose control period (frame_skip · timestep, s) is nearest to `period` s:
-/// `round(period / timestep)`, at least 1.
+/// `round(period / timestep)` (halves round up: 12.5 → 13), at least 1.
 pub fn frame_skip_for(timestep: f64, period: f64) -> usize {
     ((period / timestep).round() as usize).max(1)
 }

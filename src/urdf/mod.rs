@@ -9,7 +9,8 @@
 //! - **Bodies**: one body per link, nested along the joints, named after the link; a joint's
 //!   origin is its child body's pose. Fixed joints weld the child to its parent (kept as a body,
 //!   not merged).
-//! - **Joints**: `revolute` → hinge with its limits, `continuous` → unlimited hinge, `prismatic`
+//! - **Joints**: `revolute` → hinge with its limits (unlimited when the file gives none, or
+//!   `lower = upper = 0`), `continuous` → unlimited hinge, `prismatic`
 //!   → slide, `planar` → two slides and a hinge about the axis (`<name>_x`, `<name>_y`,
 //!   `<name>_rot`), `spherical` → ball (not actuated), `floating` → free joint (only from the
 //!   root); `<dynamics damping friction>` → damping and frictionloss; `<mimic>` → a joint
