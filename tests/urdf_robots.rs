@@ -192,7 +192,7 @@ fn the_start_pose_clears_the_floor_by_the_clearance() {
         "{}",
         b.lift
     );
-    let low = urdf::lowest_point(&b.model).unwrap().unwrap();
+    let low = urdf::lowest_point(&b.model, 0).unwrap().unwrap();
     assert!((low - urdf::START_CLEARANCE).abs() < 1e-6, "{low}");
     // the floor is there, and the robot's geoms touch it, not each other
     let floor = b.model.id(ObjType::Geom, "floor").unwrap();

@@ -218,27 +218,36 @@ impl Built {
 /// Converts and compiles the URDF file `path` holding `text`: once at its own pose to find the
 /// lowest collision point, then lifted so it clears the floor by [`START_CLEARANCE`].
 pub fn build(path: &Path, text: &str, opts: &UrdfOptions) -> Result<Built> {
-    let urdf = Urdf::convert(path, text, opts)?;
+    let mut urdf = Urdf::convert(path, text, opts)?;
     let first = urdf.compile(0.0)?;
-    let lift = match lowest_point(&first)? {
-        Some(z) => START_CLEARANCE - z,
-        None => 0.0,
+    let low = match lowest_point(&first, 0)? {
+        Some(z) => Some(z),
+        None => {
+            urdf.warnings.push(
+                "no link has <collision> geometry: nothing touches the floor (the start height \
+                 comes from the visual geometry)"
+                    .into(),
+            );
+            lowest_point(&first, 1)?
+        }
     };
+    let lift = low.map_or(0.0, |z| START_CLEARANCE - z);
     drop(first);
     let model = urdf.compile(lift)?;
     Ok(Built { model, urdf, lift })
 }
 
-/// The lowest point of the robot's collision geoms (group 0, not on the world body) at the
-/// model's initial pose, m; `None` when it has none.
-pub fn lowest_point(model: &Model) -> Result<Option<f64>> {
+/// The lowest point of the robot's geoms in `group` (0: collision, 1: visual, as
+/// [`Urdf::mjcf`] writes them; geoms of the world body aside) at the model's initial pose, m;
+/// `None` when it has none.
+pub fn lowest_point(model: &Model, group: i32) -> Result<Option<f64>> {
     let mut data = Data::new(model)?;
     data.forward()?;
     let (xpos, xmat) = (data.geom_xpos(), data.geom_xmat());
     let (kind, size, body) = (model.geom_type(), model.geom_size(), model.geom_bodyid());
     let mut low: Option<f64> = None;
     for g in 0..model.ngeom() {
-        if body[g] == 0 || model.geom_group()[g] != 0 {
+        if body[g] == 0 || model.geom_group()[g] != group {
             continue;
         }
         let z = xpos[3 * g + 2];
