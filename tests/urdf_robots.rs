@@ -473,3 +473,30 @@ fn a_urdf_robot_with_an_stl_mesh_and_a_package_path_trains() {
     let episodes = std::fs::read_to_string(run.join("episodes.csv")).unwrap();
     assert!(episodes.lines().count() >= 2, "{episodes}");
 }
+
+#[test]
+fn a_urdf_robot_env_is_deterministic_and_keeps_the_contract() {
+    use smal::envs::generic::Generic;
+    use smal::envs::MultiAgentEnv;
+    let (_dir, path) = robot_dir();
+    let run = |seed: u64| {
+        let mut env = Generic::open(path.to_str().unwrap()).unwrap();
+        let spec = env.spec().clone();
+        let first = env.reset(seed).unwrap().clone();
+        assert_eq!(first.obs.len(), 2 * spec.obs_dim);
+        let mut out = vec![env.state_bytes()];
+        for t in 0..40 {
+            let a: Vec<f64> = (0..2 * spec.act_dim).map(|k| common::ctrl(t, k)).collect();
+            let s = env.step(&a).unwrap();
+            assert!(s.obs.iter().all(|v| v.is_finite()));
+            let done = s.done();
+            out.push(env.state_bytes());
+            if done {
+                break;
+            }
+        }
+        out
+    };
+    assert_eq!(run(4), run(4));
+    assert_ne!(run(4), run(5));
+}
