@@ -67,6 +67,8 @@ pub fn check_model_file(path: &std::path::Path) -> Result<()> {
     validate::check_model(&path.to_string_lossy(), path, validate::Files::disk())
 }
 
+pub use validate::check_urdf_text;
+
 /// The version of the loaded library, as `mj_version()` reports it (222 for 2.2.2).
 pub fn library_version() -> i32 {
     // SAFETY: mj_version has no preconditions.

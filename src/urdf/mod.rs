@@ -37,7 +37,7 @@
 //! What it does not do: transmissions, gazebo tags, xacro (convert with `xacro` first); a
 //! `<mujoco>` block (settings for MuJoCo's own URDF reader) is not used, with a warning.
 
-use crate::mujoco::{Data, MjError, Model, UrdfInfo, Vfs};
+use crate::mujoco::{Data, MjError, Model, Vfs};
 use std::collections::{HashMap, HashSet};
 use std::fmt::Write;
 use std::path::{Component, Path, PathBuf};
@@ -448,8 +448,9 @@ fn nums(v: &[f64]) -> String {
 impl Urdf {
     /// Converts URDF text; `path` is the file (meshes are found relative to it, errors name it).
     pub fn convert(path: &Path, text: &str, opts: &UrdfOptions) -> Result<Self> {
-        // one tree of links, or the tree check's own message
-        UrdfInfo::parse(path, text)?.check_tree(path)?;
+        // the URDF checks before MuJoCo's (names, joint types, numbers, limits, one tree of
+        // links), each defect with its own message at its line of the user's file
+        crate::mujoco::check_urdf_text(path, text)?;
         let robot = urdf_rs::read_from_string(text).map_err(|e| UrdfError::Read {
             path: path.to_path_buf(),
             message: e.to_string(),

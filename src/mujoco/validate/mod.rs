@@ -209,6 +209,26 @@ pub(crate) fn check_model(name: &str, display: &Path, files: Files) -> Result<()
     }
 }
 
+/// Checks URDF text read from `path` as [`check_model`] checks a URDF file, but for smal's own
+/// conversion (`crate::urdf`): names unique, joint types known, numbers finite and in range,
+/// limits ordered, one tree of links. Meshes are left to the conversion, which finds them
+/// itself (`package://` paths, folders kept).
+pub fn check_urdf_text(path: &Path, text: &str) -> Result<()> {
+    let sources = Sources {
+        paths: vec![path.to_path_buf()],
+    };
+    if let Some(root) = xml::parse(text, 0) {
+        if root.name.eq_ignore_ascii_case("robot") {
+            urdf::check(&root, &sources)?;
+        }
+    }
+    // urdf-rs is the reader of record for URDF; a file it cannot read, it reports
+    if let Ok(info) = UrdfInfo::parse(path, text) {
+        info.check_tree(path)?;
+    }
+    Ok(())
+}
+
 /// A mesh file a model references, as its `<mesh>` (MJCF) or `<mesh filename>` (URDF) says.
 pub(super) struct MeshRef<'a> {
     /// the element that names it
