@@ -70,6 +70,8 @@ fn main() {
         println!("cargo:rustc-link-search=native={dir}");
     }
     println!("cargo:rustc-link-lib=dylib=mujoco");
+    // dlopen for the run-time OSMesa loader of the renderer (glibc 2.34+ has it in libc)
+    println!("cargo:rustc-link-lib=dylib=dl");
 
     // --- the C error trap ---
     cc::Build::new()

@@ -29,8 +29,10 @@ static _Thread_local size_t smal_loadlog_len = 0;
 
 static void copy_msg(char* dst, const char* msg) {
   if (!msg) msg = "(no message)";
-  strncpy(dst, msg, SMAL_ERRBUF_SIZE - 1);
-  dst[SMAL_ERRBUF_SIZE - 1] = 0;
+  size_t n = strlen(msg);
+  if (n > SMAL_ERRBUF_SIZE - 1) n = SMAL_ERRBUF_SIZE - 1;
+  memmove(dst, msg, n);
+  dst[n] = 0;
 }
 
 /* thread-local error hook: record and jump back to the guarded entry */
@@ -160,4 +162,160 @@ int smal_ray(const mjModel* m, const mjData* d, const mjtNum* pnt, const mjtNum*
              const mjtByte* geomgroup, mjtByte flg_static, int bodyexclude, int* geomid,
              mjtNum* dist) {
   SMAL_GUARDED(*dist = mj_ray(m, d, pnt, vec, geomgroup, flg_static, bodyexclude, geomid));
+}
+
+/*
+ * Offscreen rendering through OSMesa (Mesa's software rasteriser), loaded at run time.
+ *
+ * libmujoco 2.2.2 links no GL library: mjr_makeContext loads the GL functions through whatever
+ * platform library is already in the process. Its loader first looks for eglGetProcAddress,
+ * OSMesaGetProcAddress and glXGetProcAddressARB in the global symbol table (dlopen(NULL)), then
+ * walks the loaded libraries for libGLX/libGL/libEGL/libOSMesa. Loading libOSMesa here with
+ * RTLD_GLOBAL makes the first lookup find OSMesaGetProcAddress, so no X server, EGL device or GPU
+ * is needed, and a binary that never renders never needs libOSMesa at all.
+ */
+#include <dlfcn.h>
+#include <pthread.h>
+
+typedef void* smal_osmesa_ctx;
+typedef smal_osmesa_ctx (*smal_osmesa_create_fn)(unsigned int format, int depth, int stencil,
+                                                 int accum, smal_osmesa_ctx share);
+typedef unsigned char (*smal_osmesa_current_fn)(smal_osmesa_ctx ctx, void* buffer,
+                                                unsigned int type, int width, int height);
+typedef void (*smal_osmesa_destroy_fn)(smal_osmesa_ctx ctx);
+
+/* values from GL/osmesa.h and GL/gl.h, so the build needs no GL headers */
+#define SMAL_OSMESA_RGBA 0x1908
+#define SMAL_GL_UNSIGNED_BYTE 0x1401
+
+static pthread_once_t smal_osmesa_once = PTHREAD_ONCE_INIT;
+static smal_osmesa_create_fn smal_osmesa_create = NULL;
+static smal_osmesa_current_fn smal_osmesa_current = NULL;
+static smal_osmesa_destroy_fn smal_osmesa_destroy = NULL;
+static char smal_osmesa_error[SMAL_ERRBUF_SIZE];
+
+static void smal_osmesa_load(void) {
+  static const char* names[] = {"libOSMesa.so.8", "libOSMesa.so.6", "libOSMesa.so"};
+  void* lib = NULL;
+  const char* why = "not found";
+  for (size_t i = 0; i < sizeof(names) / sizeof(names[0]) && !lib; i++) {
+    lib = dlopen(names[i], RTLD_NOW | RTLD_GLOBAL);
+    if (!lib) why = dlerror();
+  }
+  if (!lib) {
+    snprintf(smal_osmesa_error, sizeof(smal_osmesa_error),
+             "cannot load libOSMesa.so.8 (%s): install the Debian package libosmesa6 "
+             "(apt-get install libosmesa6)",
+             why ? why : "not found");
+    return;
+  }
+  smal_osmesa_create = (smal_osmesa_create_fn)dlsym(lib, "OSMesaCreateContextExt");
+  smal_osmesa_current = (smal_osmesa_current_fn)dlsym(lib, "OSMesaMakeCurrent");
+  smal_osmesa_destroy = (smal_osmesa_destroy_fn)dlsym(lib, "OSMesaDestroyContext");
+  if (!smal_osmesa_create || !smal_osmesa_current || !smal_osmesa_destroy ||
+      !dlsym(lib, "OSMesaGetProcAddress")) {
+    snprintf(smal_osmesa_error, sizeof(smal_osmesa_error),
+             "libOSMesa lacks OSMesaCreateContextExt, OSMesaMakeCurrent, OSMesaDestroyContext or "
+             "OSMesaGetProcAddress: install Debian's libosmesa6");
+    smal_osmesa_create = NULL;
+  }
+}
+
+struct smal_render {
+  smal_osmesa_ctx ctx;
+  unsigned char* buffer; /* the context's RGBA colour buffer, width x height x 4 */
+  int width, height;
+  int have_scene, have_con;
+  mjvScene scn;
+  mjvOption opt;
+  mjrContext con;
+};
+
+static int smal_render_init(smal_render* r, const mjModel* m) {
+  SMAL_GUARDED({
+    mjv_defaultScene(&r->scn);
+    mjv_makeScene(m, &r->scn, 2000);
+    r->have_scene = 1;
+    mjv_defaultOption(&r->opt);
+    mjr_defaultContext(&r->con);
+    mjr_makeContext(m, &r->con, mjFONTSCALE_100);
+    r->have_con = 1;
+    mjr_setBuffer(mjFB_OFFSCREEN, &r->con);
+    if (r->con.currentBuffer != mjFB_OFFSCREEN) {
+      mju_error("the OSMesa context has no offscreen framebuffer (framebuffer objects missing)");
+    }
+  });
+}
+
+void smal_render_free(smal_render* r) {
+  if (!r) return;
+  if (r->ctx && smal_osmesa_current) {
+    smal_osmesa_current(r->ctx, r->buffer, SMAL_GL_UNSIGNED_BYTE, r->width, r->height);
+  }
+  if (r->have_con) mjr_freeContext(&r->con);
+  if (r->have_scene) mjv_freeScene(&r->scn);
+  if (r->ctx && smal_osmesa_destroy) smal_osmesa_destroy(r->ctx);
+  free(r->buffer);
+  free(r);
+}
+
+int smal_render_new(const mjModel* m, int width, int height, smal_render** out) {
+  *out = NULL;
+  smal_errbuf[0] = 0;
+  pthread_once(&smal_osmesa_once, smal_osmesa_load);
+  if (!smal_osmesa_create) {
+    copy_msg(smal_errbuf, smal_osmesa_error);
+    return 1;
+  }
+  if (width <= 0 || height <= 0 || width > m->vis.global.offwidth ||
+      height > m->vis.global.offheight) {
+    snprintf(smal_errbuf, SMAL_ERRBUF_SIZE,
+             "frame size %dx%d must be positive and within the model's offscreen buffer %dx%d",
+             width, height, m->vis.global.offwidth, m->vis.global.offheight);
+    return 1;
+  }
+  smal_render* r = (smal_render*)calloc(1, sizeof(smal_render));
+  if (!r) {
+    copy_msg(smal_errbuf, "out of memory for the renderer");
+    return 1;
+  }
+  r->width = width;
+  r->height = height;
+  r->buffer = (unsigned char*)calloc((size_t)width * (size_t)height, 4);
+  r->ctx = smal_osmesa_create(SMAL_OSMESA_RGBA, 24, 8, 0, NULL);
+  if (!r->buffer || !r->ctx ||
+      !smal_osmesa_current(r->ctx, r->buffer, SMAL_GL_UNSIGNED_BYTE, width, height)) {
+    smal_render_free(r);
+    copy_msg(smal_errbuf, "OSMesa could not create or bind a GL context");
+    return 1;
+  }
+  if (smal_render_init(r, m) != 0) {
+    char msg[SMAL_ERRBUF_SIZE];
+    copy_msg(msg, smal_errbuf);
+    smal_render_free(r);
+    copy_msg(smal_errbuf, msg);
+    return 1;
+  }
+  *out = r;
+  return 0;
+}
+
+int smal_render_frame(smal_render* r, const mjModel* m, mjData* d, const mjvCamera* cam,
+                      unsigned char* rgb) {
+  if (!smal_osmesa_current(r->ctx, r->buffer, SMAL_GL_UNSIGNED_BYTE, r->width, r->height)) {
+    copy_msg(smal_errbuf, "OSMesa could not make the renderer's context current");
+    return 1;
+  }
+  SMAL_GUARDED({
+    mjrRect viewport;
+    viewport.left = 0;
+    viewport.bottom = 0;
+    viewport.width = r->width;
+    viewport.height = r->height;
+    mjvCamera c = *cam;
+    mjv_updateScene(m, d, &r->opt, NULL, &c, mjCAT_ALL, &r->scn);
+    mjr_setBuffer(mjFB_OFFSCREEN, &r->con);
+    mjr_render(viewport, &r->scn, &r->con);
+    mjr_readPixels(rgb, NULL, viewport, &r->con);
+  });
 }

@@ -43,4 +43,20 @@ int smal_ray(const mjModel* m, const mjData* d, const mjtNum* pnt, const mjtNum*
              const mjtByte* geomgroup, mjtByte flg_static, int bodyexclude, int* geomid,
              mjtNum* dist);
 
+/* An offscreen renderer: an OSMesa context (libOSMesa loaded at run time), a scene and a
+ * MuJoCo render context. Use it on the thread that made it. */
+typedef struct smal_render smal_render;
+
+/* Creates a renderer of width x height pixels (within m->vis.global.offwidth/offheight): 0 on
+ * success; 1 on failure, message in smal_last_error (a missing libOSMesa names libosmesa6). */
+int smal_render_new(const mjModel* m, int width, int height, smal_render** out);
+
+/* Renders d (after mj_forward) from cam into rgb, width x height x 3 bytes, rows bottom-up:
+ * 0 on success, 1 on failure (message in smal_last_error). */
+int smal_render_frame(smal_render* r, const mjModel* m, mjData* d, const mjvCamera* cam,
+                      unsigned char* rgb);
+
+/* Frees a renderer (NULL is ignored). */
+void smal_render_free(smal_render* r);
+
 #endif

@@ -112,6 +112,11 @@ impl<M: Deref<Target = Model>> Data<M> {
         &self.model
     }
 
+    /// The raw pointer, for the renderer (`render.rs`), which needs `mjData*`.
+    pub(super) fn raw_mut(&mut self) -> *mut sys::mjData {
+        self.ptr.as_ptr()
+    }
+
     fn d(&self) -> &sys::mjData {
         // SAFETY: ptr is valid and owned by self.
         unsafe { self.ptr.as_ref() }

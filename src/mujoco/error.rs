@@ -77,6 +77,10 @@ pub enum MjError {
         /// offending value
         value: f64,
     },
+    /// The offscreen renderer could not be made or failed to draw (libOSMesa missing, a bad
+    /// frame size, an OpenGL error).
+    #[error("rendering: {0}")]
+    Render(String),
     /// The virtual file system is full or a file is too large for it.
     #[error("virtual file system: {0}")]
     Vfs(String),

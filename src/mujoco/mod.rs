@@ -14,6 +14,10 @@
 //! warnings while loading are kept ([`Model::warnings`]), printed once to stderr, and attached
 //! to the error when loading fails.
 //!
+//! [`Renderer`] draws a [`Data`] with MuJoCo's own renderer on an offscreen OSMesa context
+//! (software, headless); the geometry accessors of `visual.rs` ([`GeomType`], geom sizes and
+//! poses, meshes) serve recordings.
+//!
 //! What it does not do: environments, rewards, agents (see [`crate::agents`]).
 
 #![allow(unsafe_code)]
@@ -21,13 +25,17 @@
 mod data;
 mod error;
 mod model;
+mod render;
 mod validate;
 mod vfs;
+mod visual;
 
 pub use data::{Contact, Data, Snapshot, WarningCounts};
 pub use error::{MjError, Result};
 pub use model::{Integrator, JointType, Model, ObjType, UrdfInfo, UrdfJoint};
+pub use render::{Camera, CameraMode, Renderer};
 pub use vfs::Vfs;
+pub use visual::{GeomType, Statistic};
 
 /// The raw bindings (`mujoco-sys`).
 pub use mujoco_sys as sys;
