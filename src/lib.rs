@@ -42,3 +42,4 @@ pub mod plot;
 pub mod record;
 pub mod reproduce;
 pub mod sweep;
+pub mod visual;

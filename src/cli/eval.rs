@@ -5,8 +5,9 @@
 //! `episode,length,team_return,task/<name>…,edges`.
 
 use super::outln;
-use crate::algos::core::evaluate;
+use crate::algos::core::{evaluate, summarize};
 use crate::algos::registry;
+use crate::visual::{record_algorithm, McapDir};
 use anyhow::Context;
 use std::path::PathBuf;
 
@@ -24,21 +25,41 @@ pub struct EvalArgs {
     /// per-episode CSV (default: `eval_<seed>.csv` beside the checkpoint)
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// also keep one MCAP recording per episode, `DIR/episode_<k>.mcap` (for Foxglove)
+    #[arg(long)]
+    pub record: Option<PathBuf>,
 }
 
 /// Runs `smal eval`.
 pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
-    let ckpt = if args.run.is_dir() {
-        crate::record::checkpoints(&args.run)?
-            .pop()
-            .map(|(_, p)| p)
-            .with_context(|| format!("no checkpoint in {}", args.run.display()))?
-    } else {
-        args.run.clone()
-    };
+    let ckpt = super::record::checkpoint_of(&args.run)?;
     let mut tr = registry::restore(&ckpt).with_context(|| format!("load {}", ckpt.display()))?;
     let (algo, step) = (tr.name(), tr.counters().step);
-    let ev = evaluate(tr.as_mut(), args.episodes, args.seed)?;
+    let mut recorded = None;
+    let ev = match &args.record {
+        // the same episodes as `evaluate`, played on a tapped env
+        Some(dir) => {
+            let meta = std::collections::BTreeMap::from([
+                ("command".to_string(), "smal eval".to_string()),
+                ("checkpoint".to_string(), ckpt.display().to_string()),
+                ("algorithm".to_string(), algo.to_string()),
+                ("step".to_string(), step.to_string()),
+                ("seed".to_string(), args.seed.to_string()),
+            ]);
+            let mut sink = McapDir::create(dir, &meta)?;
+            let rows = record_algorithm(
+                tr.as_mut(),
+                args.episodes,
+                args.seed,
+                false,
+                &mut [&mut sink],
+            )
+            .with_context(|| format!("record {}", ckpt.display()))?;
+            recorded = Some(sink.written);
+            summarize(tr.task_metrics(), &rows)
+        }
+        None => evaluate(tr.as_mut(), args.episodes, args.seed)?,
+    };
     let out = args.out.clone().unwrap_or_else(|| {
         ckpt.parent()
             .unwrap_or(std::path::Path::new("."))
@@ -85,5 +106,13 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
         );
     }
     outln!("per-episode CSV {}", out.display());
+    if let (Some(dir), Some(files)) = (&args.record, &recorded) {
+        let messages: u64 = files.iter().map(|f| f.messages).sum();
+        outln!(
+            "recordings {}: {} files episode_<k>.mcap, {messages} messages (open them in Foxglove)",
+            dir.display(),
+            files.len()
+        );
+    }
     Ok(())
 }

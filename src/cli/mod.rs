@@ -6,6 +6,7 @@ mod eval;
 mod inspect;
 mod models;
 mod plot;
+mod record;
 mod reproduce;
 mod rollout;
 mod sweep;
@@ -38,6 +39,8 @@ pub enum Command {
     Train(train::TrainArgs),
     /// Evaluate a trained policy (SMAL, MADDPG, C-MADDPG, IC3Net) deterministically.
     Eval(eval::EvalArgs),
+    /// Record a trained policy's episodes: an MCAP file for Foxglove and/or a video.
+    Record(record::RecordArgs),
     /// Train the runs of a sweep file here, or as a Slurm job array; gather their results.
     Sweep(sweep::SweepArgs),
     /// Draw learning curves (PNG, SVG) from run directories, one curve per group of seeds.
@@ -98,6 +101,7 @@ fn run_command(cli: Cli) -> anyhow::Result<()> {
         Command::Rollout(a) => rollout::run(&a),
         Command::Train(a) => train::run(&a),
         Command::Eval(a) => eval::run(&a),
+        Command::Record(a) => record::run(&a),
         Command::Sweep(a) => sweep::run(&a),
         Command::Plot(a) => plot::run(&a),
         Command::Reproduce(a) => reproduce::run(&a),

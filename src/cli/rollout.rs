@@ -2,6 +2,7 @@
 
 use crate::envs::registry;
 use crate::envs::rollout::{mean_std, rollout, Policy};
+use crate::visual::{record_rollout, EpisodeSink, McapRecorder};
 use anyhow::Context;
 use std::io::Write;
 
@@ -29,6 +30,12 @@ pub struct RolloutArgs {
     /// also print the per-episode summary as JSON
     #[arg(long)]
     pub json: bool,
+    /// also record the episodes as one MCAP file (open it in Foxglove)
+    #[arg(long)]
+    pub record: Option<std::path::PathBuf>,
+    /// video options
+    #[command(flatten)]
+    pub video: super::record::VideoArgs,
 }
 
 /// Runs the rollout and prints mean ± std of the team return.
@@ -59,13 +66,42 @@ pub fn run(args: &RolloutArgs) -> anyhow::Result<()> {
         )),
         None => None,
     };
-    let episodes = rollout(
-        env.as_mut(),
-        &policy,
-        args.episodes,
-        args.seed,
-        file.as_mut().map(|w| w as &mut dyn Write),
-    )?;
+    let spec = env.spec().clone();
+    let mut mcap = match &args.record {
+        Some(p) => {
+            let meta = std::collections::BTreeMap::from([
+                ("command".to_string(), "smal rollout".to_string()),
+                ("policy".to_string(), args.policy.clone()),
+                ("seed".to_string(), args.seed.to_string()),
+                ("episodes".to_string(), args.episodes.to_string()),
+            ]);
+            Some(McapRecorder::create(p, &meta)?)
+        }
+        None => None,
+    };
+    let mut video = args.video.writer()?;
+    let csv = file.as_mut().map(|w| w as &mut dyn Write);
+    let episodes = if mcap.is_some() || video.is_some() {
+        let keep_model = video.is_some();
+        let mut sinks: Vec<&mut dyn EpisodeSink> = Vec::new();
+        if let Some(m) = mcap.as_mut() {
+            sinks.push(m);
+        }
+        if let Some(v) = video.as_mut() {
+            sinks.push(v);
+        }
+        record_rollout(
+            env,
+            &policy,
+            args.episodes,
+            args.seed,
+            csv,
+            keep_model,
+            &mut sinks,
+        )?
+    } else {
+        rollout(env.as_mut(), &policy, args.episodes, args.seed, csv)?
+    };
     if let Some(mut w) = file {
         w.flush()?;
     }
@@ -73,7 +109,6 @@ pub fn run(args: &RolloutArgs) -> anyhow::Result<()> {
     let lengths: Vec<f64> = episodes.iter().map(|e| e.steps as f64).collect();
     let (m, s) = mean_std(&returns);
     let (lm, _) = mean_std(&lengths);
-    let spec = env.spec();
     super::outln!(
         "{} policy={} episodes={} seed={}: team return {m:.3} ± {s:.3}, length {lm:.1}",
         spec.name,
@@ -101,6 +136,12 @@ pub fn run(args: &RolloutArgs) -> anyhow::Result<()> {
     );
     if args.json {
         super::outln!("{}", serde_json::to_string(&episodes)?);
+    }
+    if let Some(m) = &mcap {
+        super::record::print_summary(m.summary())?;
+    }
+    if let Some(v) = &video {
+        super::record::print_video(v)?;
     }
     Ok(())
 }

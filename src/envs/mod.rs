@@ -300,6 +300,54 @@ pub trait MultiAgentEnv: Send {
     fn positions(&self) -> Vec<[f64; 2]> {
         Vec::new()
     }
+
+    /// What the env shows of itself now, for recordings and videos ([`crate::visual`]): its
+    /// MuJoCo simulation, or its plane of discs; `None` for an env with nothing to draw (the
+    /// default).
+    fn view(&self) -> Option<View<'_>> {
+        None
+    }
+}
+
+/// What an env shows of itself at one moment ([`MultiAgentEnv::view`]).
+pub enum View<'a> {
+    /// a MuJoCo simulation (Multi-Ant, Multi-Walker, generic robots)
+    Mujoco(MujocoView<'a>),
+    /// discs in a square plane (Waterworld)
+    Plane(PlaneView),
+}
+
+/// A MuJoCo env as a viewer sees it.
+pub struct MujocoView<'a> {
+    /// the simulation state (and through it the model)
+    pub data: &'a crate::mujoco::Data<std::sync::Arc<crate::mujoco::Model>>,
+    /// the body a camera follows (the robot's root, Multi-Walker's package)
+    pub root: usize,
+    /// for each alive agent, in [`Step::alive`] order, the body its graph edges attach to,
+    /// shape (n_alive,)
+    pub agent_bodies: Vec<usize>,
+}
+
+/// A plane env as a viewer sees it: the square `[0, size]²` and the discs in it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PlaneView {
+    /// side of the square arena, env units
+    pub size: f64,
+    /// every object, agents first in [`Step::alive`] order
+    pub discs: Vec<Disc>,
+}
+
+/// One object of a [`PlaneView`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct Disc {
+    /// what it is: `pursuer`, `food`, `poison` or `obstacle` (Waterworld)
+    pub kind: &'static str,
+    /// the agent id for agents, else the object's index within its kind
+    pub index: usize,
+    /// centre, env units, shape (2,)
+    pub centre: [f64; 2],
+    /// radius, env units
+    pub radius: f64,
 }
 
 /// Checks and clips an action buffer in place: length n_alive · act_dim, finite entries;

@@ -865,6 +865,9 @@ mod tests {
                 agents: vec![0, 1, 2],
                 positions: vec![[0.1, 0.2], [0.5, 0.5], [0.9, 0.8]],
                 weights: vec![1.0, 0.5, 0.0, 0.5, 1.0, 0.002, 0.0, 0.004, 1.0],
+                messages: Vec::new(),
+                received: Vec::new(),
+                message_dim: 0,
             })
             .collect();
         let dir = tempfile::tempdir().unwrap();

@@ -19,6 +19,16 @@ pub trait Algorithm {
     fn counters(&self) -> Counters;
     /// Sets the total env-step budget (a resume may extend it).
     fn set_budget(&mut self, steps: u64);
+    /// The env this trainer was built on: its name (or model path) and its TOML table as text
+    /// (`""` for defaults), as given to [`crate::envs::registry::make`].
+    fn env_source(&self) -> (String, String);
+    /// Puts `env` in the trainer's place (a wrapper around a fresh env of the same source, such
+    /// as [`crate::visual::Tap`]) and returns the env it held; refused unless both envs have
+    /// the same spec.
+    fn replace_env(
+        &mut self,
+        env: Box<dyn crate::envs::MultiAgentEnv>,
+    ) -> Result<Box<dyn crate::envs::MultiAgentEnv>>;
     /// Trains to the run's budget, sending rows and checkpoints to `obs` (a final checkpoint
     /// is always written when `obs` wants checkpoints).
     fn train(&mut self, obs: &mut dyn Observer) -> Result<()>;
@@ -26,6 +36,10 @@ pub trait Algorithm {
     /// the deterministic policy; the training state (counters, running episode) is left as it
     /// was.
     fn eval_episode(&mut self, seed: u64, k: u64) -> Result<EpisodeRow>;
+    /// Whether [`Algorithm::eval_trace`] records a graph (algorithms that infer one).
+    fn records_graph(&self) -> bool {
+        false
+    }
     /// [`Algorithm::eval_episode`] with a record of every step: the agents, their positions
     /// ([`crate::envs::MultiAgentEnv::positions`]) and the edge weights they acted with (the
     /// data of Figure 6). Only algorithms with a graph have one; the default is an error.
@@ -54,6 +68,12 @@ pub struct TraceStep {
     /// edge weights the agents act with, shape (n, n) row-major: `weights[i·n + j]` is the
     /// edge j → i (the weight of agent j's message to agent i)
     pub weights: Vec<f64>,
+    /// the message each agent sends, shape (n, message_dim) row-major (empty without messages)
+    pub messages: Vec<f64>,
+    /// what each agent receives, the weighted sum over its in-edges, shape (n, message_dim)
+    pub received: Vec<f64>,
+    /// entries per message
+    pub message_dim: usize,
 }
 
 /// The four common counters of any `Counters<X>`.
@@ -90,6 +110,25 @@ macro_rules! common_algorithm_methods {
         }
         fn set_budget(&mut self, steps: u64) {
             self.spec.steps = steps;
+        }
+        fn env_source(&self) -> (String, String) {
+            (self.spec.env.clone(), self.spec.env_toml.clone())
+        }
+        fn replace_env(
+            &mut self,
+            env: Box<dyn crate::envs::MultiAgentEnv>,
+        ) -> super::Result<Box<dyn crate::envs::MultiAgentEnv>> {
+            if env.spec() != self.env.spec() {
+                return Err(crate::algos::core::AlgoError::config(
+                    "env",
+                    format!(
+                        "the replacement env ({}) differs from the run's ({})",
+                        env.spec().name,
+                        self.env.spec().name
+                    ),
+                ));
+            }
+            Ok(std::mem::replace(&mut self.env, env))
         }
         fn train(&mut self, obs: &mut dyn crate::algos::core::Observer) -> super::Result<()> {
             self.run(obs)

@@ -36,23 +36,28 @@ pub struct EvalSummary {
 /// Runs `episodes` episodes with the deterministic policy, episode k seeded from
 /// `copy_seed(seed, k)`; the trainer's state is left as it was.
 pub fn evaluate(tr: &mut dyn Algorithm, episodes: usize, seed: u64) -> Result<EvalSummary> {
-    let (mut returns, mut edges, mut lengths) = (Vec::new(), Vec::new(), Vec::new());
-    let (mut task, mut physics_faults) = (Vec::new(), Vec::new());
+    let mut rows = Vec::with_capacity(episodes);
     for k in 0..episodes as u64 {
-        let row = tr.eval_episode(seed, k)?;
-        physics_faults.push(row.physics_faults);
-        returns.push(row.team_return);
-        edges.push(row.edges);
-        lengths.push(row.length);
-        task.push(row.task);
+        rows.push(tr.eval_episode(seed, k)?);
     }
+    Ok(summarize(tr.task_metrics(), &rows))
+}
+
+/// Mean ± std over evaluation episodes' rows (from [`evaluate`], or any loop over
+/// [`Algorithm::eval_episode`] / [`Algorithm::eval_trace`]); `task_names` as
+/// [`Algorithm::task_metrics`].
+pub fn summarize(task_names: Vec<String>, rows: &[super::EpisodeRow]) -> EvalSummary {
+    let returns: Vec<f64> = rows.iter().map(|r| r.team_return).collect();
+    let edges: Vec<f64> = rows.iter().map(|r| r.edges).collect();
+    let lengths: Vec<usize> = rows.iter().map(|r| r.length).collect();
+    let physics_faults: Vec<u64> = rows.iter().map(|r| r.physics_faults).collect();
+    let task: Vec<Vec<f64>> = rows.iter().map(|r| r.task.clone()).collect();
     let (return_mean, return_std) = mean_std(&returns);
     let (edges_mean, edges_std) = mean_std(&edges);
-    let task_names = tr.task_metrics();
     let (task_mean, task_std) = (0..task_names.len())
         .map(|m| mean_std(&task.iter().map(|t| t[m]).collect::<Vec<_>>()))
         .unzip();
-    Ok(EvalSummary {
+    EvalSummary {
         returns,
         edges,
         lengths,
@@ -65,5 +70,5 @@ pub fn evaluate(tr: &mut dyn Algorithm, episodes: usize, seed: u64) -> Result<Ev
         return_std,
         edges_mean,
         edges_std,
-    })
+    }
 }

@@ -19,6 +19,6 @@ pub mod spec;
 
 pub use algorithm::{Algorithm, TraceStep};
 pub use error::{AlgoError, Result};
-pub use eval::{evaluate, EvalSummary};
+pub use eval::{evaluate, summarize, EvalSummary};
 pub use observer::{EpisodeRow, Metrics, NullObserver, Observer, UpdateRow};
 pub use spec::{Counters, NoExtra, RunSpec};

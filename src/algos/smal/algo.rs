@@ -29,6 +29,10 @@ impl Algorithm for Trainer {
         self.counters = saved;
         Ok(row)
     }
+    fn records_graph(&self) -> bool {
+        true
+    }
+
     /// As `eval_episode`, recording before each step the agents, their positions and the
     /// edges v they act with.
     fn eval_trace(&mut self, seed: u64, k: u64) -> Result<(EpisodeRow, Vec<TraceStep>)> {

@@ -850,6 +850,10 @@ impl Trainer {
             weights: (0..n * n)
                 .map(|k| self.ep.v[(k / n, k % n)] as f64)
                 .collect(),
+            // columns are agents: column-major order is (n, message_dim) row-major
+            messages: self.ep.m.iter().map(|&x| x as f64).collect(),
+            received: self.ep.mbar.iter().map(|&x| x as f64).collect(),
+            message_dim: self.ep.m.nrows(),
         }
     }
 

@@ -910,6 +910,26 @@ fn park_offset(i: usize, k: usize) -> f64 {
 }
 
 impl MultiAgentEnv for MultiWalker {
+    fn view(&self) -> Option<crate::envs::View<'_>> {
+        let data = self.data.as_ref()?;
+        // the camera follows the package the walkers carry; edges attach to the hulls
+        let root = self
+            .model
+            .id(crate::mujoco::ObjType::Body, constants::PACKAGE)
+            .unwrap_or(0);
+        let agent_bodies = self
+            .step
+            .alive
+            .iter()
+            .filter_map(|&id| self.walkers.get(id as usize).map(|w| w.hull_body))
+            .collect();
+        Some(crate::envs::View::Mujoco(crate::envs::MujocoView {
+            data,
+            root,
+            agent_bodies,
+        }))
+    }
+
     fn spec(&self) -> &EnvSpec {
         &self.spec
     }

@@ -714,6 +714,38 @@ impl MultiAgentEnv for Waterworld {
         self.p_pos.clone()
     }
 
+    /// The unit square with every pursuer (by id), food item, poison item and obstacle.
+    fn view(&self) -> Option<crate::envs::View<'_>> {
+        let mut discs = Vec::new();
+        for (k, &id) in self.ids.iter().enumerate() {
+            discs.push(crate::envs::Disc {
+                kind: "pursuer",
+                index: id as usize,
+                centre: self.p_pos[k],
+                radius: self.radius_of(ObjectKind::Pursuer),
+            });
+        }
+        for (kind, label) in [
+            (ObjectKind::Food, "food"),
+            (ObjectKind::Poison, "poison"),
+            (ObjectKind::Obstacle, "obstacle"),
+        ] {
+            let radius = self.radius_of(kind);
+            for (i, &centre) in self.positions(kind).iter().enumerate() {
+                discs.push(crate::envs::Disc {
+                    kind: label,
+                    index: i,
+                    centre,
+                    radius,
+                });
+            }
+        }
+        Some(crate::envs::View::Plane(crate::envs::PlaneView {
+            size: 1.0,
+            discs,
+        }))
+    }
+
     fn state(&self) -> Vec<f64> {
         let mut s = vec![0.0; self.spec.state_dim];
         for (k, &id) in self.ids.iter().enumerate() {
