@@ -638,7 +638,7 @@ fn graph_scene(t_ns: u64, frame: &Frame, g: &TraceStep, thickness: f64) -> Value
         };
         for j in 0..n {
             let w = g.weights.get(i * n + j).copied().unwrap_or(0.0);
-            if i == j || !(w >= MIN_DRAWN_WEIGHT) {
+            if i == j || w.is_nan() || w < MIN_DRAWN_WEIGHT {
                 continue;
             }
             let Some(b) = anchor(g.agents[j]) else {

@@ -71,7 +71,7 @@ pub fn draw(
         for i in 0..n {
             for j in 0..n {
                 let w = g.weights.get(i * n + j).copied().unwrap_or(0.0);
-                if i == j || !(w >= 0.01) {
+                if i == j || w.is_nan() || w < 0.01 {
                     continue;
                 }
                 let (Some(a), Some(b)) = (centre(g.agents[i]), centre(g.agents[j])) else {
