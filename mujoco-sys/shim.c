@@ -301,7 +301,7 @@ int smal_render_new(const mjModel* m, int width, int height, smal_render** out) 
 }
 
 int smal_render_frame(smal_render* r, const mjModel* m, mjData* d, const mjvCamera* cam,
-                      unsigned char* rgb) {
+                      const double* lines, int nlines, unsigned char* rgb) {
   if (!smal_osmesa_current(r->ctx, r->buffer, SMAL_GL_UNSIGNED_BYTE, r->width, r->height)) {
     copy_msg(smal_errbuf, "OSMesa could not make the renderer's context current");
     return 1;
@@ -314,6 +314,20 @@ int smal_render_frame(smal_render* r, const mjModel* m, mjData* d, const mjvCame
     viewport.height = r->height;
     mjvCamera c = *cam;
     mjv_updateScene(m, d, &r->opt, NULL, &c, mjCAT_ALL, &r->scn);
+    /* extra capsules: from (3), to (3), width, rgba (4) each */
+    for (int i = 0; i < nlines && r->scn.ngeom < r->scn.maxgeom; i++) {
+      const double* l = lines + 11 * i;
+      mjvGeom* g = r->scn.geoms + r->scn.ngeom;
+      float rgba[4];
+      rgba[0] = (float)l[7];
+      rgba[1] = (float)l[8];
+      rgba[2] = (float)l[9];
+      rgba[3] = (float)l[10];
+      mjv_initGeom(g, mjGEOM_CAPSULE, NULL, NULL, NULL, rgba);
+      mjv_makeConnector(g, mjGEOM_CAPSULE, l[6], l[0], l[1], l[2], l[3], l[4], l[5]);
+      g->category = mjCAT_DECOR;
+      r->scn.ngeom++;
+    }
     mjr_setBuffer(mjFB_OFFSCREEN, &r->con);
     mjr_render(viewport, &r->scn, &r->con);
     mjr_readPixels(rgb, NULL, viewport, &r->con);

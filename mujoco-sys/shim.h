@@ -51,10 +51,12 @@ typedef struct smal_render smal_render;
  * success; 1 on failure, message in smal_last_error (a missing libOSMesa names libosmesa6). */
 int smal_render_new(const mjModel* m, int width, int height, smal_render** out);
 
-/* Renders d (after mj_forward) from cam into rgb, width x height x 3 bytes, rows bottom-up:
- * 0 on success, 1 on failure (message in smal_last_error). */
+/* Renders d (after mj_forward) from cam into rgb, width x height x 3 bytes, rows bottom-up,
+ * with nlines extra capsules drawn over the model (11 values each: from x, y, z, to x, y, z,
+ * radius, r, g, b, a; world frame, m): 0 on success, 1 on failure (message in
+ * smal_last_error). */
 int smal_render_frame(smal_render* r, const mjModel* m, mjData* d, const mjvCamera* cam,
-                      unsigned char* rgb);
+                      const double* lines, int nlines, unsigned char* rgb);
 
 /* Frees a renderer (NULL is ignored). */
 void smal_render_free(smal_render* r);

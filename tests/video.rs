@@ -1,9 +1,15 @@
-//! MuJoCo's own renderer on the headless OSMesa context: a frame of the ant is not blank, and
-//! two renders of the same state are byte-identical.
+//! Videos: MuJoCo's own renderer on the headless OSMesa context (a frame of the ant is not
+//! blank, two renders of the same state are byte-identical), GIFs of Waterworld and the ant
+//! with a frame per step, MP4 through ffmpeg, the GIF fallback without it, bad options.
+
+mod common;
 
 use smal::envs::multiant::{MultiAnt, MultiAntConfig};
+use smal::envs::registry::make;
+use smal::envs::rollout::Policy;
 use smal::envs::MultiAgentEnv;
 use smal::mujoco::{Camera, Data, Renderer};
+use smal::visual::{record_rollout, VideoOptions, VideoWriter};
 
 const W: usize = 96;
 const H: usize = 72;
@@ -58,4 +64,134 @@ fn ant_frame_shows_the_robot_and_renders_identically_twice() {
     // and the frame is not one flat colour
     let first = &a[..3];
     assert!(a.chunks(3).any(|p| p != first), "the frame is blank");
+}
+
+/// Frames of a GIF file, decoded: (width, height, count).
+fn gif_frames(path: &std::path::Path) -> (u16, u16, usize) {
+    let mut opts = gif::DecodeOptions::new();
+    opts.set_color_output(gif::ColorOutput::RGBA);
+    let mut d = opts.read_info(std::fs::File::open(path).unwrap()).unwrap();
+    let (w, h) = (d.width(), d.height());
+    let mut n = 0;
+    while d.read_next_frame().unwrap().is_some() {
+        n += 1;
+    }
+    (w, h, n)
+}
+
+fn gif_of(env: &str, cfg: &str, path: &std::path::Path) -> usize {
+    let mut opts = VideoOptions::new(path);
+    opts.width = 48;
+    opts.height = 32;
+    let mut video = VideoWriter::new(opts).unwrap();
+    let eps = record_rollout(
+        make(env, Some(cfg)).unwrap(),
+        &Policy::Random,
+        1,
+        5,
+        None,
+        true,
+        &mut [&mut video],
+    )
+    .unwrap();
+    assert_eq!(video.written, path);
+    eps[0].steps
+}
+
+#[test]
+fn gifs_of_waterworld_and_the_ant_hold_a_frame_per_step() {
+    let dir = tempfile::tempdir().unwrap();
+    for (env, cfg) in [
+        ("waterworld", "max_cycles = 8\nn_pursuers = 2\n"),
+        ("multiant", "max_steps = 6\n"),
+    ] {
+        let path = dir.path().join(format!("{env}.gif"));
+        let steps = gif_of(env, cfg, &path);
+        // both envs step at 20 Hz or less: every step is a frame, plus the reset
+        assert_eq!(gif_frames(&path), (48, 32, steps + 1), "{env}");
+    }
+}
+
+#[test]
+fn mp4_through_ffmpeg_or_a_gif_beside_it_without_ffmpeg() {
+    let dir = tempfile::tempdir().unwrap();
+    let args = |out: &str| {
+        vec![
+            "rollout".to_string(),
+            "--env".into(),
+            "multiant".into(),
+            "--config".into(),
+            "c.toml".into(),
+            "--policy".into(),
+            "zero".into(),
+            "--video".into(),
+            out.into(),
+            "--width".into(),
+            "64".into(),
+            "--height".into(),
+            "48".into(),
+        ]
+    };
+    std::fs::write(dir.path().join("c.toml"), "max_steps = 9\n").unwrap();
+    // no ffmpeg on PATH: the GIF beside, and a note saying so
+    let empty = tempfile::tempdir().unwrap();
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_smal"))
+        .args(args("a.mp4"))
+        .current_dir(dir.path())
+        .env("PATH", empty.path())
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(stdout.contains("ffmpeg is not installed"), "{stdout}");
+    assert!(!dir.path().join("a.mp4").exists());
+    assert_eq!(gif_frames(&dir.path().join("a.gif")), (64, 48, 10));
+
+    let has_ffmpeg = std::process::Command::new("ffmpeg")
+        .arg("-version")
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if !has_ffmpeg {
+        eprintln!("SKIPPED the MP4 half: ffmpeg is not installed (apt-get install ffmpeg)");
+        return;
+    }
+    let a: Vec<String> = args("b.mp4");
+    let a: Vec<&str> = a.iter().map(String::as_str).collect();
+    let (ok, stdout, err) = common::smal(dir.path(), &a);
+    assert!(ok, "{err}");
+    assert!(stdout.contains("b.mp4: 10 frames"), "{stdout}");
+    let probe = std::process::Command::new("ffprobe")
+        .args(["-v", "error", "-count_frames", "-select_streams", "v:0"])
+        .args([
+            "-show_entries",
+            "stream=nb_read_frames,width,height",
+            "-of",
+            "csv=p=0",
+        ])
+        .arg(dir.path().join("b.mp4"))
+        .output()
+        .unwrap();
+    assert_eq!(String::from_utf8_lossy(&probe.stdout).trim(), "64,48,10");
+}
+
+#[test]
+fn bad_video_options_are_refused_with_the_option_named() {
+    let dir = tempfile::tempdir().unwrap();
+    for (flag, value, expect) in [
+        ("--width", "63", "--width: 63"),
+        ("--fps", "0", "--fps: 0"),
+        ("--camera", "sideways", "--camera: \"sideways\""),
+    ] {
+        let (ok, _, err) = common::smal(
+            dir.path(),
+            &[
+                "rollout", "--env", "multiant", "--video", "x.gif", flag, value,
+            ],
+        );
+        assert!(!ok && err.contains(expect), "{flag} {value}: {err}");
+    }
 }

@@ -33,7 +33,7 @@ mod visual;
 pub use data::{Contact, Data, Snapshot, WarningCounts};
 pub use error::{MjError, Result};
 pub use model::{Integrator, JointType, Model, ObjType, UrdfInfo, UrdfJoint};
-pub use render::{Camera, CameraMode, Renderer};
+pub use render::{Camera, CameraMode, Renderer, Segment};
 pub use vfs::Vfs;
 pub use visual::{GeomType, Statistic};
 

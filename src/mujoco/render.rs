@@ -56,6 +56,19 @@ impl Camera {
     }
 }
 
+/// A capsule drawn over the model (world frame).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Segment {
+    /// one end, m, shape (3,)
+    pub from: [f64; 3],
+    /// the other end, m, shape (3,)
+    pub to: [f64; 3],
+    /// radius, m
+    pub radius: f64,
+    /// colour, rgba in [0, 1]
+    pub rgba: [f32; 4],
+}
+
 /// An offscreen renderer of a fixed frame size (wraps `mjvScene`, `mjrContext` and an OSMesa
 /// context).
 pub struct Renderer {
@@ -114,6 +127,32 @@ impl Renderer {
         camera: &Camera,
         rgb: &mut Vec<u8>,
     ) -> Result<()> {
+        self.render_with(data, camera, &[], rgb)
+    }
+
+    /// [`Renderer::render`] with extra segments drawn over the model as capsules (the graph
+    /// between agents); the scene holds at most 2000 geoms, model geoms first.
+    pub fn render_with<M: Deref<Target = Model>>(
+        &mut self,
+        data: &mut Data<M>,
+        camera: &Camera,
+        segments: &[Segment],
+        rgb: &mut Vec<u8>,
+    ) -> Result<()> {
+        let mut lines = Vec::with_capacity(11 * segments.len());
+        for s in segments {
+            lines.extend_from_slice(&s.from);
+            lines.extend_from_slice(&s.to);
+            lines.push(s.radius);
+            lines.extend(s.rgba.iter().map(|&c| c as f64));
+        }
+        if let Some((k, v)) = lines.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+            return Err(MjError::NonFinite {
+                what: "segment",
+                index: k,
+                value: *v,
+            });
+        }
         let model = data.model();
         if model.raw() != self.model {
             return Err(MjError::Render(
@@ -126,10 +165,18 @@ impl Renderer {
         rgb.resize(row * self.height, 0);
         let m = model.raw();
         // SAFETY: renderer, model and data are valid and belong together (checked above); rgb
-        // holds width x height x 3 bytes; the shim traps engine errors; this thread made the
-        // context (Renderer is not Send).
+        // holds width x height x 3 bytes and lines 11 values per segment; the shim traps
+        // engine errors; this thread made the context (Renderer is not Send).
         let rc = unsafe {
-            sys::smal_render_frame(self.ptr.as_ptr(), m, data.raw_mut(), &cam, rgb.as_mut_ptr())
+            sys::smal_render_frame(
+                self.ptr.as_ptr(),
+                m,
+                data.raw_mut(),
+                &cam,
+                lines.as_ptr(),
+                segments.len() as i32,
+                rgb.as_mut_ptr(),
+            )
         };
         if rc != 0 {
             return Err(MjError::Render(last_error()));

@@ -7,7 +7,7 @@
 use super::frame::{EpisodeTape, Scene};
 use super::{EpisodeSink, Result, VisualError};
 use crate::algos::core::TraceStep;
-use crate::mujoco::{Camera, CameraMode, Data, Renderer};
+use crate::mujoco::{Camera, CameraMode, Data, Renderer, Segment};
 use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
@@ -280,7 +280,7 @@ impl EpisodeSink for VideoWriter {
                     azimuth: self.opts.azimuth,
                     elevation: self.opts.elevation,
                 };
-                for frame in ep.frames.iter().step_by(stride) {
+                for (i, frame) in ep.frames.iter().enumerate().step_by(stride) {
                     if frame.qpos.len() != data.qpos().len() {
                         return Err(self.video_err(format!(
                             "a frame holds {} positions, the model has {}",
@@ -291,7 +291,11 @@ impl EpisodeSink for VideoWriter {
                     data.qpos_mut().copy_from_slice(&frame.qpos);
                     data.set_time(frame.time);
                     data.forward()?;
-                    renderer.render(&mut data, &camera, &mut rgb)?;
+                    let segments = graph
+                        .get(i)
+                        .map(|g| graph_segments(frame, g))
+                        .unwrap_or_default();
+                    renderer.render_with(&mut data, &camera, &segments, &mut rgb)?;
                     self.push(&rgb)?;
                 }
             }
@@ -325,4 +329,43 @@ impl EpisodeSink for VideoWriter {
         }
         Ok(())
     }
+}
+
+/// The graph a step acted with as capsules between the agents' bodies: edge j → i is the
+/// half of the segment at i's end, radius 0.02 m × its weight (edges below 0.01 not drawn).
+fn graph_segments(frame: &super::Frame, g: &TraceStep) -> Vec<Segment> {
+    let n = g.agents.len();
+    let anchor = |id: crate::envs::AgentId| {
+        frame
+            .step
+            .alive
+            .iter()
+            .position(|&a| a == id)
+            .and_then(|k| frame.anchors.get(k))
+            .copied()
+    };
+    let mut out = Vec::new();
+    for i in 0..n {
+        for j in 0..n {
+            let w = g.weights.get(i * n + j).copied().unwrap_or(0.0);
+            if i == j || w.is_nan() || w < 0.01 {
+                continue;
+            }
+            let (Some(a), Some(b)) = (anchor(g.agents[i]), anchor(g.agents[j])) else {
+                continue;
+            };
+            let mid = [
+                0.5 * (a[0] + b[0]),
+                0.5 * (a[1] + b[1]),
+                0.5 * (a[2] + b[2]),
+            ];
+            out.push(Segment {
+                from: mid,
+                to: a,
+                radius: 0.02 * w.min(1.0),
+                rgba: [0.95, 0.55, 0.1, 1.0],
+            });
+        }
+    }
+    out
 }
