@@ -1,10 +1,12 @@
 #!/usr/bin/env bash
 # Installs what smal needs on Debian 12 when it is missing: MuJoCo 2.2.2 (headers, library,
-# samples for the benchmarks) and libclang for bindgen. Crates come through cargo.
+# samples for the benchmarks), libclang for bindgen, and OSMesa (Mesa's software OpenGL, loaded
+# at run time by `--video` for MuJoCo's renderer on a machine without display or GPU). Crates
+# come through cargo. ffmpeg (MP4 videos) is optional: without it videos are GIFs.
 set -euo pipefail
 
 need=()
-for pkg in libmujoco-dev libmujoco-samples libclang-dev; do
+for pkg in libmujoco-dev libmujoco-samples libclang-dev libosmesa6; do
   dpkg-query -W -f='${Status}' "$pkg" 2>/dev/null | grep -q "install ok installed" || need+=("$pkg")
 done
 if [ ${#need[@]} -gt 0 ]; then

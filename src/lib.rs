@@ -20,6 +20,7 @@
 //! | [`sweep`] | sweep files expanded into runs, run here or as a Slurm job array, results gathered |
 //! | [`reproduce`] | the paper's experiments (Tables 1-2, Figures 3-6) as bundled sweeps at three budgets, and their reports |
 //! | [`plot`] | figures from files: learning curves of run directories (`smal plot`), bar, scatter and graph charts, PNG and SVG |
+//! | [`visual`] | looking at episodes: MCAP recordings for Foxglove (`smal record`, `--record`) and videos through MuJoCo's own renderer or a 2-D drawing |
 //! | [`config_file`] | config files as written: keys located by line, values TOML lets through refused, "did you mean" for unknown names |
 //! | [`cli`] | the `smal` command line (the only place that uses `anyhow`) |
 //!

@@ -250,13 +250,12 @@ impl Generic {
 
 impl MultiAgentEnv for Generic {
     fn view(&self) -> Option<crate::envs::View<'_>> {
-        // each agent's edges attach to its first (lowest-id) body
         let agents = &self.robot.partition.agents;
         let agent_bodies = self
             .step
             .alive
             .iter()
-            .filter_map(|&id| agents.get(id as usize)?.bodies.first().copied())
+            .filter_map(|&id| agents.get(id as usize).map(|a| a.bodies.clone()))
             .collect();
         Some(crate::envs::View::Mujoco(crate::envs::MujocoView {
             data: &self.robot.data,

@@ -323,9 +323,9 @@ pub struct MujocoView<'a> {
     pub data: &'a crate::mujoco::Data<std::sync::Arc<crate::mujoco::Model>>,
     /// the body a camera follows (the robot's root, Multi-Walker's package)
     pub root: usize,
-    /// for each alive agent, in [`Step::alive`] order, the body its graph edges attach to,
-    /// shape (n_alive,)
-    pub agent_bodies: Vec<usize>,
+    /// for each alive agent, in [`Step::alive`] order, its bodies: its graph edges attach at
+    /// the mean of their centres of mass, shape (n_alive, bodies of the agent)
+    pub agent_bodies: Vec<Vec<usize>>,
 }
 
 /// A plane env as a viewer sees it: the square `[0, size]²` and the discs in it.

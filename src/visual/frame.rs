@@ -99,8 +99,8 @@ pub struct Frame {
     pub bodies: Vec<[f64; 7]>,
     /// MuJoCo: generalised positions, shape (nq,) (to render the frame again); empty otherwise
     pub qpos: Vec<f64>,
-    /// where each alive agent's graph edges attach, world frame (plane: z = 0), shape
-    /// (alive.len(), 3)
+    /// where each alive agent's graph edges attach (MuJoCo: the mean centre of mass of its
+    /// bodies), world frame, m (plane: the disc's centre, z = 0), shape (alive.len(), 3)
     pub anchors: Vec<[f64; 3]>,
     /// plane envs: every disc; empty for MuJoCo envs
     pub discs: Vec<Disc>,
@@ -291,11 +291,23 @@ fn mujoco_frame(v: &MujocoView<'_>, step: &Step, actions: &[f64]) -> Frame {
             ]
         })
         .collect();
+    // an agent's edges attach at the mean of its bodies' centres of mass (a leg's middle,
+    // where its first body's origin may sit inside the torso)
+    let xipos = d.xipos();
     let anchors = v
         .agent_bodies
         .iter()
-        .filter(|&&b| b < nbody)
-        .map(|&b| [xpos[3 * b], xpos[3 * b + 1], xpos[3 * b + 2]])
+        .map(|bodies| {
+            let inside: Vec<usize> = bodies.iter().copied().filter(|&b| b < nbody).collect();
+            let n = inside.len().max(1) as f64;
+            let mut c = [0.0; 3];
+            for &b in &inside {
+                for (k, ck) in c.iter_mut().enumerate() {
+                    *ck += xipos[3 * b + k] / n;
+                }
+            }
+            c
+        })
         .collect();
     Frame {
         step: step.clone(),

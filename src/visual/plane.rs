@@ -52,13 +52,17 @@ pub fn draw(
         ShapeStyle::from(&BLACK).stroke_width(1),
     ))
     .map_err(|e| draw_err(e.to_string()))?;
-    for kind in ["obstacle", "food", "poison", "pursuer"] {
-        for d in frame.discs.iter().filter(|d| d.kind == kind) {
-            let r = (d.radius * scale).round().max(1.0) as i32;
-            root.draw(&Circle::new(px(d.centre), r, colour(kind).filled()))
-                .map_err(|e| draw_err(e.to_string()))?;
+    let discs = |kinds: &[&str]| -> Result<()> {
+        for kind in kinds {
+            for d in frame.discs.iter().filter(|d| d.kind == *kind) {
+                let r = (d.radius * scale).round().max(2.0) as i32;
+                root.draw(&Circle::new(px(d.centre), r, colour(kind).filled()))
+                    .map_err(|e| draw_err(e.to_string()))?;
+            }
         }
-    }
+        Ok(())
+    };
+    discs(&["obstacle", "food", "poison"])?;
     if let Some(g) = graph {
         let n = g.agents.len();
         let centre = |id: crate::envs::AgentId| {
@@ -88,6 +92,8 @@ pub fn draw(
             }
         }
     }
+    // the pursuers over their edges
+    discs(&["pursuer"])?;
     if crate::plot::style::register_font().is_ok() {
         let style = (crate::plot::style::FONT, (side / 30.0).max(9.0))
             .into_font()

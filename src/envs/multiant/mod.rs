@@ -400,12 +400,11 @@ impl MultiAnt {
 
 impl MultiAgentEnv for MultiAnt {
     fn view(&self) -> Option<crate::envs::View<'_>> {
-        // each agent's edges attach to its first body (a leg's hip; the torso for one agent)
         let agent_bodies = self
             .step
             .alive
             .iter()
-            .filter_map(|&id| self.agent_bodies.get(id as usize)?.first().copied())
+            .filter_map(|&id| self.agent_bodies.get(id as usize).cloned())
             .collect();
         Some(crate::envs::View::Mujoco(crate::envs::MujocoView {
             data: &self.robot.data,

@@ -921,7 +921,7 @@ impl MultiAgentEnv for MultiWalker {
             .step
             .alive
             .iter()
-            .filter_map(|&id| self.walkers.get(id as usize).map(|w| w.hull_body))
+            .filter_map(|&id| self.walkers.get(id as usize).map(|w| vec![w.hull_body]))
             .collect();
         Some(crate::envs::View::Mujoco(crate::envs::MujocoView {
             data,
