@@ -806,20 +806,11 @@ impl Model {
     }
 
     /// Kind of each geom (`mjtGeom`: 0 plane, 2 sphere, 3 capsule, 4 ellipsoid, 5 cylinder,
-    /// 6 box, 7 mesh), shape (ngeom,).
-    pub fn geom_type(&self) -> &[i32] {
+    /// 6 box, 7 mesh), shape (ngeom,); one geom's as a [`GeomType`](super::GeomType):
+    /// [`Model::geom_type`].
+    pub fn geom_types(&self) -> &[i32] {
         // SAFETY: geom_type holds ngeom ints.
         unsafe { slice(self.m().geom_type, self.ngeom()) }
-    }
-    /// Geom sizes (m; meaning per kind, as in MJCF `size`), shape (ngeom, 3) flattened.
-    pub fn geom_size(&self) -> &[f64] {
-        // SAFETY: geom_size holds ngeom x 3 values.
-        unsafe { slice(self.m().geom_size, 3 * self.ngeom()) }
-    }
-    /// Mesh of each mesh geom (−1 for other kinds), shape (ngeom,).
-    pub fn geom_dataid(&self) -> &[i32] {
-        // SAFETY: geom_dataid holds ngeom ints.
-        unsafe { slice(self.m().geom_dataid, self.ngeom()) }
     }
     /// Contact type bits of each geom, shape (ngeom,).
     pub fn geom_contype(&self) -> &[i32] {
@@ -830,10 +821,6 @@ impl Model {
     pub fn geom_conaffinity(&self) -> &[i32] {
         // SAFETY: geom_conaffinity holds ngeom ints.
         unsafe { slice(self.m().geom_conaffinity, self.ngeom()) }
-    }
-    /// Number of meshes (`nmesh`).
-    pub fn nmesh(&self) -> usize {
-        self.m().nmesh as usize
     }
     /// Vertices of mesh `k` in its geom's frame, m, shape (nvert, 3) flattened; `None` when
     /// `k >= nmesh`.

@@ -244,7 +244,7 @@ pub fn lowest_point(model: &Model, group: i32) -> Result<Option<f64>> {
     let mut data = Data::new(model)?;
     data.forward()?;
     let (xpos, xmat) = (data.geom_xpos(), data.geom_xmat());
-    let (kind, size, body) = (model.geom_type(), model.geom_size(), model.geom_bodyid());
+    let (kind, size, body) = (model.geom_types(), model.geom_size(), model.geom_bodyid());
     let mut low: Option<f64> = None;
     for g in 0..model.ngeom() {
         if body[g] == 0 || model.geom_group()[g] != group {

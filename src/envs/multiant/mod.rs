@@ -399,6 +399,20 @@ impl MultiAnt {
 }
 
 impl MultiAgentEnv for MultiAnt {
+    fn view(&self) -> Option<crate::envs::View<'_>> {
+        let agent_bodies = self
+            .step
+            .alive
+            .iter()
+            .filter_map(|&id| self.agent_bodies.get(id as usize).cloned())
+            .collect();
+        Some(crate::envs::View::Mujoco(crate::envs::MujocoView {
+            data: &self.robot.data,
+            root: self.torso,
+            agent_bodies,
+        }))
+    }
+
     fn spec(&self) -> &EnvSpec {
         &self.spec
     }
