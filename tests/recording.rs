@@ -7,7 +7,7 @@ mod common;
 
 use serde_json::Value;
 use smal::envs::registry::make;
-use smal::envs::rollout::{rollout, Policy};
+use smal::envs::rollout::{rollout, ActionOrder, Policy};
 use smal::envs::View;
 use smal::visual::{record_rollout, McapRecorder, TOPICS};
 use std::collections::BTreeMap;
@@ -147,10 +147,24 @@ fn multiant_recording_reads_back_with_the_poses_of_a_csv_replay() {
     // replay the CSV's actions on a fresh env: every body's pose equals the /tf message's
     let csv_path = dir.path().join("ant.csv");
     std::fs::write(&csv_path, &csv).unwrap();
-    let Policy::Actions(recorded) = Policy::from_csv(&csv_path).unwrap() else {
-        unreachable!()
+    // a robot's CSV names its action columns by actuator (`act/<name>`)
+    let Policy::Actuators(by) = Policy::from_csv(&csv_path, ActionOrder::Agent).unwrap() else {
+        panic!("a Multi-Ant rollout CSV names its actions by actuator")
     };
     let mut env = make("multiant", Some(ANT)).unwrap();
+    let map = env.actuators().expect("Multi-Ant names its actuators");
+    let columns = by.names.clone().expect("act/<actuator> columns");
+    // agent `id`'s actions at step t, in its slot order
+    let recorded = |t: usize, id: usize| -> Vec<f64> {
+        let row = &by.steps[&(0, t)];
+        map.slots[id]
+            .iter()
+            .map(|&k| {
+                let c = columns.iter().position(|n| *n == map.names[k]).unwrap();
+                row[c].expect("the agent's own columns are filled")
+            })
+            .collect()
+    };
     env.reset(smal::envs::vec::copy_seed(7, 0)).unwrap();
     let tfs: Vec<&Value> = msgs.iter().filter(|m| m.0 == "/tf").map(|m| &m.3).collect();
     let actions: Vec<&Value> = msgs
@@ -165,7 +179,7 @@ fn multiant_recording_reads_back_with_the_poses_of_a_csv_replay() {
             let mut a = Vec::new();
             assert_eq!(actions[t - 1]["t"], t);
             for &id in &alive {
-                let row = &recorded[&(0, t, id)];
+                let row = recorded(t, id as usize);
                 // the recorded action is the CSV's
                 let json: Vec<f64> = actions[t - 1][format!("agent_{id}")]
                     .as_array()
@@ -173,8 +187,8 @@ fn multiant_recording_reads_back_with_the_poses_of_a_csv_replay() {
                     .iter()
                     .map(|v| v.as_f64().unwrap())
                     .collect();
-                assert!(json.iter().zip(row).all(|(x, y)| close(*x, *y)));
-                a.extend_from_slice(row);
+                assert!(json.iter().zip(&row).all(|(x, y)| close(*x, *y)));
+                a.extend_from_slice(&row);
             }
             env.step(&a).unwrap();
         }
@@ -228,7 +242,7 @@ fn waterworld_recording_has_the_discs_of_every_step() {
     // replay: the pursuers' discs sit where the env has them at each step
     let csv_path = dir.path().join("ww.csv");
     std::fs::write(&csv_path, &csv).unwrap();
-    let Policy::Actions(recorded) = Policy::from_csv(&csv_path).unwrap() else {
+    let Policy::Actions(recorded) = Policy::from_csv(&csv_path, ActionOrder::Agent).unwrap() else {
         unreachable!()
     };
     let mut env = make("waterworld", Some(WATER)).unwrap();

@@ -329,13 +329,13 @@ fn each_bad_urdf_gets_an_error_naming_the_file_and_the_problem() {
             "limits.urdf",
             r#"lower="-1" upper="1" effort="6""#,
             r#"lower="1" upper="-1" effort="6""#,
-            "lower must be below upper",
+            "the limits are not ordered",
         ),
         (
             "effort.urdf",
             r#"effort="6""#,
             r#"effort="-6""#,
-            "effort=\"-6\"",
+            "\"-6\" is negative",
         ),
         (
             "floating.urdf",
@@ -351,8 +351,10 @@ fn each_bad_urdf_gets_an_error_naming_the_file_and_the_problem() {
         ),
     ] {
         let path = write(dir.path(), name, &robot(mesh, "").replace(from, to));
+        // limits and efforts are the URDF checks' (before the conversion), the rest the
+        // converter's
         match build(&path, &opts) {
-            Err(e @ UrdfError::Joint { .. }) => {
+            Err(e @ (UrdfError::Joint { .. } | UrdfError::Mujoco(_))) => {
                 let s = e.to_string();
                 assert!(s.contains(name) && s.contains(expect), "{s}");
             }

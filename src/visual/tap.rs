@@ -100,4 +100,8 @@ impl MultiAgentEnv for Tap {
     fn view(&self) -> Option<crate::envs::View<'_>> {
         self.inner.view()
     }
+
+    fn actuators(&self) -> Option<crate::envs::ActuatorMap> {
+        self.inner.actuators()
+    }
 }
