@@ -209,9 +209,9 @@ pub(crate) fn check_model(name: &str, display: &Path, files: Files) -> Result<()
     }
 }
 
-/// Checks URDF text read from `path` as [`check_model`] checks a URDF file, but for smal's own
-/// conversion (`crate::urdf`): names unique, joint types known, numbers finite and in range,
-/// limits ordered, one tree of links. Meshes are left to the conversion, which finds them
+/// Checks URDF text read from `path` as [`check_model_file`](super::check_model_file) checks a
+/// URDF file, but for smal's own conversion (`crate::urdf`): names unique, joint types known,
+/// numbers finite and in range, limits ordered, one tree of links. Meshes are left to the conversion, which finds them
 /// itself (`package://` paths, folders kept).
 pub fn check_urdf_text(path: &Path, text: &str) -> Result<()> {
     let sources = Sources {
