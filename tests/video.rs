@@ -64,6 +64,28 @@ fn ant_frame_shows_the_robot_and_renders_identically_twice() {
     // and the frame is not one flat colour
     let first = &a[..3];
     assert!(a.chunks(3).any(|p| p != first), "the frame is blank");
+
+    // the tracking camera keeps the robot in the picture wherever it walks: 20 m away, the
+    // robot's tan pixels are still there (a camera made per frame used to start from the
+    // model's centre and move only a fifth of the way to the robot, MuJoCo's smoothing)
+    let tan = |img: &[u8]| {
+        img.chunks(3)
+            .filter(|p| {
+                p[0] > 120 && p[0] as i32 > p[1] as i32 + 15 && p[1] as i32 > p[2] as i32 + 10
+            })
+            .count()
+    };
+    let here = tan(&a);
+    assert!(here > W * H / 100, "{here} tan pixels at the start");
+    data.qpos_mut()[root] += 20.0;
+    data.forward().unwrap();
+    let mut away = Vec::new();
+    renderer.render(&mut data, &camera, &mut away).unwrap();
+    let there = tan(&away);
+    assert!(
+        there > here / 2,
+        "{there} tan pixels 20 m away, {here} at the start: the camera lost the robot"
+    );
 }
 
 /// Frames of a GIF file, decoded: (width, height, count).

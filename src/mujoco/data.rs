@@ -513,6 +513,8 @@ arrays! {
     xquat, xquat_mut, xquat, |m| 4 * m.nbody();
     /// Body centre-of-mass positions, world frame, m, shape (nbody, 3).
     xipos, xipos_mut, xipos, |m| 3 * m.nbody();
+    /// Centre of mass of each body's subtree, world frame, m, shape (nbody, 3).
+    subtree_com, subtree_com_mut, subtree_com, |m| 3 * m.nbody();
     /// Geom positions, world frame, m, shape (ngeom, 3).
     geom_xpos, geom_xpos_mut, geom_xpos, |m| 3 * m.ngeom();
     /// Geom orientations as rotation matrices, world frame, shape (ngeom, 3, 3) row-major.

@@ -159,7 +159,15 @@ impl Renderer {
                 "the data belongs to another model than the renderer's".into(),
             ));
         }
-        let cam = camera_raw(model, camera)?;
+        let mut cam = camera_raw(model, camera)?;
+        if let CameraMode::Track { body } = camera.mode {
+            // MuJoCo moves a tracking camera's lookat a fifth of the way to the body's subtree
+            // centre of mass per frame, a smoothing meant for a camera kept across frames; this
+            // one is made per frame, so it starts there (else it lags at 4/5 of the distance
+            // from the model's centre and a walking robot leaves the picture)
+            let com = data.subtree_com();
+            cam.lookat.copy_from_slice(&com[3 * body..3 * body + 3]);
+        }
         let row = 3 * self.width;
         rgb.clear();
         rgb.resize(row * self.height, 0);
