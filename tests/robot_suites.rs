@@ -9,42 +9,6 @@ use common::{smal, write, write_bytes};
 use smal::agents::Partition;
 use smal::mujoco::{MjError, Model};
 
-/// A binary STL box with half size `h`, m.
-fn stl_box(h: f32) -> Vec<u8> {
-    let v: Vec<[f32; 3]> = (0..8)
-        .map(|k| {
-            let s = |bit: usize| if k >> bit & 1 == 1 { h } else { -h };
-            [s(2), s(1), s(0)]
-        })
-        .collect();
-    let faces = [
-        [0, 1, 3],
-        [0, 3, 2],
-        [4, 6, 7],
-        [4, 7, 5],
-        [0, 4, 5],
-        [0, 5, 1],
-        [2, 3, 7],
-        [2, 7, 6],
-        [0, 2, 6],
-        [0, 6, 4],
-        [1, 5, 7],
-        [1, 7, 3],
-    ];
-    let mut b = vec![0u8; 80];
-    b.extend_from_slice(&(faces.len() as u32).to_le_bytes());
-    for f in faces {
-        b.extend_from_slice(&[0u8; 12]);
-        for i in f {
-            for x in v[i] {
-                b.extend_from_slice(&x.to_le_bytes());
-            }
-        }
-        b.extend_from_slice(&[0u8; 2]);
-    }
-    b
-}
-
 /// An OBJ tetrahedron of size `s`, m.
 fn obj_tetra(s: f64) -> String {
     format!("v 0 0 0\nv {s} 0 0\nv 0 {s} 0\nv 0 0 {s}\nf 1 3 2\nf 1 2 4\nf 1 4 3\nf 2 3 4\n")
@@ -146,7 +110,7 @@ fn suite() -> tempfile::TempDir {
     let dir = tempfile::tempdir().unwrap();
     let assets = dir.path().join("assets");
     std::fs::create_dir(&assets).unwrap();
-    write_bytes(&assets, "foot.stl", &stl_box(0.02));
+    write_bytes(&assets, "foot.stl", &common::stl_box([0.02; 3]));
     write(&assets, "shell.obj", &obj_tetra(0.1));
     write(dir.path(), "quad.xml", ROBOT);
     write(dir.path(), "scene.xml", SCENE);

@@ -11,42 +11,6 @@ use smal::mujoco::{JointType, Model, ObjType};
 use smal::urdf::{self, UrdfError, UrdfOptions};
 use std::path::{Path, PathBuf};
 
-/// A binary STL box with half sizes `h`, m, centred at the origin.
-fn stl_box(h: [f32; 3]) -> Vec<u8> {
-    let v: Vec<[f32; 3]> = (0..8)
-        .map(|k| {
-            let s = |bit: usize| if k >> bit & 1 == 1 { 1.0 } else { -1.0 };
-            [s(2) * h[0], s(1) * h[1], s(0) * h[2]]
-        })
-        .collect();
-    let faces = [
-        [0, 1, 3],
-        [0, 3, 2],
-        [4, 6, 7],
-        [4, 7, 5],
-        [0, 4, 5],
-        [0, 5, 1],
-        [2, 3, 7],
-        [2, 7, 6],
-        [0, 2, 6],
-        [0, 6, 4],
-        [1, 5, 7],
-        [1, 7, 3],
-    ];
-    let mut b = vec![0u8; 80];
-    b.extend_from_slice(&(faces.len() as u32).to_le_bytes());
-    for f in faces {
-        b.extend_from_slice(&[0u8; 12]);
-        for i in f {
-            for x in v[i] {
-                b.extend_from_slice(&x.to_le_bytes());
-            }
-        }
-        b.extend_from_slice(&[0u8; 2]);
-    }
-    b
-}
-
 const INERTIAL: &str = r#"<inertial><origin xyz="0 0 -0.1"/><mass value="0.3"/><inertia ixx="0.001" iyy="0.001" izz="0.0002" ixy="0" ixz="0" iyz="0"/></inertial>"#;
 
 /// A two-legged robot: `base` (box), left leg through a massless `hip_l` link (yaw, effort 4;
@@ -80,7 +44,7 @@ fn robot_dir() -> (tempfile::TempDir, PathBuf) {
     let dir = tempfile::tempdir().unwrap();
     let meshes = dir.path().join("ws/testbot/meshes");
     std::fs::create_dir_all(&meshes).unwrap();
-    write_bytes(&meshes, "foot.stl", &stl_box([0.05, 0.05, 0.02]));
+    write_bytes(&meshes, "foot.stl", &common::stl_box([0.05, 0.05, 0.02]));
     let path = write(
         dir.path(),
         "robot.urdf",
@@ -253,7 +217,7 @@ fn mesh_folders_are_kept_where_mujoco_would_drop_them() {
     for (sub, h) in [("small", 0.01f32), ("big", 0.1)] {
         let d = dir.path().join("meshes").join(sub);
         std::fs::create_dir_all(&d).unwrap();
-        write_bytes(&d, "foot.stl", &stl_box([h, h, h]));
+        write_bytes(&d, "foot.stl", &common::stl_box([h, h, h]));
     }
     let text = robot("meshes/big/foot.stl", "").replace(
         "<link name=\"leg_r\">",

@@ -106,6 +106,18 @@ pub struct Frame {
     pub discs: Vec<Disc>,
 }
 
+impl Frame {
+    /// Where agent `id`'s graph edges attach ([`Frame::anchors`]); `None` when it is not alive.
+    pub fn anchor(&self, id: crate::envs::AgentId) -> Option<[f64; 3]> {
+        self.step
+            .alive
+            .iter()
+            .position(|&a| a == id)
+            .and_then(|k| self.anchors.get(k))
+            .copied()
+    }
+}
+
 /// One recorded episode.
 #[derive(Debug)]
 pub struct EpisodeTape {

@@ -622,15 +622,7 @@ fn messages(frame: &Frame, g: &TraceStep) -> Value {
 /// of the line j–i at i's end, `thickness · w` thick (m, or env units for plane envs).
 fn graph_scene(t_ns: u64, frame: &Frame, g: &TraceStep, thickness: f64) -> Value {
     let n = g.agents.len();
-    let anchor = |id: crate::envs::AgentId| {
-        frame
-            .step
-            .alive
-            .iter()
-            .position(|&a| a == id)
-            .and_then(|k| frame.anchors.get(k))
-            .copied()
-    };
+    let anchor = |id: crate::envs::AgentId| frame.anchor(id);
     let mut p = Primitives::default();
     for i in 0..n {
         let Some(a) = anchor(g.agents[i]) else {

@@ -335,15 +335,7 @@ impl EpisodeSink for VideoWriter {
 /// half of the segment at i's end, radius 0.02 m × its weight (edges below 0.01 not drawn).
 fn graph_segments(frame: &super::Frame, g: &TraceStep) -> Vec<Segment> {
     let n = g.agents.len();
-    let anchor = |id: crate::envs::AgentId| {
-        frame
-            .step
-            .alive
-            .iter()
-            .position(|&a| a == id)
-            .and_then(|k| frame.anchors.get(k))
-            .copied()
-    };
+    let anchor = |id: crate::envs::AgentId| frame.anchor(id);
     let mut out = Vec::new();
     for i in 0..n {
         for j in 0..n {

@@ -102,3 +102,39 @@ pg = {{ rollout = 20, anneal_lr = false }}
 "#
     )
 }
+
+/// A binary STL box with half sizes `h`, m, centred at the origin.
+pub fn stl_box(h: [f32; 3]) -> Vec<u8> {
+    let v: Vec<[f32; 3]> = (0..8)
+        .map(|k| {
+            let s = |bit: usize| if k >> bit & 1 == 1 { 1.0 } else { -1.0 };
+            [s(2) * h[0], s(1) * h[1], s(0) * h[2]]
+        })
+        .collect();
+    let faces = [
+        [0, 1, 3],
+        [0, 3, 2],
+        [4, 6, 7],
+        [4, 7, 5],
+        [0, 4, 5],
+        [0, 5, 1],
+        [2, 3, 7],
+        [2, 7, 6],
+        [0, 2, 6],
+        [0, 6, 4],
+        [1, 5, 7],
+        [1, 7, 3],
+    ];
+    let mut b = vec![0u8; 80];
+    b.extend_from_slice(&(faces.len() as u32).to_le_bytes());
+    for f in faces {
+        b.extend_from_slice(&[0u8; 12]);
+        for i in f {
+            for x in v[i] {
+                b.extend_from_slice(&x.to_le_bytes());
+            }
+        }
+        b.extend_from_slice(&[0u8; 2]);
+    }
+    b
+}
