@@ -4,8 +4,7 @@
 use super::outln;
 use crate::algos::registry;
 use crate::visual::{
-    record_algorithm, CameraChoice, EpisodeSink, McapRecorder, RecordingSummary, VideoOptions,
-    VideoWriter,
+    record_algorithm, CameraChoice, McapRecorder, RecordingSummary, VideoOptions, VideoWriter,
 };
 use anyhow::Context;
 use std::collections::BTreeMap;
@@ -140,13 +139,7 @@ pub fn run(args: &RecordArgs) -> anyhow::Result<()> {
     };
     let mut video = args.video.writer()?;
     let keep_model = video.is_some();
-    let mut sinks: Vec<&mut dyn EpisodeSink> = Vec::new();
-    if let Some(m) = mcap.as_mut() {
-        sinks.push(m);
-    }
-    if let Some(v) = video.as_mut() {
-        sinks.push(v);
-    }
+    let mut sinks = crate::visual::sinks(&mut mcap, &mut video);
     let rows = record_algorithm(
         tr.as_mut(),
         args.episodes,

@@ -2,7 +2,7 @@
 
 use crate::envs::registry;
 use crate::envs::rollout::{mean_std, rollout, ActionOrder, Policy};
-use crate::visual::{record_rollout, EpisodeSink, McapRecorder};
+use crate::visual::{record_rollout, McapRecorder};
 use anyhow::Context;
 use std::io::Write;
 
@@ -88,13 +88,7 @@ pub fn run(args: &RolloutArgs) -> anyhow::Result<()> {
     let csv = file.as_mut().map(|w| w as &mut dyn Write);
     let episodes = if mcap.is_some() || video.is_some() {
         let keep_model = video.is_some();
-        let mut sinks: Vec<&mut dyn EpisodeSink> = Vec::new();
-        if let Some(m) = mcap.as_mut() {
-            sinks.push(m);
-        }
-        if let Some(v) = video.as_mut() {
-            sinks.push(v);
-        }
+        let mut sinks = crate::visual::sinks(&mut mcap, &mut video);
         record_rollout(
             env,
             &policy,

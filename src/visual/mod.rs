@@ -158,6 +158,21 @@ fn play(
     Ok(rows)
 }
 
+/// The sinks a command writes episodes to: its MCAP recording and its video, those it has.
+pub fn sinks<'a>(
+    mcap: &'a mut Option<McapRecorder>,
+    video: &'a mut Option<VideoWriter>,
+) -> Vec<&'a mut dyn EpisodeSink> {
+    let mut out: Vec<&'a mut dyn EpisodeSink> = Vec::new();
+    if let Some(m) = mcap.as_mut() {
+        out.push(m);
+    }
+    if let Some(v) = video.as_mut() {
+        out.push(v);
+    }
+    out
+}
+
 /// Runs a fixed policy on a tapped `env` ([`rollout`]: the same episodes, seeds and CSV as
 /// `smal rollout`) and hands every episode to every sink (no graph).
 pub fn record_rollout(
