@@ -338,6 +338,22 @@ fn pg_loss_matches_finite_differences() {
         },
         "ac log_std_min -2",
     );
+    // CleanRL's free log σ: the raw output clamped, slope 1 inside the range
+    check(
+        SmalConfig {
+            learner: Learner::Pg,
+            log_std_squash: false,
+            state_dependent_std: false,
+            init_sigma: 0.6,
+            pg: PgConfig {
+                clip: 0.5,
+                entropy_coef: 0.05,
+                ..Default::default()
+            },
+            ..Default::default()
+        },
+        "pg clamped log σ",
+    );
 }
 
 /// A minibatch of steps picked in any order is a batch of its own: picking every step in
@@ -430,11 +446,18 @@ fn shards_add_up_to_the_whole_batch() {
 #[test]
 fn the_policy_starts_at_init_sigma() {
     use smal::algos::smal::networks::LOG_STD_MIN;
-    for (sigma, floor) in [(1.0, LOG_STD_MIN), (0.3, LOG_STD_MIN), (0.3, -2.0)] {
+    for (sigma, floor, squash) in [
+        (1.0, LOG_STD_MIN, true),
+        (0.3, LOG_STD_MIN, true),
+        (0.3, -2.0, true),
+        (1.0, LOG_STD_MIN, false),
+        (0.3, -2.0, false),
+    ] {
         let cfg = SmalConfig {
             init_sigma: sigma,
             orthogonal_init: true,
             log_std_min: floor,
+            log_std_squash: squash,
             ..Default::default()
         };
         let mut rng = ChaCha8Rng::seed_from_u64(4);
@@ -446,7 +469,7 @@ fn the_policy_starts_at_init_sigma() {
             .forward(&stores.agent, &x, &mut cache)
             .unwrap()
             .clone();
-        let head = PolicyHead::sample(&out, &DMatrix::zeros(3, 5), true, floor).unwrap();
+        let head = PolicyHead::sample(&out, &DMatrix::zeros(3, 5), true, cfg.log_std()).unwrap();
         for &ls in head.dist.log_std.iter() {
             assert!(
                 (ls.exp() - sigma).abs() < 0.05 * sigma,
@@ -457,7 +480,7 @@ fn the_policy_starts_at_init_sigma() {
         // however negative π's log-σ output, log σ stays above the floor
         let mut low = out.clone();
         low.rows_mut(3, 3).fill(-1e3);
-        let head = PolicyHead::sample(&low, &DMatrix::zeros(3, 5), true, floor).unwrap();
+        let head = PolicyHead::sample(&low, &DMatrix::zeros(3, 5), true, cfg.log_std()).unwrap();
         assert!(head
             .dist
             .log_std

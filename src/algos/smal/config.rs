@@ -319,6 +319,12 @@ pub struct SmalConfig {
     /// floor of the policy's log σ (its smooth squash runs from here to
     /// [`super::networks::LOG_STD_MAX`]); default −5 (A.2's range)
     pub log_std_min: f64,
+    /// log σ from π's raw output: true, the smooth squash `min + (max − min)·(tanh(raw) + 1)/2`
+    /// (SAC's); false, `raw` itself clamped to [min, max] (CleanRL's free `actor_logstd`), so
+    /// one Adam step moves log σ by at most the learning rate, where the squash's slope (up to
+    /// (max − min)/2 = 2.75 at the default floor) moves it faster
+    #[serde(default = "on")]
+    pub log_std_squash: bool,
     /// `pg` learner: divide rewards by the running standard deviation of each agent's
     /// discounted return (clipped to ±10); episode metrics stay in raw rewards. The `ac`
     /// learner always learns from raw rewards (as SAC does: α is in reward units)
@@ -333,6 +339,11 @@ fn tanh_bound() -> ActionBound {
 // the value of `twin_q` and `autotune` in a config saved before they existed
 fn off() -> bool {
     false
+}
+
+// the value of `log_std_squash` in a config saved before it existed
+fn on() -> bool {
+    true
 }
 
 impl Default for SmalConfig {
@@ -393,6 +404,7 @@ impl SmalConfig {
             state_dependent_std: true,
             init_sigma: 0.0,
             log_std_min: super::networks::LOG_STD_MIN,
+            log_std_squash: true,
         }
     }
 
@@ -505,6 +517,14 @@ impl SmalConfig {
 }
 
 impl SmalConfig {
+    /// How π's raw output becomes log σ (`log_std_min`, `log_std_squash`).
+    pub fn log_std(&self) -> super::networks::LogStd {
+        super::networks::LogStd {
+            min: self.log_std_min,
+            squash: self.log_std_squash,
+        }
+    }
+
     /// Checks values that serde cannot: sizes ≥ 1, rates in range.
     pub fn validate(&self) -> Result<(), super::AlgoError> {
         let bad = |key: &str, message: &str| {

@@ -534,7 +534,7 @@ pub fn ac_loss<T: Scalar>(
     let c_next = &mut caches.next_pi;
     let xn = arch.pi_input(&b.layout, &b.next_obs, &b.next_h, &b.next_mbar);
     let outn = arch.pi.forward(&frozen.agent, &xn, c_next)?.clone();
-    let headn = PolicyHead::sample(&outn, &b.eps_next, false, cfg.log_std_min)?;
+    let headn = PolicyHead::sample(&outn, &b.eps_next, false, cfg.log_std())?;
     let qn_in = critic_input(&b.next_obs, &b.next_h, &b.next_mbar, Some(&headn.dist.a));
     let (qn, _) = q_min(arch, &frozen.target, &qn_in, &mut caches.target)?;
     let rhat = shared_rewards(&b.layout, &b.r, &b.v_share, cfg.share_rewards);
@@ -573,7 +573,7 @@ pub fn ac_loss<T: Scalar>(
     let xa = arch.pi_input(&b.layout, &b.obs, &h_use, &mbar_a);
     let c_pi = &mut caches.pi;
     let outa = arch.pi.forward(&live.agent, &xa, c_pi)?.clone();
-    let heada = PolicyHead::sample(&outa, &b.eps_act, false, cfg.log_std_min)?;
+    let heada = PolicyHead::sample(&outa, &b.eps_act, false, cfg.log_std())?;
     let qa_in = critic_input(&b.obs, &b.h, &b.mbar, Some(&heada.dist.a));
     let c_qa = &mut caches.critic_actor;
     let (qa, qa_second) = q_min(arch, &frozen.critic, &qa_in, c_qa)?;
@@ -618,7 +618,7 @@ pub fn ac_loss<T: Scalar>(
     if arch.learns_alpha() {
         let xs = arch.pi_input(&b.layout, &b.obs, &b.h, &b.mbar);
         let outs = arch.pi.forward(&frozen.agent, &xs, &mut caches.alpha_pi)?;
-        let heads = PolicyHead::sample(outs, &b.eps_act, false, cfg.log_std_min)?;
+        let heads = PolicyHead::sample(outs, &b.eps_act, false, cfg.log_std())?;
         let target = T::of_f64(arch.target_entropy());
         let mut gap = T::zero();
         for c in 0..cols {
@@ -641,7 +641,7 @@ pub fn ac_loss<T: Scalar>(
         &mut st,
         |outg, j2_term, critic, c_qg| {
             let inv_k = T::one() / T::of_f64(n_steps as f64);
-            let headg = PolicyHead::sample(outg, &b.eps_graph, false, cfg.log_std_min)?;
+            let headg = PolicyHead::sample(outg, &b.eps_graph, false, cfg.log_std())?;
             let qg_in = critic_input(&b.obs, &b.h, &b.mbar, Some(&headg.dist.a));
             let (qg, second) = q_min(arch, critic, &qg_in, c_qg)?;
             let lg = -(row(&qg, 1).iter().fold(T::zero(), |s, &x| s + x)) * inv_k + j2_term;
@@ -722,7 +722,7 @@ pub fn pg_loss<T: Scalar>(
     let xa = arch.pi_input(&b.layout, &b.obs, &h_use, &mbar_a);
     let c_pi = &mut caches.pi;
     let outa = arch.pi.forward(&live.agent, &xa, c_pi)?.clone();
-    let head = PolicyHead::score(&outa, &b.u, cfg.log_std_min)?;
+    let head = PolicyHead::score(&outa, &b.u, cfg.log_std())?;
     let ent = head.entropy();
     let clip = T::of_f64(cfg.pg.clip);
     let beta = T::of_f64(cfg.pg.entropy_coef);
@@ -781,7 +781,7 @@ pub fn pg_loss<T: Scalar>(
         &mut st,
         |outg, j2_term, _, _| {
             let inv_k = T::one() / T::of_f64(n_steps as f64);
-            let headg = PolicyHead::score(outg, &b.u, cfg.log_std_min)?;
+            let headg = PolicyHead::score(outg, &b.u, cfg.log_std())?;
             let mut lg = j2_term;
             let mut dl = DMatrix::zeros(1, cols);
             for c in 0..cols {

@@ -20,8 +20,8 @@ use crate::nn::params::ParamStore;
 use crate::nn::scalar::Scalar;
 use std::f64::consts::SQRT_2;
 
-/// log σ of the policy lies in [`LOG_STD_MIN`, `LOG_STD_MAX`] (a smooth tanh squash); the
-/// config key `log_std_min` raises the floor.
+/// log σ of the policy lies in [`LOG_STD_MIN`, `LOG_STD_MAX`] (a smooth tanh squash or a
+/// clamp, [`LogStd`]); the config key `log_std_min` raises the floor.
 pub const LOG_STD_MIN: f64 = -5.0;
 /// Upper bound of log σ.
 pub const LOG_STD_MAX: f64 = 0.5;
@@ -285,12 +285,11 @@ pub fn build<T: Scalar, R: Rng>(
             .fill(T::zero());
     }
     if cfg.init_sigma > 0.0 {
-        // log σ = lo + (hi − lo)·(tanh(raw) + 1)/2 at raw = the bias
-        let lo = cfg.log_std_min;
-        let t = 2.0 * (cfg.init_sigma.ln() - lo) / (LOG_STD_MAX - lo) - 1.0;
+        // log σ = ln init_sigma at raw = the bias
+        let raw = cfg.log_std().raw_for(cfg.init_sigma);
         let bias = pi.layers[pi.layers.len() - 1].bias;
         for r in act_dim..2 * act_dim {
-            agent.value_mut(bias)[(r, 0)] = T::of_f64(t.atanh());
+            agent.value_mut(bias)[(r, 0)] = T::of_f64(raw);
         }
     }
     let f = Mlp::new(
@@ -578,50 +577,89 @@ pub fn shared_rewards<T: Scalar>(
 
 // --- the policy head ---
 
+/// How π's raw log-σ outputs become log σ, between `min` and [`LOG_STD_MAX`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LogStd {
+    /// floor of log σ (the config's `log_std_min`, [`LOG_STD_MIN`] by default)
+    pub min: f64,
+    /// true: the smooth squash `min + (max − min)·(tanh(raw) + 1)/2`; false: `raw` clamped to
+    /// [min, max] (slope 1 inside, 0 outside)
+    pub squash: bool,
+}
+
+impl Default for LogStd {
+    fn default() -> Self {
+        Self {
+            min: LOG_STD_MIN,
+            squash: true,
+        }
+    }
+}
+
+impl LogStd {
+    /// log σ and ∂ log σ / ∂ raw of one raw output.
+    pub fn of<T: Scalar>(&self, raw: T) -> (T, T) {
+        let (lo, hi) = (T::of_f64(self.min), T::of_f64(LOG_STD_MAX));
+        if !self.squash {
+            return if raw < lo {
+                (lo, T::zero())
+            } else if raw > hi {
+                (hi, T::zero())
+            } else {
+                (raw, T::one())
+            };
+        }
+        let t = raw.tanh();
+        let half = T::of_f64(0.5);
+        (
+            lo + (hi - lo) * half * (t + T::one()),
+            (hi - lo) * half * (T::one() - t * t),
+        )
+    }
+
+    /// The raw output that gives log σ = `ln sigma` (clamped into the range).
+    pub fn raw_for(&self, sigma: f64) -> f64 {
+        let ls = sigma.ln().clamp(self.min, LOG_STD_MAX);
+        if !self.squash {
+            return ls;
+        }
+        let t = 2.0 * (ls - self.min) / (LOG_STD_MAX - self.min) - 1.0;
+        t.clamp(-1.0 + 1e-6, 1.0 - 1e-6).atanh()
+    }
+}
+
 /// π's output read as a tanh-squashed diagonal Gaussian ([`TanhGaussian`]): the rows `[μ; raw]`
-/// of π's output (2·act, cols), with log σ = min + (max − min)·(tanh(raw) + 1)/2, min the
-/// config's `log_std_min` ([`LOG_STD_MIN`] by default) and max [`LOG_STD_MAX`].
+/// of π's output (2·act, cols), with log σ from raw by [`LogStd`].
 /// The distribution's matrices are (act, cols) but `logp` (1, cols).
 #[derive(Clone, Debug, Default)]
 pub struct PolicyHead<T: Scalar> {
-    /// pre-squash raw log-std output, (act, cols)
+    /// raw log-std output, (act, cols)
     pub raw: DMatrix<T>,
-    /// the floor of log σ this head was read with
-    pub log_std_min: f64,
+    /// how this head read log σ from raw
+    pub log_std: LogStd,
     /// the squashed Gaussian at μ and log σ: ε, u, a = tanh(u), log π(a)
     pub dist: TanhGaussian<T>,
 }
 
-// log σ and ∂ log σ / ∂ raw
-fn log_std_of<T: Scalar>(raw: T, min: f64) -> (T, T) {
-    let (lo, hi) = (T::of_f64(min), T::of_f64(LOG_STD_MAX));
-    let t = raw.tanh();
-    let half = T::of_f64(0.5);
-    (
-        lo + (hi - lo) * half * (t + T::one()),
-        (hi - lo) * half * (T::one() - t * t),
-    )
-}
-
 // μ, raw and log σ from π's output (2·act, cols)
-fn split<T: Scalar>(out: &DMatrix<T>, min: f64) -> (DMatrix<T>, DMatrix<T>, DMatrix<T>) {
+fn split<T: Scalar>(out: &DMatrix<T>, ls: LogStd) -> (DMatrix<T>, DMatrix<T>, DMatrix<T>) {
     let act = out.nrows() / 2;
     let mu = out.rows(0, act).into_owned();
     let raw = out.rows(act, act).into_owned();
-    let log_std = raw.map(|x| log_std_of(x, min).0);
+    let log_std = raw.map(|x| ls.of(x).0);
     (mu, raw, log_std)
 }
 
 impl<T: Scalar> PolicyHead<T> {
     /// Reparameterised sample from π's output (2·act, cols) and noise ε (act, cols), log σ
-    /// floored at `log_std_min`; `deterministic` uses u = μ.
+    /// read by `ls`; `deterministic` uses u = μ.
     pub fn sample(
         out: &DMatrix<T>,
         eps: &DMatrix<T>,
         deterministic: bool,
-        log_std_min: f64,
+        ls: LogStd,
     ) -> Result<Self> {
-        let (mu, raw, log_std) = split(out, log_std_min);
+        let (mu, raw, log_std) = split(out, ls);
         let eps = if deterministic {
             DMatrix::zeros(mu.nrows(), mu.ncols())
         } else {
@@ -629,18 +667,18 @@ impl<T: Scalar> PolicyHead<T> {
         };
         Ok(Self {
             raw,
-            log_std_min,
+            log_std: ls,
             dist: TanhGaussian::rsample(mu, log_std, eps)?,
         })
     }
 
     /// Log-probability of given pre-tanh actions u (act, cols) (score-function mode), log σ
-    /// floored at `log_std_min`.
-    pub fn score(out: &DMatrix<T>, u: &DMatrix<T>, log_std_min: f64) -> Result<Self> {
-        let (mu, raw, log_std) = split(out, log_std_min);
+    /// read by `ls`.
+    pub fn score(out: &DMatrix<T>, u: &DMatrix<T>, ls: LogStd) -> Result<Self> {
+        let (mu, raw, log_std) = split(out, ls);
         Ok(Self {
             raw,
-            log_std_min,
+            log_std: ls,
             dist: TanhGaussian::score(mu, log_std, u.clone())?,
         })
     }
@@ -657,7 +695,7 @@ impl<T: Scalar> PolicyHead<T> {
         for c in 0..cols {
             for r in 0..act {
                 dout[(r, c)] = dmu[(r, c)];
-                dout[(act + r, c)] = dls[(r, c)] * log_std_of(self.raw[(r, c)], self.log_std_min).1;
+                dout[(act + r, c)] = dls[(r, c)] * self.log_std.of(self.raw[(r, c)]).1;
             }
         }
         dout

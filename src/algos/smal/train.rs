@@ -722,7 +722,7 @@ impl Trainer {
             let rng = self.ep.rng.as_mut().expect("episode rng");
             DMatrix::from_fn(d.act, n, |_, _| standard_normal(rng) as f32)
         };
-        let head = PolicyHead::sample(&out, &eps, deterministic, self.arch.cfg.log_std_min)?;
+        let head = PolicyHead::sample(&out, &eps, deterministic, self.arch.cfg.log_std())?;
         let bound = self.arch.cfg.action_bound;
         let clipped;
         let a = match bound {
