@@ -354,6 +354,26 @@ fn pg_loss_matches_finite_differences() {
         },
         "pg clamped log σ",
     );
+    // π without h: f learns through the messages only
+    check(
+        SmalConfig {
+            learner: Learner::Pg,
+            pi_reads_h: false,
+            pg: PgConfig {
+                clip: 0.5,
+                ..Default::default()
+            },
+            ..Default::default()
+        },
+        "pg π without h",
+    );
+    check(
+        SmalConfig {
+            pi_reads_h: false,
+            ..ac()
+        },
+        "ac π without h",
+    );
 }
 
 /// A minibatch of steps picked in any order is a batch of its own: picking every step in

@@ -325,6 +325,11 @@ pub struct SmalConfig {
     /// (max − min)/2 = 2.75 at the default floor) moves it faster
     #[serde(default = "on")]
     pub log_std_squash: bool,
+    /// π reads the agent's latent h (A.2's π(u | o, h, m̄)); false: π's h inputs are held at 0
+    /// (an ablation: h still feeds the relation network and the critic, and f still learns
+    /// through the messages)
+    #[serde(default = "on")]
+    pub pi_reads_h: bool,
     /// `pg` learner: divide rewards by the running standard deviation of each agent's
     /// discounted return (clipped to ±10); episode metrics stay in raw rewards. The `ac`
     /// learner always learns from raw rewards (as SAC does: α is in reward units)
@@ -405,6 +410,7 @@ impl SmalConfig {
             init_sigma: 0.0,
             log_std_min: super::networks::LOG_STD_MIN,
             log_std_squash: true,
+            pi_reads_h: true,
         }
     }
 

@@ -589,7 +589,11 @@ pub fn ac_loss<T: Scalar>(
     let dout = heada.backward_rsample(Some(&da), Some(&dlogp))?;
     let dxa = arch.pi.backward(&mut live.agent, c_pi, &dout)?.clone();
     if ran_f {
-        let dh = rows_of(&dxa, d.obs, d.h);
+        let mut dh = rows_of(&dxa, d.obs, d.h);
+        if !cfg.pi_reads_h {
+            // π's h rows are zeros, not h: no gradient reaches f through them
+            dh.fill(T::zero());
+        }
         let dmbar = rows_of(&dxa, d.obs + d.h, d.m);
         let mut dm = DMatrix::zeros(d.m, cols);
         if cfg.share_messages {
@@ -751,7 +755,11 @@ pub fn pg_loss<T: Scalar>(
     let dout = head.backward_score(&dlogp, Some(&dent))?;
     let dxa = arch.pi.backward(&mut live.agent, c_pi, &dout)?.clone();
     if ran_f {
-        let dh = rows_of(&dxa, d.obs, d.h);
+        let mut dh = rows_of(&dxa, d.obs, d.h);
+        if !cfg.pi_reads_h {
+            // π's h rows are zeros, not h: no gradient reaches f through them
+            dh.fill(T::zero());
+        }
         let dmbar = rows_of(&dxa, d.obs + d.h, d.m);
         let mut dm = DMatrix::zeros(d.m, cols);
         if cfg.share_messages {

@@ -884,6 +884,7 @@ impl Arch {
     }
 
     /// π's input `[o; h; m̄; id]` (pi_in, cols); the id one-hot is the agent's index in its step.
+    /// With `pi_reads_h = false` the h rows stay 0.
     pub fn pi_input<T: Scalar>(
         &self,
         layout: &Layout,
@@ -894,7 +895,9 @@ impl Arch {
         let d = &self.dims;
         let mut x = DMatrix::zeros(d.pi_in(), o.ncols());
         put_rows(&mut x, 0, o);
-        put_rows(&mut x, d.obs, h);
+        if self.cfg.pi_reads_h {
+            put_rows(&mut x, d.obs, h);
+        }
         put_rows(&mut x, d.obs + d.h, mbar);
         if d.id > 0 {
             for (&off, &n) in layout.off.iter().zip(&layout.n) {
