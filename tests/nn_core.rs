@@ -5,7 +5,9 @@ use nalgebra::DMatrix;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use smal::nn::checkpoint::{self, CheckpointMeta, RngState};
-use smal::nn::optim::{clip_grad_norm, clip_grad_norm_per_tensor, clip_scales};
+use smal::nn::optim::{
+    clip_grad_norm, clip_grad_norm_joint, clip_grad_norm_per_tensor, clip_scales,
+};
 use smal::nn::{init, Activation, Adam, Mlp, MlpCache, NnError, ParamStore, RmsProp};
 
 fn close(a: f64, b: f64, tol: f64) {
@@ -78,6 +80,20 @@ fn clipping_by_global_norm_and_per_tensor() {
     close(store.grad(a).norm(), 1.0, 1e-6);
     close(store.grad(b)[(0, 0)], 1.0, 1e-6);
     assert!(clip_grad_norm(&mut store, 0.0).is_err());
+    // jointly over two stores: (3, 4) here and (12) there, joint norm 13, one factor for both
+    let mut other = ParamStore::<f64>::new();
+    let c = other.add("c", DMatrix::zeros(1, 1)).unwrap();
+    store.grad_mut(a).copy_from_slice(&[3.0, 4.0]);
+    store.grad_mut(b)[(0, 0)] = 0.0;
+    other.grad_mut(c)[(0, 0)] = 12.0;
+    let norm = clip_grad_norm_joint(&mut [&mut store, &mut other], 1.3).unwrap();
+    close(norm, 13.0, 1e-12);
+    close(store.grad(a)[(0, 1)], 0.4, 1e-6);
+    close(other.grad(c)[(0, 0)], 1.2, 1e-6);
+    // below the limit nothing changes
+    let norm = clip_grad_norm_joint(&mut [&mut store, &mut other], 10.0).unwrap();
+    close(norm, 1.3, 1e-6);
+    close(other.grad(c)[(0, 0)], 1.2, 1e-6);
 }
 
 // a small trained model: MLP + Adam after a few steps, with its RNG

@@ -354,6 +354,20 @@ fn pg_loss_matches_finite_differences() {
         },
         "pg clamped log σ",
     );
+    // a weighted critic loss
+    check(
+        SmalConfig {
+            learner: Learner::Pg,
+            pg: PgConfig {
+                clip: 0.5,
+                clip_value: true,
+                vf_coef: 0.25,
+                ..Default::default()
+            },
+            ..Default::default()
+        },
+        "pg vf_coef 0.25",
+    );
     // π without h: f learns through the messages only
     check(
         SmalConfig {

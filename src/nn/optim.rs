@@ -398,6 +398,29 @@ pub fn clip_grad_norm<T: Scalar>(store: &mut ParamStore<T>, max_norm: f64) -> Re
     Ok(norm)
 }
 
+/// [`clip_grad_norm`] over several stores at once: one factor from their joint norm, as
+/// `clip_grad_norm_` over a module holding them all; returns the joint norm before.
+pub fn clip_grad_norm_joint<T: Scalar>(
+    stores: &mut [&mut ParamStore<T>],
+    max_norm: f64,
+) -> Result<T> {
+    check_positive("clip_grad_norm_joint: max_norm", max_norm)?;
+    let sq = stores
+        .iter()
+        .map(|s| s.grad_norm())
+        .fold(T::zero(), |a, n| a + n * n);
+    let norm = sq.sqrt();
+    let factor = T::of_f64(max_norm) / (norm + T::of_f64(1e-6));
+    if factor < T::one() {
+        for s in stores.iter_mut() {
+            for g in s.grads_mut() {
+                *g *= factor;
+            }
+        }
+    }
+    Ok(norm)
+}
+
 /// Scales each gradient tensor on its own so its norm is at most `max_norm`; returns the largest norm before.
 pub fn clip_grad_norm_per_tensor<T: Scalar>(store: &mut ParamStore<T>, max_norm: f64) -> Result<T> {
     check_positive("clip_grad_norm_per_tensor: max_norm", max_norm)?;

@@ -176,6 +176,9 @@ pub struct PgConfig {
     /// anneal the learning rates of π, f and the critic linearly to 0 over the run's budget
     /// (the schedule follows the budget: a resume that extends it changes the rates from there)
     pub anneal_lr: bool,
+    /// weight of the critic's loss; with separate Adam optimisers it only matters under
+    /// `clip_joint` (CleanRL's `vf_coef` 0.5 on one head is 0.25 here, on two heads)
+    pub vf_coef: f64,
 }
 
 impl Default for PgConfig {
@@ -190,6 +193,7 @@ impl Default for PgConfig {
             norm_adv: true,
             clip_value: false,
             anneal_lr: false,
+            vf_coef: 1.0,
         }
     }
 }
@@ -330,6 +334,13 @@ pub struct SmalConfig {
     /// through the messages)
     #[serde(default = "on")]
     pub pi_reads_h: bool,
+    /// Adam's ε in every optimiser (1e-8, PyTorch's default; CleanRL's PPO uses 1e-5)
+    #[serde(default = "adam_eps")]
+    pub adam_eps: f64,
+    /// `max_grad_norm` clips π + f and the critic by their joint norm (CleanRL's one clip over
+    /// actor and critic) instead of each group by its own; the graph is clipped on its own
+    #[serde(default = "off")]
+    pub clip_joint: bool,
     /// `pg` learner: divide rewards by the running standard deviation of each agent's
     /// discounted return (clipped to ±10); episode metrics stay in raw rewards. The `ac`
     /// learner always learns from raw rewards (as SAC does: α is in reward units)
@@ -344,6 +355,11 @@ fn tanh_bound() -> ActionBound {
 // the value of `twin_q` and `autotune` in a config saved before they existed
 fn off() -> bool {
     false
+}
+
+// the value of `adam_eps` in a config saved before it existed
+fn adam_eps() -> f64 {
+    1e-8
 }
 
 // the value of `log_std_squash` in a config saved before it existed
@@ -411,6 +427,8 @@ impl SmalConfig {
             log_std_min: super::networks::LOG_STD_MIN,
             log_std_squash: true,
             pi_reads_h: true,
+            adam_eps: 1e-8,
+            clip_joint: false,
         }
     }
 
@@ -450,6 +468,7 @@ impl SmalConfig {
                 norm_adv: true,
                 clip_value: true,
                 anneal_lr: true,
+                vf_coef: 1.0,
             },
             ..Self::paper()
         }
@@ -599,6 +618,8 @@ impl SmalConfig {
             ("lr_policy", self.lr_policy),
             ("lr_critic", self.lr_critic),
             ("lr_graph", self.lr_graph),
+            ("adam_eps", self.adam_eps),
+            ("pg.vf_coef", self.pg.vf_coef),
         ])?;
         crate::algos::core::config::in_unit_interval(&[
             ("pg.gae_lambda", self.pg.gae_lambda),

@@ -662,7 +662,7 @@ pub fn ac_loss<T: Scalar>(
 
 /// The on-policy loss; accumulates gradients into `live`.
 ///
-/// - critic: `½ mean[(V̂ − ret_s)² + (V_raw − ret_r)²]`;
+/// - critic: `½ vf_coef · mean[(V̂ − ret_s)² + (V_raw − ret_r)²]`;
 /// - actor (eq 9 with a baseline): `−mean[log π(u | o, h̃, m̄) · A]` or, with `pg.clip` > 0, the
 ///   PPO surrogate `−mean[min(ρA, clip(ρ, 1±ε)A)]`, ρ = exp(log π − log π_old); minus
 ///   `entropy_coef · mean(entropy)`; (h̃, m̃) from f on the previous step (BPTT);
@@ -713,6 +713,11 @@ pub fn pg_loss<T: Scalar>(
         lc += half * (es * es + er * er) * inv_b;
         dv[(0, c)] = es * inv_b;
         dv[(1, c)] = er * inv_b;
+    }
+    if cfg.pg.vf_coef != 1.0 {
+        let w = T::of_f64(cfg.pg.vf_coef);
+        lc *= w;
+        dv *= w;
     }
     arch.critic
         .backward_params(&mut live.critic, c_v, None, &dv)?;

@@ -33,7 +33,7 @@ use crate::envs::{registry, AgentId, MultiAgentEnv};
 use crate::nn::dist::HardConcrete;
 use crate::nn::init::standard_normal;
 use crate::nn::mlp::MlpCache;
-use crate::nn::optim::{clip_grad_norm, Adam};
+use crate::nn::optim::{clip_grad_norm, clip_grad_norm_joint, Adam};
 use crate::nn::params::ParamStore;
 
 /// What a SMAL run is: env, its config, seed, budget and the SMAL config.
@@ -143,10 +143,10 @@ impl Trainer {
             env,
             arch,
             stores,
-            opt_agent: Adam::new(c.lr_policy),
-            opt_graph: Adam::new(c.lr_graph),
-            opt_critic: Adam::new(c.lr_critic),
-            opt_alpha: Adam::new(c.lr_alpha),
+            opt_agent: Adam::with(c.lr_policy, 0.9, 0.999, c.adam_eps),
+            opt_graph: Adam::with(c.lr_graph, 0.9, 0.999, c.adam_eps),
+            opt_critic: Adam::with(c.lr_critic, 0.9, 0.999, c.adam_eps),
+            opt_alpha: Adam::with(c.lr_alpha, 0.9, 0.999, c.adam_eps),
             rng: ChaCha8Rng::seed_from_u64(copy_seed(spec.seed, u64::MAX - 1)),
             replay: Replay::new(capacity),
             counters: Counters {
@@ -621,8 +621,12 @@ impl Trainer {
         };
         let clip = self.arch.cfg.max_grad_norm;
         if clip > 0.0 {
-            clip_grad_norm(&mut self.stores.agent, clip)?;
-            clip_grad_norm(&mut self.stores.critic, clip)?;
+            if self.arch.cfg.clip_joint {
+                clip_grad_norm_joint(&mut [&mut self.stores.agent, &mut self.stores.critic], clip)?;
+            } else {
+                clip_grad_norm(&mut self.stores.agent, clip)?;
+                clip_grad_norm(&mut self.stores.critic, clip)?;
+            }
             clip_grad_norm(&mut self.stores.graph, clip)?;
         }
         self.opt_agent.step(&mut self.stores.agent)?;
