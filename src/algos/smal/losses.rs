@@ -186,9 +186,16 @@ impl<T: Scalar> Batch<T> {
             .iter()
             .flat_map(|&k| l.off[k]..l.off[k] + l.n[k])
             .collect();
+        // whole columns at a time (a column is contiguous in nalgebra's column-major storage)
         let gather = |m: &DMatrix<T>| {
             if m.ncols() == cols && cols > 0 {
-                DMatrix::from_fn(m.nrows(), idx.len(), |r, c| m[(r, idx[c])])
+                let rows = m.nrows();
+                let src = m.as_slice();
+                let mut data = Vec::with_capacity(rows * idx.len());
+                for &c in &idx {
+                    data.extend_from_slice(&src[c * rows..(c + 1) * rows]);
+                }
+                DMatrix::from_vec(rows, idx.len(), data)
             } else {
                 m.clone()
             }

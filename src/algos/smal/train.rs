@@ -286,6 +286,15 @@ impl Trainer {
                 &mut c,
             )?
             .clone();
+        // the next-step inputs and the reparameterisation noise are the ac learner's: pg's
+        // losses never read them, so its minibatches need not copy them
+        let empty = || DMatrix::zeros(0, 0);
+        b.next_obs = empty();
+        b.next_h = empty();
+        b.next_mbar = empty();
+        b.eps_next = empty();
+        b.eps_act = empty();
+        b.eps_graph = empty();
         let rhat = shared_rewards(&b.layout, &b.r, &b.v, cfg.share_rewards);
         // each agent's next transition: the same id in the following record of the episode
         let cols = b.layout.cols();
