@@ -127,6 +127,18 @@ const CASES: &[Case] = &[
                 margin: 3.0,
                 talks: true,
             },
+            Learn {
+                label: "pg, CleanRL's log σ, optimiser and single clip",
+                keys: "learner = \"pg\"\nhidden = 32\nh_dim = 4\nm_dim = 4\ng_dim = 8\n\
+                       lr_policy = 3e-3\nlr_critic = 3e-3\ngamma = 0.5\n\
+                       action_bound = \"clip\"\nstate_dependent_std = false\n\
+                       log_std_squash = false\ninit_sigma = 0.5\nadam_eps = 1e-5\n\
+                       clip_joint = true\nmax_grad_norm = 0.5\n\
+                       pg = { rollout = 200, vf_coef = 0.25 }\n",
+                steps: 6000,
+                margin: 3.0,
+                talks: true,
+            },
         ],
     },
     Case {
@@ -1166,6 +1178,8 @@ fn smal_ac_keys_have_their_presets_and_checks() {
         ("learner = \"ac\"\nalpha = 0.0", "alpha"),
         ("learner = \"ac\"\naction_bound = \"clip\"", "action_bound"),
         ("action_bound = \"sigmoid\"", "action_bound"),
+        ("adam_eps = 0.0", "adam_eps"),
+        ("pg = { vf_coef = -1.0 }", "pg.vf_coef"),
     ] {
         let e = SmalConfig::from_table(&table(bad)).unwrap_err().to_string();
         assert!(e.contains(key), "{bad}: {e}");
@@ -1175,12 +1189,23 @@ fn smal_ac_keys_have_their_presets_and_checks() {
     SmalConfig::from_table(&table("learner = \"pg\"\nalpha = 0.0")).unwrap();
     // an old checkpoint's config: every key of today's but the new ones
     let mut old = toml::Table::try_from(SmalConfig::default()).unwrap();
-    for k in ["twin_q", "autotune", "action_bound"] {
+    for k in [
+        "twin_q",
+        "autotune",
+        "action_bound",
+        "log_std_squash",
+        "pi_reads_h",
+        "adam_eps",
+        "clip_joint",
+    ] {
         assert!(old.remove(k).is_some());
     }
     let c: SmalConfig = toml::Value::Table(old).try_into().unwrap();
     assert!(!c.twin_q && !c.autotune);
     assert_eq!(c.action_bound, smal::algos::smal::config::ActionBound::Tanh);
+    // the networks and optimisers such a config was trained with
+    assert!(c.log_std_squash && c.pi_reads_h && !c.clip_joint);
+    assert_eq!(c.adam_eps, 1e-8);
     // the saved config round-trips, an absent target entropy included
     let back: SmalConfig = toml::Value::try_from(d.clone())
         .unwrap()
