@@ -292,94 +292,76 @@ fn ac_options_match_finite_differences() {
 
 #[test]
 fn pg_loss_matches_finite_differences() {
-    let pg = |clip| SmalConfig {
-        learner: Learner::Pg,
-        pg: PgConfig {
-            clip,
-            entropy_coef: 0.05,
+    // the clipped pg learner with `pg` options and the other keys set by `with`
+    let pg = |opts: PgConfig, with: fn(&mut SmalConfig)| {
+        let mut c = SmalConfig {
+            learner: Learner::Pg,
+            pg: PgConfig { clip: 0.5, ..opts },
             ..Default::default()
-        },
+        };
+        with(&mut c);
+        c
+    };
+    let entropy = PgConfig {
+        entropy_coef: 0.05,
         ..Default::default()
     };
-    check(pg(0.0), "pg");
-    check(pg(0.5), "pg clipped");
-    // CleanRL's clipped value loss around the rollout's values (random v_old: some columns
-    // clipped, some not)
     check(
-        SmalConfig {
-            learner: Learner::Pg,
-            pg: PgConfig {
-                clip: 0.5,
+        pg(
+            PgConfig {
+                clip: 0.0,
+                ..entropy.clone()
+            },
+            |_| {},
+        ),
+        "pg",
+    );
+    check(pg(entropy.clone(), |_| {}), "pg clipped");
+    let cases: [(&str, PgConfig, fn(&mut SmalConfig)); 5] = [
+        // CleanRL's clipped value loss around the rollout's values (random v_old: some
+        // columns clipped, some not)
+        (
+            "pg clipped value",
+            PgConfig {
                 clip_value: true,
                 ..Default::default()
             },
-            ..Default::default()
-        },
-        "pg clipped value",
-    );
-    // a raised floor of log σ changes the squash and its derivative
-    check(
-        SmalConfig {
-            learner: Learner::Pg,
-            log_std_min: -2.0,
-            pg: PgConfig {
-                clip: 0.5,
-                entropy_coef: 0.05,
+            |_| {},
+        ),
+        // a raised floor of log σ changes the squash and its derivative
+        ("pg log_std_min -2", entropy.clone(), |c| {
+            c.log_std_min = -2.0
+        }),
+        // CleanRL's free log σ: the raw output clamped, slope 1 inside the range
+        ("pg clamped log σ", entropy.clone(), |c| {
+            c.log_std_squash = false;
+            c.state_dependent_std = false;
+            c.init_sigma = 0.6;
+        }),
+        // a weighted critic loss
+        (
+            "pg vf_coef 0.25",
+            PgConfig {
+                clip_value: true,
+                vf_coef: 0.25,
                 ..Default::default()
             },
-            ..Default::default()
-        },
-        "pg log_std_min -2",
-    );
+            |_| {},
+        ),
+        // π without h: f learns through the messages only
+        ("pg π without h", PgConfig::default(), |c| {
+            c.pi_reads_h = false
+        }),
+    ];
+    for (label, opts, with) in cases {
+        check(pg(opts, with), label);
+    }
     check(
         SmalConfig {
             log_std_min: -2.0,
             ..ac()
         },
         "ac log_std_min -2",
-    );
-    // CleanRL's free log σ: the raw output clamped, slope 1 inside the range
-    check(
-        SmalConfig {
-            learner: Learner::Pg,
-            log_std_squash: false,
-            state_dependent_std: false,
-            init_sigma: 0.6,
-            pg: PgConfig {
-                clip: 0.5,
-                entropy_coef: 0.05,
-                ..Default::default()
-            },
-            ..Default::default()
-        },
-        "pg clamped log σ",
-    );
-    // a weighted critic loss
-    check(
-        SmalConfig {
-            learner: Learner::Pg,
-            pg: PgConfig {
-                clip: 0.5,
-                clip_value: true,
-                vf_coef: 0.25,
-                ..Default::default()
-            },
-            ..Default::default()
-        },
-        "pg vf_coef 0.25",
-    );
-    // π without h: f learns through the messages only
-    check(
-        SmalConfig {
-            learner: Learner::Pg,
-            pi_reads_h: false,
-            pg: PgConfig {
-                clip: 0.5,
-                ..Default::default()
-            },
-            ..Default::default()
-        },
-        "pg π without h",
     );
     check(
         SmalConfig {
