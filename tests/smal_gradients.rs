@@ -290,6 +290,9 @@ fn ac_options_match_finite_differences() {
     );
 }
 
+/// A labelled gradient-check case of the pg learner: its `pg` options and a change to the rest.
+type PgCase = (&'static str, PgConfig, fn(&mut SmalConfig));
+
 #[test]
 fn pg_loss_matches_finite_differences() {
     // the clipped pg learner with `pg` options and the other keys set by `with`
@@ -317,7 +320,7 @@ fn pg_loss_matches_finite_differences() {
         "pg",
     );
     check(pg(entropy.clone(), |_| {}), "pg clipped");
-    let cases: [(&str, PgConfig, fn(&mut SmalConfig)); 5] = [
+    let cases: [PgCase; 5] = [
         // CleanRL's clipped value loss around the rollout's values (random v_old: some
         // columns clipped, some not)
         (
