@@ -362,7 +362,7 @@ fn adam_eps() -> f64 {
     1e-8
 }
 
-// the value of `log_std_squash` in a config saved before it existed
+// the value of `log_std_squash` and `pi_reads_h` in a config saved before they existed
 fn on() -> bool {
     true
 }

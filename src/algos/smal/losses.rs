@@ -596,12 +596,7 @@ pub fn ac_loss<T: Scalar>(
     let dout = heada.backward_rsample(Some(&da), Some(&dlogp))?;
     let dxa = arch.pi.backward(&mut live.agent, c_pi, &dout)?.clone();
     if ran_f {
-        let mut dh = rows_of(&dxa, d.obs, d.h);
-        if !cfg.pi_reads_h {
-            // π's h rows are zeros, not h: no gradient reaches f through them
-            dh.fill(T::zero());
-        }
-        let dmbar = rows_of(&dxa, d.obs + d.h, d.m);
+        let (dh, dmbar) = arch.pi_input_grads(&dxa);
         let mut dm = DMatrix::zeros(d.m, cols);
         if cfg.share_messages {
             messages_backward(
@@ -721,11 +716,10 @@ pub fn pg_loss<T: Scalar>(
         dv[(0, c)] = es * inv_b;
         dv[(1, c)] = er * inv_b;
     }
-    if cfg.pg.vf_coef != 1.0 {
-        let w = T::of_f64(cfg.pg.vf_coef);
-        lc *= w;
-        dv *= w;
-    }
+    // × 1 by default, which leaves every bit as it was
+    let w = T::of_f64(cfg.pg.vf_coef);
+    lc *= w;
+    dv *= w;
     arch.critic
         .backward_params(&mut live.critic, c_v, None, &dv)?;
     st.critic = lc.as_f64();
@@ -767,12 +761,7 @@ pub fn pg_loss<T: Scalar>(
     let dout = head.backward_score(&dlogp, Some(&dent))?;
     let dxa = arch.pi.backward(&mut live.agent, c_pi, &dout)?.clone();
     if ran_f {
-        let mut dh = rows_of(&dxa, d.obs, d.h);
-        if !cfg.pi_reads_h {
-            // π's h rows are zeros, not h: no gradient reaches f through them
-            dh.fill(T::zero());
-        }
-        let dmbar = rows_of(&dxa, d.obs + d.h, d.m);
+        let (dh, dmbar) = arch.pi_input_grads(&dxa);
         let mut dm = DMatrix::zeros(d.m, cols);
         if cfg.share_messages {
             messages_backward(

@@ -909,6 +909,18 @@ impl Arch {
         x
     }
 
+    /// The h and m̄ rows of a gradient with respect to π's input (pi_in, cols), as (dh (h_dim,
+    /// cols), dm̄ (m_dim, cols)); dh is 0 with `pi_reads_h = false`, where π's h rows hold 0.
+    pub fn pi_input_grads<T: Scalar>(&self, dx: &DMatrix<T>) -> (DMatrix<T>, DMatrix<T>) {
+        let d = &self.dims;
+        let dh = if self.cfg.pi_reads_h {
+            rows_of(dx, d.obs, d.h)
+        } else {
+            DMatrix::zeros(d.h, dx.ncols())
+        };
+        (dh, rows_of(dx, d.obs + d.h, d.m))
+    }
+
     /// Number of non-zero edges of a step's graph (|v| > edge_eps for the sigmoid gate, v ≠ 0
     /// for the hard-concrete gate).
     pub fn edge_count<T: Scalar>(&self, v: &DMatrix<T>) -> usize {

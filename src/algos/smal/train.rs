@@ -139,14 +139,15 @@ impl Trainer {
                 per_agent * es.max_agents,
             )?,
         }
+        let adam = |lr| Adam::with(lr, 0.9, 0.999, c.adam_eps);
         Ok(Self {
             env,
             arch,
             stores,
-            opt_agent: Adam::with(c.lr_policy, 0.9, 0.999, c.adam_eps),
-            opt_graph: Adam::with(c.lr_graph, 0.9, 0.999, c.adam_eps),
-            opt_critic: Adam::with(c.lr_critic, 0.9, 0.999, c.adam_eps),
-            opt_alpha: Adam::with(c.lr_alpha, 0.9, 0.999, c.adam_eps),
+            opt_agent: adam(c.lr_policy),
+            opt_graph: adam(c.lr_graph),
+            opt_critic: adam(c.lr_critic),
+            opt_alpha: adam(c.lr_alpha),
             rng: ChaCha8Rng::seed_from_u64(copy_seed(spec.seed, u64::MAX - 1)),
             replay: Replay::new(capacity),
             counters: Counters {
