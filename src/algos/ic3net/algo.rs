@@ -47,8 +47,8 @@ impl Algorithm for Trainer {
 impl Trainable for Trainer {
     type Config = Ic3netConfig;
 
-    fn config(_name: &str, _env: &str, table: &toml::Table) -> Result<Ic3netConfig> {
-        Ic3netConfig::from_table(table)
+    fn config(_name: &str, env: &str, table: &toml::Table) -> Result<Ic3netConfig> {
+        Ic3netConfig::from_table_for(table, env)
     }
     fn fresh(spec: RunSpec) -> Result<Self> {
         Trainer::new(spec)

@@ -21,13 +21,29 @@ pub enum Preset {
     /// IC3Net/IC3Net @69b7e0c `main.py` defaults: γ = 1.0 (undiscounted Monte-Carlo returns),
     /// no normalisation
     Ic3netReference,
+    /// `default` with σ starting at e⁻¹ ≈ 0.37 (`log_std_init = -1`), chosen by default for
+    /// `--env waterworld`: at σ = 1 nearly every sampled action saturates the thrust disc, and
+    /// the thrust penalty stays near its maximum through training (docs/results.md)
+    Waterworld,
+}
+
+impl Preset {
+    /// The preset an `[ic3net]` table without a `preset` key starts from on `env` (the `--env`
+    /// argument).
+    pub fn for_env(env: &str) -> Preset {
+        match env {
+            "waterworld" => Preset::Waterworld,
+            _ => Preset::Default,
+        }
+    }
 }
 
 /// Every IC3Net hyper-parameter.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Ic3netConfig {
-    /// defaults the other keys start from: `default` or `ic3net_reference` (γ = 1.0)
+    /// defaults the other keys start from: `default`, `ic3net_reference` (γ = 1.0) or
+    /// `waterworld` (the default for `--env waterworld`)
     pub preset: Preset,
     /// width of the encoder, the LSTM state and the messages (`--hid_size`, 128)
     pub hidden: usize,
@@ -49,6 +65,11 @@ pub struct Ic3netConfig {
     pub value_coef: f64,
     /// weight of the Gaussian entropy bonus (0, as the reference's `--entr`)
     pub entropy_coef: f64,
+    /// initial value of the state-independent log σ (0: σ = 1, the reference's
+    /// `action_log_std`; preset `waterworld` −1). A checkpoint written before the key existed
+    /// reads as 0, which is how that run was initialised
+    #[serde(default)]
+    pub log_std_init: f64,
     /// standardise every agent's observation by one running mean and variance, clipped to ±10
     /// (`core::normalize`, as SMAL's `obs_norm`): updated with the observations acted on while
     /// training, frozen in evaluation, kept in checkpoints (on; reference off). A checkpoint
@@ -80,6 +101,7 @@ impl Default for Ic3netConfig {
             detach_gap: 10,
             value_coef: 0.01,
             entropy_coef: 0.0,
+            log_std_init: 0.0,
             obs_norm: true,
             reward_scale: RewardScaling::Running,
             checkpoint_every: 50_000,
@@ -101,21 +123,37 @@ impl Ic3netConfig {
         }
     }
 
+    /// The Waterworld defaults: the default set with σ starting at e⁻¹.
+    pub fn waterworld() -> Self {
+        Self {
+            preset: Preset::Waterworld,
+            log_std_init: -1.0,
+            ..Self::default()
+        }
+    }
+
     /// The defaults of a preset.
     pub fn of_preset(p: Preset) -> Self {
         match p {
             Preset::Default => Self::default(),
             Preset::Ic3netReference => Self::reference(),
+            Preset::Waterworld => Self::waterworld(),
         }
     }
 
     /// Parses an `[ic3net]` table: the `preset` key picks the defaults, the other keys
     /// override them. Unknown keys and wrong types are errors that name the key.
     pub fn from_table(table: &toml::Table) -> Result<Self, AlgoError> {
+        Self::from_table_for(table, "")
+    }
+
+    /// [`Ic3netConfig::from_table`] for a run on `env`: a table without a `preset` key starts
+    /// from [`Preset::for_env`].
+    pub fn from_table_for(table: &toml::Table, env: &str) -> Result<Self, AlgoError> {
         let cfg = crate::algos::core::config::from_table(
             table,
             "ic3net",
-            Preset::Default,
+            Preset::for_env(env),
             Self::of_preset,
         )?;
         cfg.validate()?;
@@ -155,6 +193,9 @@ impl Ic3netConfig {
         if !(self.entropy_coef >= 0.0 && self.entropy_coef.is_finite()) {
             return bad("entropy_coef", "must be ≥ 0");
         }
+        if !self.log_std_init.is_finite() {
+            return bad("log_std_init", "must be finite");
+        }
         self.reward_scale.validate("reward_scale")
     }
 }
@@ -193,5 +234,55 @@ mod tests {
         let old: Ic3netConfig = serde_json::from_value(v).unwrap();
         assert!(!old.obs_norm);
         assert_eq!(old.reward_scale, RewardScaling::Factor(1.0));
+    }
+
+    #[test]
+    fn waterworld_starts_from_its_own_preset() {
+        let empty = toml::Table::new();
+        let w = Ic3netConfig::from_table_for(&empty, "waterworld").unwrap();
+        assert_eq!(w.preset, Preset::Waterworld);
+        assert_eq!(w.log_std_init, -1.0);
+        let d = Ic3netConfig {
+            preset: Preset::Waterworld,
+            log_std_init: -1.0,
+            ..Ic3netConfig::default()
+        };
+        assert_eq!(w, d);
+        for env in ["multiant", "multiwalker", ""] {
+            let c = Ic3netConfig::from_table_for(&empty, env).unwrap();
+            assert_eq!(c, Ic3netConfig::default());
+        }
+        let t: toml::Table = "preset = \"default\"\n".parse().unwrap();
+        let c = Ic3netConfig::from_table_for(&t, "waterworld").unwrap();
+        assert_eq!(c.log_std_init, 0.0);
+        let t: toml::Table = "log_std_init = nan\n".parse().unwrap();
+        let e = Ic3netConfig::from_table(&t).unwrap_err().to_string();
+        assert!(e.contains("log_std_init"), "{e}");
+        // a config stored before log_std_init existed reads as σ = 1, how it was initialised
+        let mut v = serde_json::to_value(Ic3netConfig::default()).unwrap();
+        v.as_object_mut().unwrap().remove("log_std_init");
+        let old: Ic3netConfig = serde_json::from_value(v).unwrap();
+        assert_eq!(old.log_std_init, 0.0);
+    }
+
+    #[test]
+    fn the_trainer_starts_log_std_at_the_key() {
+        let spec = |log_std_init: f64| crate::algos::core::RunSpec {
+            env: "signal".into(),
+            env_toml: "n_agents = 3\nepisode_len = 4".into(),
+            seed: 3,
+            steps: 100,
+            algo: Ic3netConfig {
+                hidden: 8,
+                batch_steps: 8,
+                log_std_init,
+                ..Ic3netConfig::default()
+            },
+        };
+        for ls in [0.0, -1.0, 0.5] {
+            let tr = super::super::train::Trainer::new(spec(ls)).unwrap();
+            let v = tr.params.value(tr.net.log_std);
+            assert!(v.iter().all(|&x| x == ls as f32), "{v:?}");
+        }
     }
 }

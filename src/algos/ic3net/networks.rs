@@ -44,7 +44,7 @@ pub struct Net {
     pub lstm: Lstm,
     /// Gaussian mean head `Linear(H, d)`
     pub mean: Linear,
-    /// log σ, (d, 1), state-independent, init 0
+    /// log σ, (d, 1), state-independent, built at 0 (the trainer sets `log_std_init`)
     pub log_std: ParamId,
     /// talk/silent gate head `Linear(H, 1)` (a Bernoulli logit)
     pub gate: Linear,

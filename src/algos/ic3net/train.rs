@@ -98,9 +98,10 @@ impl Trainer {
             per_step + RECORD_OVERHEAD,
         )?;
         let mut init_rng = ChaCha8Rng::seed_from_u64(copy_seed(spec.seed, u64::MAX));
-        let (net, params) =
+        let (net, mut params) =
             build::<f32, _>(es.obs_dim, es.act_dim, spec.algo.hidden, &mut init_rng)?;
         let c = &spec.algo;
+        params.value_mut(net.log_std).fill(c.log_std_init as f32);
         let mut opt = RmsProp::with(c.lr, c.rms_alpha, c.rms_eps);
         // state allocated up front, so a checkpoint always holds it
         opt.v = params

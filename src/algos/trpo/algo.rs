@@ -39,8 +39,8 @@ impl Algorithm for Trainer {
 impl Trainable for Trainer {
     type Config = TrpoConfig;
 
-    fn config(_name: &str, _env: &str, table: &toml::Table) -> Result<TrpoConfig> {
-        TrpoConfig::from_table(table)
+    fn config(_name: &str, env: &str, table: &toml::Table) -> Result<TrpoConfig> {
+        TrpoConfig::from_table_for(table, env)
     }
     fn fresh(spec: RunSpec) -> Result<Self> {
         Trainer::new(spec)

@@ -23,6 +23,21 @@ pub enum Preset {
     /// batch 1024, γ 0.99, λ 0.98, damping 0.1, FVP on every 5th sample, halving × 10 with
     /// KL ≤ 1.5δ, MLP value function, raw rewards
     TrpoBaselines,
+    /// `gupta` with σ starting at e⁻¹ ≈ 0.37 (`log_std_init = -1`), chosen by default for
+    /// `--env waterworld`: at σ = 1 nearly every sampled action saturates the thrust disc, and
+    /// the thrust penalty stays near its maximum through training (docs/results.md)
+    Waterworld,
+}
+
+impl Preset {
+    /// The preset a `[trpo]` table without a `preset` key starts from on `env` (the `--env`
+    /// argument).
+    pub fn for_env(env: &str) -> Preset {
+        match env {
+            "waterworld" => Preset::Waterworld,
+            _ => Preset::Gupta,
+        }
+    }
 }
 
 /// Who shares which policy.
@@ -64,7 +79,8 @@ pub enum Baseline {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct TrpoConfig {
-    /// defaults the other keys start from: `gupta` (default) or `trpo_baselines`
+    /// defaults the other keys start from: `gupta` (default), `trpo_baselines` or `waterworld`
+    /// (the default for `--env waterworld`)
     pub preset: Preset,
     /// `shared` (default, PS-TRPO), `concurrent` (one policy per agent) or `centralised`
     pub sharing: Sharing,
@@ -193,19 +209,39 @@ impl TrpoConfig {
         }
     }
 
+    /// The Waterworld defaults: Gupta et al.'s set with σ starting at e⁻¹.
+    pub fn waterworld() -> Self {
+        Self {
+            preset: Preset::Waterworld,
+            log_std_init: -1.0,
+            ..Self::default()
+        }
+    }
+
     /// The defaults of a preset.
     pub fn of_preset(p: Preset) -> Self {
         match p {
             Preset::Gupta => Self::default(),
             Preset::TrpoBaselines => Self::trpo_baselines(),
+            Preset::Waterworld => Self::waterworld(),
         }
     }
 
     /// Parses a `[trpo]` table: the `preset` key picks the defaults, the other keys override
     /// them. Unknown keys and wrong types are errors that name the key.
     pub fn from_table(table: &toml::Table) -> Result<Self, AlgoError> {
-        let cfg =
-            crate::algos::core::config::from_table(table, "trpo", Preset::Gupta, Self::of_preset)?;
+        Self::from_table_for(table, "")
+    }
+
+    /// [`TrpoConfig::from_table`] for a run on `env`: a table without a `preset` key starts
+    /// from [`Preset::for_env`].
+    pub fn from_table_for(table: &toml::Table, env: &str) -> Result<Self, AlgoError> {
+        let cfg = crate::algos::core::config::from_table(
+            table,
+            "trpo",
+            Preset::for_env(env),
+            Self::of_preset,
+        )?;
         cfg.validate()?;
         Ok(cfg)
     }
@@ -305,5 +341,38 @@ mod tests {
         let t: toml::Table = "reward_scale = inf\n".parse().unwrap();
         let e = TrpoConfig::from_table(&t).unwrap_err().to_string();
         assert!(e.contains("reward_scale"), "{e}");
+    }
+
+    #[test]
+    fn waterworld_starts_from_its_own_preset() {
+        let empty = toml::Table::new();
+        let w = TrpoConfig::from_table_for(&empty, "waterworld").unwrap();
+        assert_eq!(w.preset, Preset::Waterworld);
+        assert_eq!(w.log_std_init, -1.0);
+        assert_eq!(w, TrpoConfig::waterworld());
+        // every other key is Gupta et al.'s
+        let g = TrpoConfig {
+            preset: Preset::Waterworld,
+            log_std_init: -1.0,
+            ..TrpoConfig::default()
+        };
+        assert_eq!(w, g);
+        for env in ["multiant", "multiwalker", ""] {
+            assert_eq!(
+                TrpoConfig::from_table_for(&empty, env).unwrap(),
+                TrpoConfig::default()
+            );
+        }
+        // a preset named in the table wins over the env's
+        let t: toml::Table = "preset = \"gupta\"\n".parse().unwrap();
+        assert_eq!(
+            TrpoConfig::from_table_for(&t, "waterworld")
+                .unwrap()
+                .log_std_init,
+            0.0
+        );
+        let t: toml::Table = "log_std_init = -0.5\n".parse().unwrap();
+        let c = TrpoConfig::from_table_for(&t, "waterworld").unwrap();
+        assert_eq!((c.preset, c.log_std_init), (Preset::Waterworld, -0.5));
     }
 }
