@@ -586,18 +586,7 @@ impl Trainer {
             .par_iter_mut()
             .zip(shards.par_iter())
             .map(|(w, b)| {
-                for copy in [&mut w.live, &mut w.frozen] {
-                    for (dst, src) in [
-                        (&mut copy.agent, &stores.agent),
-                        (&mut copy.graph, &stores.graph),
-                        (&mut copy.critic, &stores.critic),
-                        (&mut copy.target, &stores.target),
-                        (&mut copy.alpha, &stores.alpha),
-                    ] {
-                        dst.copy_values_from(src)?;
-                        dst.zero_grad();
-                    }
-                }
+                copy_for_loss(arch.cfg.learner, b.train_graph, stores, w)?;
                 loss_with(arch, &mut w.live, &mut w.frozen, b, &mut w.caches)
             })
             .collect();
@@ -1020,6 +1009,54 @@ pub type SmalRecord = StepRecord<SmalExtra>;
 pub type SmalReplay = Replay<SmalExtra>;
 
 /// `x` minus its mean, over its standard deviation (at least 1e-8).
+/// Brings a shard's copies up to date for one loss pass: the current values of every store the
+/// loss reads, and zero gradients in every live store whose gradients are summed afterwards.
+/// `ac` reads all five stores in both copies. `pg` reads only the live π, f and critics, plus,
+/// when the batch trains the graph, the live φ, ψ and the frozen π (the graph term); copying the
+/// rest (the target critics are never read, the frozen copy only there) is skipped, which
+/// leaves every value the loss reads, and so every bit of the run, as it was.
+fn copy_for_loss(
+    learner: Learner,
+    train_graph: bool,
+    stores: &Stores<f32>,
+    w: &mut ShardWork,
+) -> Result<()> {
+    let (live, frozen) = (&mut w.live, &mut w.frozen);
+    match learner {
+        Learner::Ac => {
+            for copy in [live, frozen] {
+                for (dst, src) in [
+                    (&mut copy.agent, &stores.agent),
+                    (&mut copy.graph, &stores.graph),
+                    (&mut copy.critic, &stores.critic),
+                    (&mut copy.target, &stores.target),
+                    (&mut copy.alpha, &stores.alpha),
+                ] {
+                    dst.copy_values_from(src)?;
+                    dst.zero_grad();
+                }
+            }
+        }
+        Learner::Pg => {
+            for (dst, src) in [
+                (&mut live.agent, &stores.agent),
+                (&mut live.critic, &stores.critic),
+            ] {
+                dst.copy_values_from(src)?;
+                dst.zero_grad();
+            }
+            if train_graph {
+                live.graph.copy_values_from(&stores.graph)?;
+                frozen.agent.copy_values_from(&stores.agent)?;
+                frozen.agent.zero_grad();
+            }
+            live.graph.zero_grad();
+            live.alpha.zero_grad();
+        }
+    }
+    Ok(())
+}
+
 fn standardised(x: &[f64]) -> Vec<f64> {
     let n = x.len().max(1) as f64;
     let mean = x.iter().sum::<f64>() / n;
