@@ -1008,7 +1008,6 @@ pub type SmalRecord = StepRecord<SmalExtra>;
 /// SMAL's replay (ac) or rollout (pg) buffer.
 pub type SmalReplay = Replay<SmalExtra>;
 
-/// `x` minus its mean, over its standard deviation (at least 1e-8).
 /// Brings a shard's copies up to date for one loss pass: the current values of every store the
 /// loss reads, and zero gradients in every live store whose gradients are summed afterwards.
 /// `ac` reads all five stores in both copies. `pg` reads only the live π, f and critics, plus,
@@ -1057,6 +1056,7 @@ fn copy_for_loss(
     Ok(())
 }
 
+/// `x` minus its mean, over its standard deviation (at least 1e-8).
 fn standardised(x: &[f64]) -> Vec<f64> {
     let n = x.len().max(1) as f64;
     let mean = x.iter().sum::<f64>() / n;
