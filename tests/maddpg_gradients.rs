@@ -1,13 +1,15 @@
 //! Finite differences (f64) of the MADDPG losses w.r.t. every parameter group: the critic loss
 //! w.r.t. every critic tensor and the actor loss w.r.t. every actor tensor (through the
-//! critic's input gradient and the head), for both actor modes, local (DDPG) critics and
+//! critic's input gradient and the head), for the three actor modes, local (DDPG) critics and
 //! C-MADDPG. Three slots, one of them empty in some samples (masked).
 
 use nalgebra::DMatrix;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use smal::algos::maddpg::config::{ActorMode, MaddpgConfig};
-use smal::algos::maddpg::losses::{actor_loss, critic_loss, critic_target, ActorCaches};
+use smal::algos::maddpg::losses::{
+    actor_loss, critic_loss, critic_target, head_action, ActorCaches,
+};
 use smal::algos::maddpg::networks::{build, Arch, Group};
 use smal::nn::gradcheck::{compare, numeric_param_gradient, STEP};
 use smal::nn::mlp::MlpCache;
@@ -168,6 +170,17 @@ fn maddpg_tanh_losses_match_finite_differences() {
 }
 
 #[test]
+fn maddpg_squashed_losses_match_finite_differences() {
+    check(
+        MaddpgConfig {
+            actor: ActorMode::Squashed,
+            ..Default::default()
+        },
+        "maddpg squashed",
+    );
+}
+
+#[test]
 fn ddpg_local_critic_losses_match_finite_differences() {
     check(
         MaddpgConfig {
@@ -180,7 +193,7 @@ fn ddpg_local_critic_losses_match_finite_differences() {
 
 #[test]
 fn cmaddpg_losses_match_finite_differences() {
-    for actor in [ActorMode::Gaussian, ActorMode::Tanh] {
+    for actor in [ActorMode::Gaussian, ActorMode::Tanh, ActorMode::Squashed] {
         check(
             MaddpgConfig {
                 centralised: true,
@@ -224,4 +237,25 @@ fn masked_samples_do_not_move_the_losses() {
     .unwrap()
     .loss;
     assert_eq!(l0.to_bits(), l1.to_bits());
+}
+
+#[test]
+fn squashed_actions_stay_inside_the_box() {
+    // means and noise far outside [−1, 1]: the gaussian head leaves the box, the squashed one
+    // does not, and acting deterministically is tanh(mean)
+    let p = DMatrix::from_row_slice(4, 2, &[3.0, -7.0, -0.2, 40.0, 0.4, 0.0, -1.0, 0.5]);
+    let eps = DMatrix::from_row_slice(2, 2, &[2.5, -3.0, 1.0, 4.0]);
+    let g = head_action(ActorMode::Gaussian, &p, &eps, false);
+    assert!(g.iter().any(|a: &f64| a.abs() > 1.0));
+    let s = head_action(ActorMode::Squashed, &p, &eps, false);
+    assert!(s.iter().all(|a: &f64| a.abs() <= 1.0));
+    for (a, u) in s.iter().zip(g.iter()) {
+        assert_eq!(*a, u.tanh());
+    }
+    let det = head_action(ActorMode::Squashed, &p, &eps, true);
+    for c in 0..2 {
+        for r in 0..2 {
+            assert_eq!(det[(r, c)], p[(r, c)].tanh());
+        }
+    }
 }

@@ -34,6 +34,11 @@ pub enum ActorMode {
     /// PyTorch port: deterministic `tanh` head, last layer U(−3e-3, 3e-3), OU exploration noise
     /// with an annealed scale; target actions deterministic; regulariser on the pre-activation
     Tanh,
+    /// the gaussian head's `[mean, log std]` and sampling, squashed into the action box:
+    /// `a = tanh(mean + e^{log σ}·ε)` (acting deterministically: `tanh(mean)`), so the critics
+    /// only ever see actions the env applies unchanged; target actions sampled; regulariser on
+    /// the head's outputs, as gaussian
+    Squashed,
 }
 
 /// How gradients are clipped before each Adam step (per network).
@@ -57,7 +62,8 @@ pub struct MaddpgConfig {
     /// true: C-MADDPG (one actor on the joint observation, one critic, team reward); set by
     /// `--algo cmaddpg`
     pub centralised: bool,
-    /// actor head: `gaussian` (default, official) or `tanh` (PyTorch port)
+    /// actor head: `gaussian` (default, official), `tanh` (PyTorch port) or `squashed` (the
+    /// gaussian head through tanh)
     pub actor: ActorMode,
     /// DDPG critics `Q_i(o_i, a_i)` instead of centralised ones (official `local_q_func`)
     pub local_q: bool,

@@ -66,7 +66,7 @@ fn clamped_log_std<T: Scalar>(raw: T) -> T {
 /// standard normal noise of the gaussian mode (ignored by tanh); returns (group_act, B).
 ///
 /// gaussian: `a = p[..d] + e^{clamp(p[d..])}·ε` (or `p[..d]` when `deterministic`); tanh:
-/// `a = tanh(p)`.
+/// `a = tanh(p)`; squashed: the gaussian action through tanh.
 pub fn head_action<T: Scalar>(
     mode: ActorMode,
     p: &DMatrix<T>,
@@ -74,21 +74,26 @@ pub fn head_action<T: Scalar>(
     deterministic: bool,
 ) -> DMatrix<T> {
     match mode {
-        ActorMode::Gaussian => {
-            let d = p.nrows() / 2;
-            let mut a = p.rows(0, d).into_owned();
-            if !deterministic {
-                for c in 0..p.ncols() {
-                    for r in 0..d {
-                        let ls = clamped_log_std(p[(d + r, c)]);
-                        a[(r, c)] = normal_rsample(p[(r, c)], ls, eps[(r, c)]);
-                    }
-                }
-            }
-            a
-        }
+        ActorMode::Gaussian => gaussian_action(p, eps, deterministic),
+        ActorMode::Squashed => gaussian_action(p, eps, deterministic).map(|x| x.tanh()),
         ActorMode::Tanh => p.map(|x| x.tanh()),
     }
+}
+
+/// The gaussian head's action `p[..d] + e^{clamp(p[d..])}·ε` (or `p[..d]` when
+/// `deterministic`), (group_act, B).
+fn gaussian_action<T: Scalar>(p: &DMatrix<T>, eps: &DMatrix<T>, deterministic: bool) -> DMatrix<T> {
+    let d = p.nrows() / 2;
+    let mut a = p.rows(0, d).into_owned();
+    if !deterministic {
+        for c in 0..p.ncols() {
+            for r in 0..d {
+                let ls = clamped_log_std(p[(d + r, c)]);
+                a[(r, c)] = normal_rsample(p[(r, c)], ls, eps[(r, c)]);
+            }
+        }
+    }
+    a
 }
 
 /// Gradient w.r.t. the head output `p` (head, B) of a (stochastic) [`head_action`] given
@@ -100,28 +105,41 @@ pub fn head_backward<T: Scalar>(
     da: &DMatrix<T>,
 ) -> DMatrix<T> {
     match mode {
-        ActorMode::Gaussian => {
-            let d = p.nrows() / 2;
-            let mut dp = DMatrix::zeros(p.nrows(), p.ncols());
-            for c in 0..p.ncols() {
-                for r in 0..d {
-                    dp[(r, c)] = da[(r, c)];
-                    let raw = p[(d + r, c)];
-                    let ls = clamped_log_std(raw);
-                    dp[(d + r, c)] = if ls == raw {
-                        normal_rsample_grad_log_std(da[(r, c)], ls, eps[(r, c)])
-                    } else {
-                        T::zero()
-                    };
-                }
-            }
-            dp
+        ActorMode::Gaussian => gaussian_backward(p, eps, da),
+        ActorMode::Squashed => {
+            // through tanh first: d tanh(u)/du = 1 − tanh(u)²
+            let u = gaussian_action(p, eps, false);
+            let du = u.zip_map(da, |x, g| {
+                let t = x.tanh();
+                g * (T::one() - t * t)
+            });
+            gaussian_backward(p, eps, &du)
         }
         ActorMode::Tanh => p.zip_map(da, |x, g| {
             let t = x.tanh();
             g * (T::one() - t * t)
         }),
     }
+}
+
+/// Gradient w.r.t. the gaussian head's output `p` (head, B) of its sampled action given `da`
+/// (group_act, B); log σ gets none where its clamp is active.
+fn gaussian_backward<T: Scalar>(p: &DMatrix<T>, eps: &DMatrix<T>, da: &DMatrix<T>) -> DMatrix<T> {
+    let d = p.nrows() / 2;
+    let mut dp = DMatrix::zeros(p.nrows(), p.ncols());
+    for c in 0..p.ncols() {
+        for r in 0..d {
+            dp[(r, c)] = da[(r, c)];
+            let raw = p[(d + r, c)];
+            let ls = clamped_log_std(raw);
+            dp[(d + r, c)] = if ls == raw {
+                normal_rsample_grad_log_std(da[(r, c)], ls, eps[(r, c)])
+            } else {
+                T::zero()
+            };
+        }
+    }
+    dp
 }
 
 /// Critic targets `y = r + γ(1 − done)·Q'(x')`; `x_next` (critic_in, B) holds the next
@@ -258,8 +276,9 @@ pub fn actor_loss<T: Scalar>(
     }
     arch.actor
         .backward_params(actor_store, ac, Some(actor_in), &dp)?;
+    // squashed: the entropy of the gaussian before the tanh
     let entropy = match mode {
-        ActorMode::Gaussian => {
+        ActorMode::Gaussian | ActorMode::Squashed => {
             let d = p.nrows() / 2;
             let c0 = T::of_f64(HALF_LN_2PI_E);
             let mut e = T::zero();

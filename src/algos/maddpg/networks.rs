@@ -115,7 +115,7 @@ pub fn build<T: Scalar, R: Rng>(
         (m, obs, act)
     };
     let head = match cfg.actor {
-        ActorMode::Gaussian => 2 * group_act,
+        ActorMode::Gaussian | ActorMode::Squashed => 2 * group_act,
         ActorMode::Tanh => group_act,
     };
     let critic_in = if cfg.local_q {

@@ -227,7 +227,7 @@ impl Trainer {
                     cfg.actor,
                     p,
                     &eps,
-                    cfg.actor != ActorMode::Gaussian,
+                    cfg.actor == ActorMode::Tanh,
                 ))
             })
             .collect::<Result<_>>()?;
@@ -487,7 +487,7 @@ impl Trainer {
                 .predict(&self.groups[g].actor, &work.act_in, &mut work.act)?;
             let rng = self.ep.rng.as_mut().expect("episode rng");
             let eps = match (mode, deterministic) {
-                (ActorMode::Gaussian, false) => {
+                (ActorMode::Gaussian | ActorMode::Squashed, false) => {
                     DMatrix::from_fn(d.group_act, 1, |_, _| standard_normal(rng) as f32)
                 }
                 _ => DMatrix::zeros(d.group_act, 1),
@@ -743,11 +743,11 @@ fn actor_input_into(arch: &Arch, g: usize, x: &DMatrix<f32>, out: &mut DMatrix<f
     }
 }
 
-/// The next draw of a group's update noise: standard normal (group_act, B) in the gaussian
-/// mode, zeros in the tanh mode (deterministic targets, no sampling in the actor loss).
+/// The next draw of a group's update noise: standard normal (group_act, B) in the gaussian and
+/// squashed modes, zeros in the tanh mode (deterministic targets, no sampling in the actor loss).
 fn update_noise(arch: &Arch, bsz: usize, work: &mut GroupCaches) -> Result<DMatrix<f32>> {
     let rows = arch.dims.group_act;
-    if arch.cfg.actor != ActorMode::Gaussian {
+    if arch.cfg.actor == ActorMode::Tanh {
         return Ok(DMatrix::zeros(rows, bsz));
     }
     let rng = work.rng.as_mut().ok_or_else(|| AlgoError::Config {
