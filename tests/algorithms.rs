@@ -1235,6 +1235,17 @@ fn smal_starts_from_the_envs_preset_unless_the_table_names_one() {
             "{env}"
         );
     }
+    // the learner each env preset measured best with (docs/results.md, tuning record)
+    use smal::algos::smal::config::Learner;
+    for (env, want) in [
+        ("waterworld", Learner::Ac),
+        ("multiwalker", Learner::Pg),
+        ("multiant", Learner::Ac),
+        ("signal", Learner::Pg),
+    ] {
+        let c = SmalConfig::from_table_for(&table(""), env).unwrap();
+        assert_eq!(c.learner, want, "{env}");
+    }
     // the CLI saves the env's preset in the run's config.toml
     let tmp = tempfile::tempdir().unwrap();
     common::write(tmp.path(), "c.toml", "[smal]\nhidden = 8\n");

@@ -495,14 +495,16 @@ impl SmalConfig {
         }
     }
 
-    /// Multi-Ant's preset: the learning defaults with log σ floored at −2 (σ ≥ 0.135) and σ
-    /// starting at 0.15. With the floor at −5 each leg's σ fell to it within 330k steps (its
-    /// own control cost outweighs its quarter of the forward reward) and both seeds ended
-    /// standing; with the floor the legs kept exploring and reached 0.46 m/s in evaluation at
-    /// 350k (see `docs/results.md`, tuning record).
+    /// Multi-Ant's preset: the learning defaults with the `ac` learner, log σ floored at −2
+    /// (σ ≥ 0.135) and σ starting at 0.15. With the floor at −5 each leg's σ fell to it
+    /// within 330k steps (its own control cost outweighs its quarter of the forward reward)
+    /// and both seeds ended standing; with the floor the `pg` legs kept exploring but fell as
+    /// they sped up (3 seeds at 2M: 497.8, standing's return), where `ac`'s legs walk without
+    /// falling (see `docs/results.md`, tuning record).
     pub fn multiant() -> Self {
         Self {
             preset: Preset::Multiant,
+            learner: Learner::Ac,
             log_std_min: -2.0,
             init_sigma: 0.15,
             ..Self::learning()
