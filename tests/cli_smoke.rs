@@ -237,6 +237,43 @@ fn rollout_records_and_replays_and_names_the_agent_of_a_bad_row() {
 }
 
 #[test]
+fn rollout_takes_a_train_config_with_or_without_an_env_table() {
+    let dir = tempfile::tempdir().unwrap();
+    let returns = |config: &str| {
+        let path = dir.path().join("c.toml");
+        std::fs::write(&path, config).unwrap();
+        let out = smal(
+            dir.path(),
+            &[
+                "rollout",
+                "--env",
+                "multiant",
+                "--policy",
+                "zero",
+                "--episodes",
+                "1",
+                "--config",
+                path.to_str().unwrap(),
+            ],
+        );
+        let (stdout, stderr) = text(&out);
+        assert!(out.status.success(), "{config}\n{stderr}");
+        stdout
+    };
+    // a train config without [env] is the env's defaults, as `smal train` reads it
+    let defaults = returns("[smal]\nlearner = \"ac\"\n");
+    assert!(defaults.contains("length 500.0"), "{defaults}");
+    // its [env] table, or a bare env config, is the env's config
+    for config in [
+        "[smal]\nlearner = \"ac\"\n[env]\nmax_steps = 7\n",
+        "max_steps = 7\n",
+    ] {
+        let short = returns(config);
+        assert!(short.contains("length 7.0"), "{config}: {short}");
+    }
+}
+
+#[test]
 fn rollout_on_an_unknown_env_lists_the_valid_names() {
     let out = smal(&common::root(), &["rollout", "--env", "pong"]);
     let (_, stderr) = text(&out);

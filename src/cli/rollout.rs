@@ -51,11 +51,13 @@ pub fn run(args: &RolloutArgs) -> anyhow::Result<()> {
         ),
         None => None,
     };
-    // the same file as `smal train --config` works too: use its [env] table
+    // the same file as `smal train --config` works too: use its [env] table (none: the
+    // env's defaults); any other file is the env's own config
     let config = match config {
         Some(text) => match toml::from_str::<toml::Table>(&text) {
             Ok(t) => match t.get("env") {
                 Some(toml::Value::Table(env)) => Some(toml::to_string(env)?),
+                _ if is_train_config(&t) => None,
                 _ => Some(text),
             },
             Err(_) => Some(text),
@@ -143,4 +145,13 @@ pub fn run(args: &RolloutArgs) -> anyhow::Result<()> {
         super::record::print_video(v)?;
     }
     Ok(())
+}
+
+/// Whether a parsed file is a `smal train --config` file (it has a `[run]`, `[algo]` or an
+/// algorithm's table) rather than an env's config.
+fn is_train_config(t: &toml::Table) -> bool {
+    let algo_tables = crate::algos::registry::tables();
+    t.iter().any(|(k, v)| {
+        v.is_table() && (k == "run" || k == "algo" || algo_tables.contains(&k.as_str()))
+    })
 }
