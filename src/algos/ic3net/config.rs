@@ -25,6 +25,11 @@ pub enum Preset {
     /// `--env waterworld`: at σ = 1 nearly every sampled action saturates the thrust disc, and
     /// the thrust penalty stays near its maximum through training (docs/results.md)
     Waterworld,
+    /// `default` with σ starting at e⁻¹ (`log_std_init = -1`), chosen by default for
+    /// `--env multiant`: at σ = 1 each leg's noise tips the ant within about 80 steps for all
+    /// of a 2M-step run, and its deterministic policy stands below the zero policy
+    /// (docs/results.md)
+    Multiant,
 }
 
 impl Preset {
@@ -33,6 +38,7 @@ impl Preset {
     pub fn for_env(env: &str) -> Preset {
         match env {
             "waterworld" => Preset::Waterworld,
+            "multiant" => Preset::Multiant,
             _ => Preset::Default,
         }
     }
@@ -42,8 +48,8 @@ impl Preset {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Ic3netConfig {
-    /// defaults the other keys start from: `default`, `ic3net_reference` (γ = 1.0) or
-    /// `waterworld` (the default for `--env waterworld`)
+    /// defaults the other keys start from: `default`, `ic3net_reference` (γ = 1.0),
+    /// `waterworld` or `multiant` (the defaults for `--env waterworld` and `--env multiant`)
     pub preset: Preset,
     /// width of the encoder, the LSTM state and the messages (`--hid_size`, 128)
     pub hidden: usize,
@@ -132,12 +138,22 @@ impl Ic3netConfig {
         }
     }
 
+    /// The Multi-Ant defaults: the default set with σ starting at e⁻¹.
+    pub fn multiant() -> Self {
+        Self {
+            preset: Preset::Multiant,
+            log_std_init: -1.0,
+            ..Self::default()
+        }
+    }
+
     /// The defaults of a preset.
     pub fn of_preset(p: Preset) -> Self {
         match p {
             Preset::Default => Self::default(),
             Preset::Ic3netReference => Self::reference(),
             Preset::Waterworld => Self::waterworld(),
+            Preset::Multiant => Self::multiant(),
         }
     }
 
@@ -248,7 +264,16 @@ mod tests {
             ..Ic3netConfig::default()
         };
         assert_eq!(w, d);
-        for env in ["multiant", "multiwalker", ""] {
+        let a = Ic3netConfig::from_table_for(&empty, "multiant").unwrap();
+        assert_eq!(
+            a,
+            Ic3netConfig {
+                preset: Preset::Multiant,
+                log_std_init: -1.0,
+                ..Ic3netConfig::default()
+            }
+        );
+        for env in ["multiwalker", ""] {
             let c = Ic3netConfig::from_table_for(&empty, env).unwrap();
             assert_eq!(c, Ic3netConfig::default());
         }
