@@ -162,6 +162,70 @@ fn kill_at(child: &mut Child, dir: &Path, moment: Moment) -> (bool, bool) {
     }
 }
 
+#[test]
+fn a_run_started_with_out_is_locked_against_a_resume_from_another_process() {
+    let tmp = tempfile::tempdir().unwrap();
+    let cwd = tmp.path();
+    common::write(cwd, "c.toml", &common::tiny_signal(200));
+    let args: Vec<String> = [
+        "train",
+        "--env",
+        "signal",
+        "--config",
+        "c.toml",
+        "--seed",
+        SEED,
+        "--steps",
+        "100000000",
+        "--out",
+        "runs",
+    ]
+    .map(String::from)
+    .to_vec();
+    let mut child = spawn(cwd, &args);
+    // the run's directory, once it has a resume point
+    let clock = Instant::now();
+    let dir = loop {
+        let found = std::fs::read_dir(cwd.join("runs"))
+            .into_iter()
+            .flatten()
+            .flatten()
+            .map(|e| e.path())
+            .find(|d| ckpt_files(d).iter().any(|n| n.ends_with(".safetensors")));
+        if let Some(d) = found {
+            break d;
+        }
+        assert!(child.try_wait().unwrap().is_none(), "the run ended early");
+        assert!(clock.elapsed() < Duration::from_secs(120), "no checkpoint");
+        std::thread::sleep(Duration::from_millis(5));
+    };
+    // a short budget: were the lock missing, this resume would end, and the test fail,
+    // instead of training into the directory for the child's whole budget
+    let newest = |dir: &Path| {
+        ckpt_files(dir)
+            .iter()
+            .filter_map(|n| {
+                n.strip_prefix("ckpt_")?
+                    .strip_suffix(".safetensors")?
+                    .parse()
+                    .ok()
+            })
+            .max()
+            .unwrap_or(0u64)
+    };
+    let (ok, out, err) = run(cwd, &resume_args(&dir, Some(newest(&dir) + 200)));
+    child.kill().unwrap();
+    child.wait().unwrap();
+    assert!(!ok, "a second trainer resumed a running run\n{out}");
+    assert!(
+        err.contains("another smal process is training") && err.contains(".lock"),
+        "{err}"
+    );
+    // with its trainer gone, the run resumes (a little past its newest checkpoint)
+    let (ok, out, err) = run(cwd, &resume_args(&dir, Some(newest(&dir) + 200)));
+    assert!(ok, "{out}\n{err}");
+}
+
 /// Env steps of the kill run: 15 resume points.
 const KILL_STEPS: u64 = 3000;
 

@@ -420,6 +420,9 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
         .unwrap_or(0);
     let name = crate::record::run_name(&env, tr.name(), seed, now);
     let dir = crate::record::claim_run_dir(&args.out, &name)?;
+    // held while it trains, as with --run-dir: a `--resume` of this directory from another
+    // process is refused instead of training into the same files
+    let _lock = lock(&dir)?;
     outln!("run directory {}", dir.display());
     outln!("config:\n{config_toml}");
     registry::train_fresh(&dir, tr.as_mut(), &config_toml, &mut bar)
