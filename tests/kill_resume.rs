@@ -17,6 +17,11 @@ const SEED: &str = "5";
 
 /// `smal train` arguments of a run of `steps` into exactly `dir`.
 fn train_args(dir: &Path, steps: u64) -> Vec<String> {
+    train_args_in("--run-dir", dir, steps)
+}
+
+/// `smal train` arguments of a run of `steps` with `flag dir` (`--run-dir` or `--out`).
+fn train_args_in(flag: &str, dir: &Path, steps: u64) -> Vec<String> {
     [
         "train",
         "--env",
@@ -27,7 +32,7 @@ fn train_args(dir: &Path, steps: u64) -> Vec<String> {
         SEED,
         "--steps",
         &steps.to_string(),
-        "--run-dir",
+        flag,
         dir.to_str().unwrap(),
     ]
     .map(String::from)
@@ -167,22 +172,7 @@ fn a_run_started_with_out_is_locked_against_a_resume_from_another_process() {
     let tmp = tempfile::tempdir().unwrap();
     let cwd = tmp.path();
     common::write(cwd, "c.toml", &common::tiny_signal(200));
-    let args: Vec<String> = [
-        "train",
-        "--env",
-        "signal",
-        "--config",
-        "c.toml",
-        "--seed",
-        SEED,
-        "--steps",
-        "100000000",
-        "--out",
-        "runs",
-    ]
-    .map(String::from)
-    .to_vec();
-    let mut child = spawn(cwd, &args);
+    let mut child = spawn(cwd, &train_args_in("--out", Path::new("runs"), 100_000_000));
     // the run's directory, once it has a resume point
     let clock = Instant::now();
     let dir = loop {
