@@ -1235,16 +1235,17 @@ fn smal_starts_from_the_envs_preset_unless_the_table_names_one() {
             "{env}"
         );
     }
-    // the learner each env preset measured best with (docs/results.md, tuning record)
+    // the learner and discount each env preset measured best with (docs/results.md, tuning
+    // record)
     use smal::algos::smal::config::Learner;
     for (env, want) in [
-        ("waterworld", Learner::Ac),
-        ("multiwalker", Learner::Pg),
-        ("multiant", Learner::Ac),
-        ("signal", Learner::Pg),
+        ("waterworld", (Learner::Ac, 0.99)),
+        ("multiwalker", (Learner::Pg, 0.99)),
+        ("multiant", (Learner::Ac, 0.95)),
+        ("signal", (Learner::Pg, 0.99)),
     ] {
         let c = SmalConfig::from_table_for(&table(""), env).unwrap();
-        assert_eq!(c.learner, want, "{env}");
+        assert_eq!((c.learner, c.gamma), want, "{env}");
     }
     // the CLI saves the env's preset in the run's config.toml
     let tmp = tempfile::tempdir().unwrap();

@@ -495,16 +495,18 @@ impl SmalConfig {
         }
     }
 
-    /// Multi-Ant's preset: the learning defaults with the `ac` learner, log σ floored at −2
-    /// (σ ≥ 0.135) and σ starting at 0.15. With the floor at −5 each leg's σ fell to it
-    /// within 330k steps (its own control cost outweighs its quarter of the forward reward)
-    /// and both seeds ended standing; with the floor the `pg` legs kept exploring but fell as
-    /// they sped up (3 seeds at 2M: 497.8, standing's return), where `ac`'s legs walk without
-    /// falling (see `docs/results.md`, tuning record).
+    /// Multi-Ant's preset: the learning defaults with the `ac` learner, γ = 0.95, log σ
+    /// floored at −2 (σ ≥ 0.135) and σ starting at 0.15. With the floor at −5 each leg's σ
+    /// fell to it within 330k steps (its own control cost outweighs its quarter of the
+    /// forward reward) and both seeds ended standing; with the floor the `pg` legs kept
+    /// exploring but fell as they sped up (3 seeds at 2M: 497.8, standing's return), where
+    /// `ac`'s legs walk (γ = 0.99: 1 164.6 over 3 seeds at 2M; γ = 0.95, MADDPG's: 1 853.9,
+    /// see `docs/results.md`, tuning record).
     pub fn multiant() -> Self {
         Self {
             preset: Preset::Multiant,
             learner: Learner::Ac,
+            gamma: 0.95,
             log_std_min: -2.0,
             init_sigma: 0.15,
             ..Self::learning()
