@@ -25,7 +25,9 @@ use std::path::{Path, PathBuf};
 
 use smal::algos::core::normalize::{NormState, RunningStats};
 use smal::algos::core::run::Quiet;
-use smal::algos::core::{evaluate, EpisodeRow, NullObserver, Observer, RunSpec, UpdateRow};
+use smal::algos::core::{
+    evaluate, evaluate_with, EpisodeRow, EvalPolicy, NullObserver, Observer, RunSpec, UpdateRow,
+};
 use smal::algos::registry::{self, AlgoKind};
 use smal::envs::rollout::{rollout, Policy};
 use smal::envs::vec::copy_seed;
@@ -1022,6 +1024,30 @@ fn every_algorithm_normalises_by_the_observations_it_acted_on_and_evaluates_froz
                 common::bits(&e0.returns),
                 common::bits(&e1.returns),
                 "{what}"
+            );
+            // a sampled evaluation draws from streams of its own seed and episode: the same
+            // episodes from the trained and the restored learner, not the mean's, and nothing
+            // the learner keeps moves (the stats below are read after it)
+            let sample = EvalPolicy::Sample;
+            let (s0, s1) = (
+                evaluate_with(tr.as_mut(), 3, EVAL_SEED, sample).unwrap(),
+                evaluate_with(back.as_mut(), 3, EVAL_SEED, sample).unwrap(),
+            );
+            assert_eq!(
+                common::bits(&s0.returns),
+                common::bits(&s1.returns),
+                "{what}: sampled"
+            );
+            assert_ne!(
+                common::bits(&s0.returns),
+                common::bits(&e0.returns),
+                "{what}: the sampled evaluation acted as the mean"
+            );
+            let again = evaluate(back.as_mut(), 3, EVAL_SEED).unwrap();
+            assert_eq!(
+                common::bits(&again.returns),
+                common::bits(&e1.returns),
+                "{what}: a sampled evaluation moved the mean's"
             );
             let mut last = LastCheckpoint::default();
             back.train(&mut last).unwrap();

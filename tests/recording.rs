@@ -497,7 +497,8 @@ fn tiny_waterworld_recording(
     (run, msgs)
 }
 
-/// `smal eval RUN` with and without `--record recs` (2 episodes, seed 3): the same return line.
+/// `smal eval RUN` with and without `--record recs` (2 episodes, seed 3): the same return line;
+/// and so with `--sample`, whose episodes are not the mean policy's.
 fn eval_is_unchanged_by_recording(dir: &Path, run: &str) {
     let line = |extra: &[&str]| {
         let mut args = vec!["eval", run, "--episodes", "2", "--seed", "3"];
@@ -510,6 +511,9 @@ fn eval_is_unchanged_by_recording(dir: &Path, run: &str) {
             .to_string()
     };
     assert_eq!(line(&[]), line(&["--record", "recs"]));
+    let sampled = line(&["--sample"]);
+    assert_eq!(sampled, line(&["--sample", "--record", "recs_sampled"]));
+    assert_ne!(sampled, line(&[]));
 }
 
 /// Foxglove's own schemas (its `@foxglove/schemas` npm package, fetched by

@@ -1,11 +1,12 @@
 //! `smal eval`: the deterministic policy (mean action, deterministic gate) of a checkpoint or
 //! of a run directory's newest checkpoint, of whichever algorithm wrote it (SMAL, MADDPG,
-//! C-MADDPG, IC3Net or PS-TRPO); mean ± std of the team return, of each task metric and of the
-//! edge count (0 without a graph), and a per-episode CSV
+//! C-MADDPG, IC3Net or PS-TRPO), or with `--sample` the policy training acts with (sampled
+//! actions and gates: CleanRL's evaluation protocol); mean ± std of the team return, of each
+//! task metric and of the edge count (0 without a graph), and a per-episode CSV
 //! `episode,length,team_return,task/<name>…,edges`.
 
 use super::outln;
-use crate::algos::core::{evaluate, summarize};
+use crate::algos::core::{evaluate_with, summarize, EvalPolicy};
 use crate::algos::registry;
 use crate::visual::{record_algorithm, McapDir};
 use anyhow::Context;
@@ -19,9 +20,13 @@ pub struct EvalArgs {
     /// episodes to run
     #[arg(long, default_value_t = 10)]
     pub episodes: usize,
-    /// seed of the evaluation episodes
+    /// seed of the evaluation episodes (the env streams and, with `--sample`, the noise)
     #[arg(long, default_value_t = 12345)]
     pub seed: u64,
+    /// act with sampled actions and gates (the training distribution; MADDPG: its exploration
+    /// noise at the checkpoint's scale) instead of the mean
+    #[arg(long)]
+    pub sample: bool,
     /// per-episode CSV (default: `eval_<seed>.csv` beside the checkpoint)
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -30,8 +35,27 @@ pub struct EvalArgs {
     pub record: Option<PathBuf>,
 }
 
+/// The policy of a `--sample` flag.
+pub fn policy(sample: bool) -> EvalPolicy {
+    if sample {
+        EvalPolicy::Sample
+    } else {
+        EvalPolicy::Mean
+    }
+}
+
+/// The policy's name in outputs: `mean` or `sample`.
+pub fn policy_name(sample: bool) -> &'static str {
+    if sample {
+        "sample"
+    } else {
+        "mean"
+    }
+}
+
 /// Runs `smal eval`.
 pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
+    let policy = policy(args.sample);
     let ckpt = super::record::checkpoint_of(&args.run)?;
     let mut tr =
         registry::restore(&ckpt).with_context(|| format!("checkpoint {}", ckpt.display()))?;
@@ -46,12 +70,14 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
                 ("algorithm".to_string(), algo.to_string()),
                 ("step".to_string(), step.to_string()),
                 ("seed".to_string(), args.seed.to_string()),
+                ("policy".to_string(), policy_name(args.sample).to_string()),
             ]);
             let mut sink = McapDir::create(dir, &meta)?;
             let rows = record_algorithm(
                 tr.as_mut(),
                 args.episodes,
                 args.seed,
+                policy,
                 false,
                 &mut [&mut sink],
             )
@@ -59,7 +85,7 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
             recorded = Some(sink.written);
             summarize(tr.task_metrics(), &rows)
         }
-        None => evaluate(tr.as_mut(), args.episodes, args.seed)?,
+        None => evaluate_with(tr.as_mut(), args.episodes, args.seed, policy)?,
     };
     let out = args.out.clone().unwrap_or_else(|| {
         ckpt.parent()
@@ -87,7 +113,11 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
         csv.push_str(&format!(",{e:?},{f}\n"));
     }
     crate::record::atomic_write(&out, csv.as_bytes())?;
-    outln!("{algo} checkpoint {} (step {step})", ckpt.display());
+    outln!(
+        "{algo} checkpoint {} (step {step}), {} policy",
+        ckpt.display(),
+        policy_name(args.sample)
+    );
     outln!(
         "return {:.4} ± {:.4}   edges {:.3} ± {:.3}   over {}",
         ev.return_mean,

@@ -37,7 +37,7 @@ pub enum Command {
     Rollout(rollout::RolloutArgs),
     /// Train SMAL, MADDPG, C-MADDPG or IC3Net on an env (or resume a run).
     Train(train::TrainArgs),
-    /// Evaluate a trained policy (SMAL, MADDPG, C-MADDPG, IC3Net, PS-TRPO) deterministically.
+    /// Evaluate a trained policy (SMAL, MADDPG, C-MADDPG, IC3Net, PS-TRPO): its mean, or sampled.
     Eval(eval::EvalArgs),
     /// Record a trained policy's episodes: an MCAP file for Foxglove and/or a video.
     Record(record::RecordArgs),

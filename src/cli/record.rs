@@ -73,6 +73,9 @@ pub struct RecordArgs {
     /// seed of the episodes (episode k: env stream copy_seed(seed, k), as `smal eval`)
     #[arg(long, default_value_t = 12345)]
     pub seed: u64,
+    /// act with sampled actions and gates (the training distribution), as `smal eval --sample`
+    #[arg(long)]
+    pub sample: bool,
     /// MCAP file to write (open it in Foxglove; channels in docs/recording.md)
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -131,6 +134,10 @@ pub fn run(args: &RecordArgs) -> anyhow::Result<()> {
         ("algorithm".to_string(), tr.name().to_string()),
         ("step".to_string(), tr.counters().step.to_string()),
         ("seed".to_string(), args.seed.to_string()),
+        (
+            "policy".to_string(),
+            super::eval::policy_name(args.sample).to_string(),
+        ),
     ]);
     meta.insert("episodes".into(), args.episodes.to_string());
     let mut mcap = match &args.out {
@@ -144,6 +151,7 @@ pub fn run(args: &RecordArgs) -> anyhow::Result<()> {
         tr.as_mut(),
         args.episodes,
         args.seed,
+        super::eval::policy(args.sample),
         keep_model,
         &mut sinks,
     )

@@ -20,6 +20,7 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 use super::{io_err, paper, sweeps, Budget, Experiment, Result, ENVS, METHODS, TRACE_SEED};
+use crate::algos::core::EvalPolicy;
 use crate::plot::{self, BarSeries, Edge, GraphPanel, Node, PlotSpec, ScatterPoint, ScatterSeries};
 use crate::sweep::collect::{Collection, Group, Stats, FINAL_EPISODES};
 use crate::sweep::Sweep;
@@ -691,7 +692,7 @@ pub fn report(out: &Path, exp: Experiment, budget: Budget) -> Result<Vec<PathBuf
                 let ckpt = crate::record::checkpoints(&run_dir)?.pop().map(|(_, p)| p);
                 if let Some(ckpt) = ckpt {
                     let mut tr = crate::algos::registry::restore(&ckpt)?;
-                    let (_, trace) = tr.eval_trace(TRACE_SEED, 0)?;
+                    let (_, trace) = tr.eval_trace(TRACE_SEED, 0, EvalPolicy::Mean)?;
                     files.push(write(&trace_path, &trace_csv(&trace))?);
                 }
             }

@@ -29,7 +29,7 @@ pub use mcap_file::{McapDir, McapRecorder, RecordingSummary, TOPICS};
 pub use tap::{Tap, Tape};
 pub use video::{CameraChoice, VideoOptions, VideoWriter};
 
-use crate::algos::core::{Algorithm, EpisodeRow, TraceStep};
+use crate::algos::core::{Algorithm, EpisodeRow, EvalPolicy, TraceStep};
 use crate::envs::rollout::{rollout, Episode, Policy};
 use crate::envs::MultiAgentEnv;
 use std::path::PathBuf;
@@ -105,8 +105,8 @@ fn drain(tape: &Arc<Mutex<Tape>>) -> Vec<EpisodeTape> {
     std::mem::take(&mut t.episodes)
 }
 
-/// Plays `episodes` deterministic evaluation episodes of `tr` (episode k on the env stream
-/// `copy_seed(seed, k)`, exactly as [`crate::algos::core::evaluate`]) on a tapped copy of its
+/// Plays `episodes` evaluation episodes of `tr` acting with `policy` (episode k on the env
+/// stream `copy_seed(seed, k)`, exactly as [`crate::algos::core::evaluate_with`]) on a tapped copy of its
 /// env, and hands each to every sink with the graph it acted with (algorithms that record
 /// one). `keep_model` keeps a model copy per episode (videos of MuJoCo envs need it). The
 /// trainer gets its own env back afterwards, whatever happened. Returns the episodes' rows.
@@ -114,6 +114,7 @@ pub fn record_algorithm(
     tr: &mut dyn Algorithm,
     episodes: usize,
     seed: u64,
+    policy: EvalPolicy,
     keep_model: bool,
     sinks: &mut [&mut dyn EpisodeSink],
 ) -> Result<Vec<EpisodeRow>> {
@@ -123,7 +124,7 @@ pub fn record_algorithm(
     let tap = Tap::new(env, keep_model);
     let tape = tap.tape();
     let own = tr.replace_env(Box::new(tap))?;
-    let played = play(tr, episodes, seed, &tape, sinks);
+    let played = play(tr, episodes, seed, policy, &tape, sinks);
     tr.replace_env(own)?;
     played
 }
@@ -132,6 +133,7 @@ fn play(
     tr: &mut dyn Algorithm,
     episodes: usize,
     seed: u64,
+    policy: EvalPolicy,
     tape: &Arc<Mutex<Tape>>,
     sinks: &mut [&mut dyn EpisodeSink],
 ) -> Result<Vec<EpisodeRow>> {
@@ -139,9 +141,9 @@ fn play(
     let spec_name = tr.env_source().0;
     for k in 0..episodes {
         let (row, trace) = if tr.records_graph() {
-            tr.eval_trace(seed, k as u64)?
+            tr.eval_trace(seed, k as u64, policy)?
         } else {
-            (tr.eval_episode(seed, k as u64)?, Vec::new())
+            (tr.eval_episode(seed, k as u64, policy)?, Vec::new())
         };
         let tapes = drain(tape);
         let ep = tapes.last().ok_or_else(|| VisualError::NoView {

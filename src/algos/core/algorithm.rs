@@ -32,10 +32,11 @@ pub trait Algorithm {
     /// Trains to the run's budget, sending rows and checkpoints to `obs` (a final checkpoint
     /// is always written when `obs` wants checkpoints).
     fn train(&mut self, obs: &mut dyn Observer) -> Result<()>;
-    /// Episode `k` of an evaluation with seed `seed` (env stream `copy_seed(seed, k)`), with
-    /// the deterministic policy; the training state (counters, running episode) is left as it
+    /// Episode `k` of an evaluation with seed `seed` (env stream `copy_seed(seed, k)`), acting
+    /// with `policy` (sampled actions and gates draw from a stream of (`seed`, `k`) too); the
+    /// training state (counters, running episode, normalisers, noise streams) is left as it
     /// was.
-    fn eval_episode(&mut self, seed: u64, k: u64) -> Result<EpisodeRow>;
+    fn eval_episode(&mut self, seed: u64, k: u64, policy: EvalPolicy) -> Result<EpisodeRow>;
     /// Whether [`Algorithm::eval_trace`] records a graph (algorithms that infer one).
     fn records_graph(&self) -> bool {
         false
@@ -43,8 +44,13 @@ pub trait Algorithm {
     /// [`Algorithm::eval_episode`] with a record of every step: the agents, their positions
     /// ([`crate::envs::MultiAgentEnv::positions`]) and the edge weights they acted with (the
     /// data of Figure 6). Only algorithms with a graph have one; the default is an error.
-    fn eval_trace(&mut self, seed: u64, k: u64) -> Result<(EpisodeRow, Vec<TraceStep>)> {
-        let _ = (seed, k);
+    fn eval_trace(
+        &mut self,
+        seed: u64,
+        k: u64,
+        policy: EvalPolicy,
+    ) -> Result<(EpisodeRow, Vec<TraceStep>)> {
+        let _ = (seed, k, policy);
         Err(super::AlgoError::config(
             "trace",
             format!(
@@ -52,6 +58,41 @@ pub trait Algorithm {
                 self.name()
             ),
         ))
+    }
+}
+
+/// The policy an evaluation acts with.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum EvalPolicy {
+    /// the deterministic policy: the Gaussian's mean (MADDPG: its actor's action), SMAL's
+    /// deterministic gate, IC3Net's gate open where its probability is above 0.5
+    #[default]
+    Mean,
+    /// the training distribution: sampled actions and gates (MADDPG: its exploration noise at
+    /// the checkpoint's scale), as CleanRL's `ppo_eval.py` evaluates and as training episodes
+    /// act
+    Sample,
+}
+
+/// How an episode's steps act, and whether they learn.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Acting {
+    /// a training episode: sampled actions; normalisers move, rewards are scaled, transitions
+    /// are kept
+    Train,
+    /// an evaluation episode with this policy: nothing the trainer learns from changes
+    Eval(EvalPolicy),
+}
+
+impl Acting {
+    /// Whether the step learns (moves normalisers, scales rewards, keeps transitions).
+    pub fn learns(self) -> bool {
+        self == Acting::Train
+    }
+
+    /// Whether actions and gates are sampled (training, or a sampled evaluation).
+    pub fn samples(self) -> bool {
+        self != Acting::Eval(EvalPolicy::Mean)
     }
 }
 

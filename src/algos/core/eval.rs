@@ -1,10 +1,10 @@
-//! One evaluation loop for every algorithm: deterministic episodes, mean ± std.
+//! One evaluation loop for every algorithm: deterministic (or sampled) episodes, mean ± std.
 
 use super::run::mean_std;
-use super::{Algorithm, Result};
+use super::{Algorithm, EvalPolicy, Result};
 use serde::Serialize;
 
-/// Mean ± std of deterministic evaluation episodes.
+/// Mean ± std of evaluation episodes.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct EvalSummary {
     /// team return per episode
@@ -36,9 +36,19 @@ pub struct EvalSummary {
 /// Runs `episodes` episodes with the deterministic policy, episode k seeded from
 /// `copy_seed(seed, k)`; the trainer's state is left as it was.
 pub fn evaluate(tr: &mut dyn Algorithm, episodes: usize, seed: u64) -> Result<EvalSummary> {
+    evaluate_with(tr, episodes, seed, EvalPolicy::Mean)
+}
+
+/// [`evaluate`] acting with `policy`.
+pub fn evaluate_with(
+    tr: &mut dyn Algorithm,
+    episodes: usize,
+    seed: u64,
+    policy: EvalPolicy,
+) -> Result<EvalSummary> {
     let mut rows = Vec::with_capacity(episodes);
     for k in 0..episodes as u64 {
-        rows.push(tr.eval_episode(seed, k)?);
+        rows.push(tr.eval_episode(seed, k, policy)?);
     }
     Ok(summarize(tr.task_metrics(), &rows))
 }

@@ -17,8 +17,8 @@ pub mod observer;
 pub mod run;
 pub mod spec;
 
-pub use algorithm::{Algorithm, TraceStep};
+pub use algorithm::{Acting, Algorithm, EvalPolicy, TraceStep};
 pub use error::{AlgoError, Result};
-pub use eval::{evaluate, summarize, EvalSummary};
+pub use eval::{evaluate, evaluate_with, summarize, EvalSummary};
 pub use observer::{EpisodeRow, Metrics, NullObserver, Observer, UpdateRow};
 pub use spec::{Counters, NoExtra, RunSpec};

@@ -7,7 +7,7 @@ use super::config::Ic3netConfig;
 use super::train::{RunSpec, Trainer, UPDATE_COLUMNS};
 use super::Result;
 use crate::algos::core::algorithm::common_algorithm_methods;
-use crate::algos::core::{Algorithm, EpisodeRow, NullObserver, TraceStep};
+use crate::algos::core::{Algorithm, EpisodeRow, EvalPolicy, NullObserver, TraceStep};
 use crate::algos::registry::{BenchFigure, Entry, Trainable};
 
 /// The registry entry.
@@ -24,10 +24,10 @@ impl Algorithm for Trainer {
     }
     common_algorithm_methods!(UPDATE_COLUMNS);
     /// `edges` are the mean ordered talking pairs per step.
-    fn eval_episode(&mut self, seed: u64, k: u64) -> Result<EpisodeRow> {
+    fn eval_episode(&mut self, seed: u64, k: u64, policy: EvalPolicy) -> Result<EpisodeRow> {
         let saved = self.counters.clone();
         self.counters.episode = k;
-        let row = self.eval_row(seed);
+        let row = self.eval_row(seed, policy);
         self.counters = saved;
         row
     }
@@ -36,9 +36,14 @@ impl Algorithm for Trainer {
     }
     /// As `eval_episode`, recording before each step the agents, their positions, the gated
     /// comm kernel as edge weights and the hidden states sent and received.
-    fn eval_trace(&mut self, seed: u64, k: u64) -> Result<(EpisodeRow, Vec<TraceStep>)> {
+    fn eval_trace(
+        &mut self,
+        seed: u64,
+        k: u64,
+        policy: EvalPolicy,
+    ) -> Result<(EpisodeRow, Vec<TraceStep>)> {
         self.trace = Some(Vec::new());
-        let row = self.eval_episode(seed, k);
+        let row = self.eval_episode(seed, k, policy);
         let trace = self.trace.take().unwrap_or_default();
         Ok((row?, trace))
     }

@@ -23,7 +23,9 @@ use super::Result;
 use crate::algos::core::memory::{self, RECORD_OVERHEAD};
 use crate::algos::core::normalize::{RewardScale, RunningStats};
 use crate::algos::core::AlgoError;
-use crate::algos::core::{EpisodeRow, Metrics, NullObserver, Observer, UpdateRow};
+use crate::algos::core::{
+    Acting, EpisodeRow, EvalPolicy, Metrics, NullObserver, Observer, UpdateRow,
+};
 use crate::envs::vec::copy_seed;
 use crate::envs::{registry, AgentId, MultiAgentEnv};
 use crate::nn::activation::sigmoid;
@@ -161,7 +163,12 @@ impl Trainer {
         let mut batch = Vec::new();
         let (mut n, mut cut) = (0usize, false);
         while n < cfg.batch_steps && self.counters.step < total {
-            let ep = self.episode(self.spec.seed, total - self.counters.step, false, obs)?;
+            let ep = self.episode(
+                self.spec.seed,
+                total - self.counters.step,
+                Acting::Train,
+                obs,
+            )?;
             n += ep.seq.len();
             cut |= ep.cut;
             // --- log: episode ---
@@ -192,14 +199,14 @@ impl Trainer {
     }
 
     /// Runs one episode (`counters.episode`, seeded from (`seed`, episode)) for at most
-    /// `limit` env steps with the current parameters: sampled actions and gates, or (if
-    /// `deterministic`) the Gaussian mean and the gate `sigmoid(ℓ) > 0.5`. Counts env steps
-    /// into `counters.step` and reports progress to `obs`.
+    /// `limit` env steps with the current parameters: sampled actions and gates, or (an
+    /// evaluation with the mean policy) the Gaussian mean and the gate `sigmoid(ℓ) > 0.5`.
+    /// Counts env steps into `counters.step` and reports progress to `obs`.
     fn episode(
         &mut self,
         seed: u64,
         limit: u64,
-        deterministic: bool,
+        acting: Acting,
         obs: &mut dyn Observer,
     ) -> Result<Collected> {
         let (m, od, ad, hd) = (self.slots, self.net.obs, self.net.act, self.net.hidden);
@@ -229,7 +236,7 @@ impl Trainer {
             let (ids, mut o) = (last.alive.clone(), last.obs.clone());
             // normalised observations; the stats take these in first while training
             if let Some(st) = &mut self.obs_norm {
-                if !deterministic {
+                if acting.learns() {
                     st.update(&o);
                 }
                 o = st.normalise(&o);
@@ -265,19 +272,19 @@ impl Trainer {
                 let s = id as usize;
                 for q in 0..ad {
                     let mu = cache.mean[(q, s)] as f64;
-                    let a = if deterministic {
-                        mu
-                    } else {
+                    let a = if acting.samples() {
                         normal_rsample(mu, log_std[q], standard_normal(&mut rng))
+                    } else {
+                        mu
                     };
                     action[(q, s)] = a as f32;
                     flat.push(action[(q, s)] as f64);
                 }
                 let p = sigmoid(cache.logit[(0, s)] as f64);
-                let talk = if deterministic {
-                    p > 0.5
-                } else {
+                let talk = if acting.samples() {
                     rng.random::<f64>() < p
+                } else {
+                    p > 0.5
                 };
                 gate[s] = if talk { 1.0 } else { 0.0 };
             }
@@ -288,8 +295,8 @@ impl Trainer {
             let step = self.env.step(&flat)?;
             // the rewards learned from: by the running return spread (which moves only while
             // training) or times a fixed factor
-            let learned = match (&mut self.reward_scale, deterministic) {
-                (Some(rs), false) => {
+            let learned = match (&mut self.reward_scale, acting.learns()) {
+                (Some(rs), true) => {
                     let slots: Vec<usize> = step.acted.iter().map(|&id| id as usize).collect();
                     rs.scale(&slots, &step.reward, &step.terminated)
                 }
@@ -471,10 +478,13 @@ impl Trainer {
         Ok(row)
     }
 
-    /// One deterministic episode (Gaussian mean, gate `sigmoid(ℓ) > 0.5`) of the env stream
-    /// `copy_seed(seed, counters.episode)`, recording nothing for training.
-    pub(super) fn eval_row(&mut self, seed: u64) -> Result<EpisodeRow> {
-        Ok(self.episode(seed, u64::MAX, true, &mut NullObserver)?.row)
+    /// One evaluation episode with `policy` (the mean: Gaussian mean, gate `sigmoid(ℓ) >
+    /// 0.5`) of the env stream `copy_seed(seed, counters.episode)`, recording nothing for
+    /// training.
+    pub(super) fn eval_row(&mut self, seed: u64, policy: EvalPolicy) -> Result<EpisodeRow> {
+        Ok(self
+            .episode(seed, u64::MAX, Acting::Eval(policy), &mut NullObserver)?
+            .row)
     }
 
     fn slot_of(&self, id: AgentId) -> Result<usize> {

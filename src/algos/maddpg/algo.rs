@@ -7,7 +7,7 @@ use super::config::MaddpgConfig;
 use super::train::{RunSpec, Trainer, UPDATE_COLUMNS};
 use super::Result;
 use crate::algos::core::algorithm::common_algorithm_methods;
-use crate::algos::core::{Algorithm, EpisodeRow};
+use crate::algos::core::{Acting, Algorithm, EpisodeRow, EvalPolicy};
 use crate::algos::registry::{BenchFigure, Entry, Trainable};
 
 /// The `maddpg` entry.
@@ -31,12 +31,13 @@ impl Algorithm for Trainer {
         self.spec.algo_name()
     }
     common_algorithm_methods!(UPDATE_COLUMNS);
-    /// The Gaussian mean, or tanh without noise; `edges` 0 (no graph).
-    fn eval_episode(&mut self, seed: u64, k: u64) -> Result<EpisodeRow> {
+    /// The Gaussian mean, or tanh without noise (sampled: the exploration noise at the
+    /// checkpoint's scale); `edges` 0 (no graph).
+    fn eval_episode(&mut self, seed: u64, k: u64, policy: EvalPolicy) -> Result<EpisodeRow> {
         let saved = self.counters.clone();
         self.counters.episode = k;
         self.start_episode(seed)?;
-        while !self.env_step(true)?.1 {}
+        while !self.env_step(Acting::Eval(policy))?.1 {}
         let row = self.finish_episode();
         self.counters = saved;
         Ok(row)

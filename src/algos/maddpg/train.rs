@@ -26,7 +26,7 @@ use super::Result;
 use crate::algos::core::memory::{self, RECORD_OVERHEAD};
 use crate::algos::core::normalize::RunningStats;
 use crate::algos::core::AlgoError;
-use crate::algos::core::{EpisodeRow, Metrics, Observer, UpdateRow};
+use crate::algos::core::{Acting, EpisodeRow, Metrics, Observer, UpdateRow};
 use crate::algos::replay::{Replay, StepRecord};
 use crate::envs::vec::copy_seed;
 use crate::envs::{registry, AgentId, MultiAgentEnv};
@@ -153,7 +153,7 @@ impl Trainer {
                 self.start_episode(self.spec.seed)?;
             }
             // --- act, env step ---
-            let (rec, done) = self.env_step(false)?;
+            let (rec, done) = self.env_step(Acting::Train)?;
             // --- store ---
             self.replay.push(rec);
             self.counters.step += 1;
@@ -446,7 +446,9 @@ impl Trainer {
     }
 
     /// The actions of the alive agents, (n_alive·act) row-major in alive order.
-    fn act(&mut self, alive: &[AgentId], obs: &[f64], deterministic: bool) -> Result<Vec<f64>> {
+    /// Sampled (`sample`: the Gaussian modes' noise, the tanh mode's OU noise at the current
+    /// scale) or deterministic.
+    fn act(&mut self, alive: &[AgentId], obs: &[f64], sample: bool) -> Result<Vec<f64>> {
         let d = self.arch.dims.clone();
         let mode = self.arch.cfg.actor;
         let scale = self.noise_scale();
@@ -486,13 +488,13 @@ impl Trainer {
                 .actor
                 .predict(&self.groups[g].actor, &work.act_in, &mut work.act)?;
             let rng = self.ep.rng.as_mut().expect("episode rng");
-            let eps = match (mode, deterministic) {
-                (ActorMode::Gaussian | ActorMode::Squashed, false) => {
+            let eps = match (mode, sample) {
+                (ActorMode::Gaussian | ActorMode::Squashed, true) => {
                     DMatrix::from_fn(d.group_act, 1, |_, _| standard_normal(rng) as f32)
                 }
                 _ => DMatrix::zeros(d.group_act, 1),
             };
-            let a = head_action(mode, p, &eps, deterministic);
+            let a = head_action(mode, p, &eps, !sample);
             for (k, &id) in alive.iter().enumerate() {
                 let s = id as usize;
                 let at = if self.arch.cfg.centralised {
@@ -504,7 +506,7 @@ impl Trainer {
                 };
                 for q in 0..d.act {
                     let mut v = a[(at + q, 0)] as f64;
-                    if mode == ActorMode::Tanh && !deterministic {
+                    if mode == ActorMode::Tanh && sample {
                         // OU exploration, clamped to the action box
                         let x = &mut self.ep.ou[s * d.act + q];
                         *x += theta * (0.0 - *x) + sigma * standard_normal(rng);
@@ -518,7 +520,7 @@ impl Trainer {
     }
 
     /// One env step of the running episode; returns the record and whether the episode ended.
-    pub(super) fn env_step(&mut self, deterministic: bool) -> Result<(StepRecord<()>, bool)> {
+    pub(super) fn env_step(&mut self, acting: Acting) -> Result<(StepRecord<()>, bool)> {
         let d = self.arch.dims.clone();
         let last = self.env.last();
         let acted = last.alive.clone();
@@ -526,14 +528,14 @@ impl Trainer {
         // --- act --- on the normalised observations; the stats move only while training
         let obs_in = match &mut self.obs_norm {
             Some(st) => {
-                if !deterministic {
+                if acting.learns() {
                     st.update(&obs);
                 }
                 Cow::Owned(st.normalise(&obs))
             }
             None => Cow::Borrowed(&obs[..]),
         };
-        let actions = self.act(&acted, &obs_in, deterministic)?;
+        let actions = self.act(&acted, &obs_in, acting.samples())?;
         // --- env step ---
         let step = self.env.step(&actions)?.clone();
         self.check_ids(&step.alive)?;

@@ -7,7 +7,7 @@ use super::config::{Learner, SmalConfig};
 use super::train::{RunSpec, Trainer, UPDATE_COLUMNS};
 use super::Result;
 use crate::algos::core::algorithm::common_algorithm_methods;
-use crate::algos::core::{Algorithm, EpisodeRow, TraceStep};
+use crate::algos::core::{Acting, Algorithm, EpisodeRow, EvalPolicy, TraceStep};
 use crate::algos::registry::{BenchFigure, Entry, Trainable};
 
 /// The registry entry.
@@ -19,12 +19,12 @@ impl Algorithm for Trainer {
         "smal"
     }
     common_algorithm_methods!(UPDATE_COLUMNS);
-    /// Mean action, deterministic gate.
-    fn eval_episode(&mut self, seed: u64, k: u64) -> Result<EpisodeRow> {
+    /// Mean action and deterministic gate, or both sampled.
+    fn eval_episode(&mut self, seed: u64, k: u64, policy: EvalPolicy) -> Result<EpisodeRow> {
         let saved = self.counters.clone();
         self.counters.episode = k;
-        self.start_episode(seed, true)?;
-        while !self.env_step(true)?.1 {}
+        self.start_episode(seed, Acting::Eval(policy))?;
+        while !self.env_step(Acting::Eval(policy))?.1 {}
         let row = self.finish_episode();
         self.counters = saved;
         Ok(row)
@@ -35,14 +35,19 @@ impl Algorithm for Trainer {
 
     /// As `eval_episode`, recording before each step the agents, their positions and the
     /// edges v they act with.
-    fn eval_trace(&mut self, seed: u64, k: u64) -> Result<(EpisodeRow, Vec<TraceStep>)> {
+    fn eval_trace(
+        &mut self,
+        seed: u64,
+        k: u64,
+        policy: EvalPolicy,
+    ) -> Result<(EpisodeRow, Vec<TraceStep>)> {
         let saved = self.counters.clone();
         self.counters.episode = k;
-        self.start_episode(seed, true)?;
+        self.start_episode(seed, Acting::Eval(policy))?;
         let mut trace = Vec::new();
         loop {
             trace.push(self.trace_step(trace.len()));
-            if self.env_step(true)?.1 {
+            if self.env_step(Acting::Eval(policy))?.1 {
                 break;
             }
         }

@@ -25,7 +25,7 @@ use super::networks::{build, messages, shared_rewards, Arch, Layout, PolicyHead,
 use super::Result;
 use crate::algos::core::memory::{self, RECORD_OVERHEAD};
 use crate::algos::core::normalize::{RewardScale, RunningStats};
-use crate::algos::core::{EpisodeRow, Metrics, Observer, UpdateRow};
+use crate::algos::core::{Acting, EpisodeRow, Metrics, Observer, UpdateRow};
 use crate::algos::replay::{Replay, StepRecord};
 use crate::algos::returns::gae;
 use crate::envs::vec::copy_seed;
@@ -175,10 +175,10 @@ impl Trainer {
         self.last_time = Some((Instant::now(), self.counters.step));
         while self.counters.step < total && !self.counters.extra.converged {
             if !self.ep.running {
-                self.start_episode(self.spec.seed, false)?;
+                self.start_episode(self.spec.seed, Acting::Train)?;
             }
             // --- rollout ---
-            let (rec, done) = self.env_step(false)?;
+            let (rec, done) = self.env_step(Acting::Train)?;
             // --- store ---
             let seq = self.replay.push(rec);
             self.ep.prev_seq = Some(seq);
@@ -671,7 +671,7 @@ impl Trainer {
     }
 
     /// Resets the env for episode `counters.episode` with its own seed stream.
-    pub(super) fn start_episode(&mut self, seed: u64, deterministic: bool) -> Result<()> {
+    pub(super) fn start_episode(&mut self, seed: u64, acting: Acting) -> Result<()> {
         let step = self.env.reset(copy_seed(seed, self.counters.episode))?;
         let ids = step.alive.clone();
         let d = self.arch.dims.clone();
@@ -692,21 +692,21 @@ impl Trainer {
         // G_0 is all ones; the first graph is inferred from it at once
         self.ep.g_src = Arch::dense(n);
         self.ep.h_src = self.ep.h.clone();
-        self.infer(deterministic)?;
+        self.infer(acting.samples())?;
         self.ep.mbar = self.received(&self.ep.m, &self.ep.v);
         self.counters.episode += 1;
         Ok(())
     }
 
     /// One env step of the running episode; returns the record and whether the episode ended.
-    pub(super) fn env_step(&mut self, deterministic: bool) -> Result<(SmalRecord, bool)> {
+    pub(super) fn env_step(&mut self, acting: Acting) -> Result<(SmalRecord, bool)> {
         let d = self.arch.dims.clone();
         let cfg = self.arch.cfg.clone();
         let n = self.ep.ids.len();
         let od = self.env.spec().obs_dim;
         let mut obs64 = self.env.last().obs.clone();
         if let Some(st) = &mut self.obs_norm {
-            if !deterministic {
+            if acting.learns() {
                 st.update(&obs64);
             }
             obs64 = st.normalise(&obs64);
@@ -725,7 +725,7 @@ impl Trainer {
             let rng = self.ep.rng.as_mut().expect("episode rng");
             DMatrix::from_fn(d.act, n, |_, _| standard_normal(rng) as f32)
         };
-        let head = PolicyHead::sample(&out, &eps, deterministic, self.arch.cfg.log_std())?;
+        let head = PolicyHead::sample(&out, &eps, !acting.samples(), self.arch.cfg.log_std())?;
         let bound = self.arch.cfg.action_bound;
         let clipped;
         let a = match bound {
@@ -783,15 +783,15 @@ impl Trainer {
             self.ep.ids = alive.clone();
             self.ep.g_src = g_prev;
             self.ep.h_src = h_next.clone();
-            self.infer(deterministic)?;
+            self.infer(acting.samples())?;
             self.ep.since_infer = 0;
         } else {
             self.ep.ids = alive.clone();
         }
         let mbar_next = self.received(&m_next, &self.ep.v);
         // --- store: the transition of every agent that acted (rewards scaled when asked) ---
-        let rewards = match (&mut self.reward_scale, deterministic) {
-            (Some(rs), false) => {
+        let rewards = match (&mut self.reward_scale, acting.learns()) {
+            (Some(rs), true) => {
                 let slots: Vec<usize> = acted.iter().map(|&id| id as usize).collect();
                 rs.scale(&slots, &step.reward, &step.terminated)
             }
@@ -892,9 +892,9 @@ impl Trainer {
         }
     }
 
-    /// Infers the graph over the episode's current agents from (h_src, g_src), stochastic
-    /// (training) or deterministic.
-    fn infer(&mut self, deterministic: bool) -> Result<()> {
+    /// Infers the graph over the episode's current agents from (h_src, g_src), with the
+    /// stochastic gate (`sample`) or the deterministic one.
+    fn infer(&mut self, sample: bool) -> Result<()> {
         let n = self.ep.ids.len();
         if self.arch.cfg.graph == GraphKind::Mean || n < 2 {
             self.ep.v = Arch::dense(n);
@@ -909,7 +909,7 @@ impl Trainer {
             &layout,
             &self.ep.h_src,
             std::slice::from_ref(&self.ep.g_src),
-            (!deterministic).then_some(noise.as_slice()),
+            sample.then_some(noise.as_slice()),
         )?;
         self.ep.v = ef.v[0].clone();
         self.ep.gate_noise = noise;

@@ -7,7 +7,7 @@ use super::config::TrpoConfig;
 use super::train::{RunSpec, Trainer, UPDATE_COLUMNS};
 use super::Result;
 use crate::algos::core::algorithm::common_algorithm_methods;
-use crate::algos::core::{Algorithm, EpisodeRow, NullObserver};
+use crate::algos::core::{Acting, Algorithm, EpisodeRow, EvalPolicy, NullObserver};
 use crate::algos::registry::{BenchFigure, Entry, Trainable};
 
 /// The registry entry.
@@ -23,12 +23,13 @@ impl Algorithm for Trainer {
         "trpo"
     }
     common_algorithm_methods!(UPDATE_COLUMNS);
-    /// The Gaussian mean, cut at `max_path`; nothing is recorded for training; `edges` 0.
-    fn eval_episode(&mut self, seed: u64, k: u64) -> Result<EpisodeRow> {
+    /// The Gaussian mean (or a sample), cut at `max_path`; nothing is recorded for training;
+    /// `edges` 0.
+    fn eval_episode(&mut self, seed: u64, k: u64, policy: EvalPolicy) -> Result<EpisodeRow> {
         let saved = self.counters.clone();
         self.counters.episode = k;
         self.start_episode(seed)?;
-        while !self.env_step(true, false)?.1 {}
+        while !self.env_step(Acting::Eval(policy))?.1 {}
         let row = self.finish_episode();
         self.counters = saved;
         self.clear_episode();

@@ -37,7 +37,7 @@ use super::Result;
 use crate::algos::core::memory::{self, RECORD_OVERHEAD};
 use crate::algos::core::normalize::{RewardScale, RunningStats};
 use crate::algos::core::AlgoError;
-use crate::algos::core::{EpisodeRow, Metrics, Observer, UpdateRow};
+use crate::algos::core::{Acting, EpisodeRow, Metrics, Observer, UpdateRow};
 use crate::algos::returns::gae;
 use crate::envs::vec::copy_seed;
 use crate::envs::{registry, AgentId, MultiAgentEnv, Step};
@@ -202,7 +202,7 @@ impl Trainer {
                 self.cut_open_paths();
                 break false;
             }
-            let (n, ended) = self.env_step(false, true)?;
+            let (n, ended) = self.env_step(Acting::Train)?;
             self.counters.step += 1;
             self.counters.extra.agent_steps += n as u64;
             agent_steps += n;
@@ -391,6 +391,7 @@ impl Trainer {
         }
         self.ep = Episode {
             running: true,
+            seed,
             terms: vec![0.0; self.env.spec().reward_terms.len()],
             task: vec![0.0; self.env.spec().task_metrics.len()],
             first_alive: alive,
@@ -400,9 +401,11 @@ impl Trainer {
         Ok(())
     }
 
-    /// One env step of the running episode; `record` appends to the open paths. Returns the
-    /// number of agents that acted and whether the episode ended (env end or `max_path`).
-    pub(super) fn env_step(&mut self, deterministic: bool, record: bool) -> Result<(usize, bool)> {
+    /// One env step of the running episode; a training step appends to the open paths.
+    /// Returns the number of agents that acted and whether the episode ended (env end or
+    /// `max_path`).
+    pub(super) fn env_step(&mut self, acting: Acting) -> Result<(usize, bool)> {
+        let record = acting.learns();
         let d = self.arch.dims.clone();
         let cfg = self.arch.cfg.clone();
         let last = self.env.last();
@@ -412,7 +415,7 @@ impl Trainer {
         if record && self.obs_norm.is_some() {
             self.pending_obs.push(obs.clone());
         }
-        let (actions, recs) = self.act(&acted, &obs, deterministic)?;
+        let (actions, recs) = self.act(&acted, &obs, acting.samples())?;
         // --- rollout: env step ---
         let step = self.env.step(&actions)?.clone();
         self.check_ids(&step.alive)?;
@@ -559,7 +562,7 @@ impl Trainer {
         &mut self,
         alive: &[AgentId],
         obs: &[f64],
-        deterministic: bool,
+        sample: bool,
     ) -> Result<(Vec<f64>, Vec<(AgentId, Vec<f32>, Vec<f32>)>)> {
         let d = self.arch.dims.clone();
         let cfg = self.arch.cfg.clone();
@@ -593,10 +596,10 @@ impl Trainer {
                     };
                     for q in 0..d.act {
                         let (m, ls) = (p.mean[(at + q, c)], p.log_std_col[(at + q, 0)]);
-                        let eps = if deterministic {
-                            0.0
-                        } else {
+                        let eps = if sample {
                             standard_normal(self.agent_rng(id)) as f32
+                        } else {
+                            0.0
                         };
                         let a = normal_rsample(m, ls, eps);
                         u[at + q] = a;
@@ -673,7 +676,7 @@ impl Trainer {
 
     /// The agent's noise stream in the running episode.
     fn agent_rng(&mut self, id: AgentId) -> &mut ChaCha8Rng {
-        let (seed, ep) = (self.spec.seed, self.counters.episode - 1);
+        let (seed, ep) = (self.ep.seed, self.counters.episode - 1);
         self.ep.rngs.entry(id).or_insert_with(|| {
             ChaCha8Rng::seed_from_u64(copy_seed(
                 copy_seed(seed ^ 0x7F90_5EED_0000_0001, ep),
@@ -715,7 +718,9 @@ impl Trainer {
 #[derive(Clone, Debug, Default)]
 struct Episode {
     running: bool,
-    /// one noise stream per agent id, seeded by (run seed, episode, id)
+    /// the seed of the episode's streams (the run's seed while training, an evaluation's own)
+    seed: u64,
+    /// one noise stream per agent id, seeded by (`seed`, episode, id)
     rngs: BTreeMap<AgentId, ChaCha8Rng>,
     /// open paths by agent id (centralised: key 0)
     open: BTreeMap<AgentId, Path>,
