@@ -44,12 +44,7 @@ pub trait Algorithm {
     /// [`Algorithm::eval_episode`] with a record of every step: the agents, their positions
     /// ([`crate::envs::MultiAgentEnv::positions`]) and the edge weights they acted with (the
     /// data of Figure 6). Only algorithms with a graph have one; the default is an error.
-    fn eval_trace(
-        &mut self,
-        seed: u64,
-        k: u64,
-        policy: EvalPolicy,
-    ) -> Result<(EpisodeRow, Vec<TraceStep>)> {
+    fn eval_trace(&mut self, seed: u64, k: u64, policy: EvalPolicy) -> Result<Traced> {
         let _ = (seed, k, policy);
         Err(super::AlgoError::config(
             "trace",
@@ -60,6 +55,9 @@ pub trait Algorithm {
         ))
     }
 }
+
+/// An evaluation episode's row and the record of its steps ([`Algorithm::eval_trace`]).
+pub type Traced = (EpisodeRow, Vec<TraceStep>);
 
 /// The policy an evaluation acts with.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]

@@ -17,7 +17,7 @@ pub mod observer;
 pub mod run;
 pub mod spec;
 
-pub use algorithm::{Acting, Algorithm, EvalPolicy, TraceStep};
+pub use algorithm::{Acting, Algorithm, EvalPolicy, TraceStep, Traced};
 pub use error::{AlgoError, Result};
 pub use eval::{evaluate, evaluate_with, summarize, EvalSummary};
 pub use observer::{EpisodeRow, Metrics, NullObserver, Observer, UpdateRow};

@@ -7,7 +7,7 @@ use super::config::Ic3netConfig;
 use super::train::{RunSpec, Trainer, UPDATE_COLUMNS};
 use super::Result;
 use crate::algos::core::algorithm::common_algorithm_methods;
-use crate::algos::core::{Algorithm, EpisodeRow, EvalPolicy, NullObserver, TraceStep};
+use crate::algos::core::{Algorithm, EpisodeRow, EvalPolicy, NullObserver, Traced};
 use crate::algos::registry::{BenchFigure, Entry, Trainable};
 
 /// The registry entry.
@@ -36,12 +36,7 @@ impl Algorithm for Trainer {
     }
     /// As `eval_episode`, recording before each step the agents, their positions, the gated
     /// comm kernel as edge weights and the hidden states sent and received.
-    fn eval_trace(
-        &mut self,
-        seed: u64,
-        k: u64,
-        policy: EvalPolicy,
-    ) -> Result<(EpisodeRow, Vec<TraceStep>)> {
+    fn eval_trace(&mut self, seed: u64, k: u64, policy: EvalPolicy) -> Result<Traced> {
         self.trace = Some(Vec::new());
         let row = self.eval_episode(seed, k, policy);
         let trace = self.trace.take().unwrap_or_default();

@@ -7,7 +7,7 @@ use super::config::{Learner, SmalConfig};
 use super::train::{RunSpec, Trainer, UPDATE_COLUMNS};
 use super::Result;
 use crate::algos::core::algorithm::common_algorithm_methods;
-use crate::algos::core::{Acting, Algorithm, EpisodeRow, EvalPolicy, TraceStep};
+use crate::algos::core::{Acting, Algorithm, EpisodeRow, EvalPolicy, Traced};
 use crate::algos::registry::{BenchFigure, Entry, Trainable};
 
 /// The registry entry.
@@ -35,12 +35,7 @@ impl Algorithm for Trainer {
 
     /// As `eval_episode`, recording before each step the agents, their positions and the
     /// edges v they act with.
-    fn eval_trace(
-        &mut self,
-        seed: u64,
-        k: u64,
-        policy: EvalPolicy,
-    ) -> Result<(EpisodeRow, Vec<TraceStep>)> {
+    fn eval_trace(&mut self, seed: u64, k: u64, policy: EvalPolicy) -> Result<Traced> {
         let saved = self.counters.clone();
         self.counters.episode = k;
         self.start_episode(seed, Acting::Eval(policy))?;
