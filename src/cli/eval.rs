@@ -44,15 +44,6 @@ pub fn policy(sample: bool) -> EvalPolicy {
     }
 }
 
-/// The policy's name in outputs: `mean` or `sample`.
-pub fn policy_name(sample: bool) -> &'static str {
-    if sample {
-        "sample"
-    } else {
-        "mean"
-    }
-}
-
 /// Runs `smal eval`.
 pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
     let policy = policy(args.sample);
@@ -70,7 +61,7 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
                 ("algorithm".to_string(), algo.to_string()),
                 ("step".to_string(), step.to_string()),
                 ("seed".to_string(), args.seed.to_string()),
-                ("policy".to_string(), policy_name(args.sample).to_string()),
+                ("policy".to_string(), policy.name().to_string()),
             ]);
             let mut sink = McapDir::create(dir, &meta)?;
             let rows = record_algorithm(
@@ -116,7 +107,7 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
     outln!(
         "{algo} checkpoint {} (step {step}), {} policy",
         ckpt.display(),
-        policy_name(args.sample)
+        policy.name()
     );
     outln!(
         "return {:.4} ± {:.4}   edges {:.3} ± {:.3}   over {}",

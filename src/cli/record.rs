@@ -136,7 +136,7 @@ pub fn run(args: &RecordArgs) -> anyhow::Result<()> {
         ("seed".to_string(), args.seed.to_string()),
         (
             "policy".to_string(),
-            super::eval::policy_name(args.sample).to_string(),
+            super::eval::policy(args.sample).name().to_string(),
         ),
     ]);
     meta.insert("episodes".into(), args.episodes.to_string());

@@ -72,6 +72,16 @@ pub enum EvalPolicy {
     Sample,
 }
 
+impl EvalPolicy {
+    /// The policy's name in outputs: `mean` or `sample`.
+    pub fn name(self) -> &'static str {
+        match self {
+            EvalPolicy::Mean => "mean",
+            EvalPolicy::Sample => "sample",
+        }
+    }
+}
+
 /// How an episode's steps act, and whether they learn.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Acting {
