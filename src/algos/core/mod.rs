@@ -9,6 +9,7 @@
 
 pub mod algorithm;
 pub mod config;
+pub mod divergence;
 pub mod error;
 pub mod eval;
 pub mod memory;

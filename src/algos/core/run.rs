@@ -10,6 +10,7 @@
 
 use std::path::{Path, PathBuf};
 
+use super::divergence::DivergenceWatch;
 use super::{AlgoError, Algorithm, EpisodeRow, Observer, Result, UpdateRow};
 use crate::record::metrics::{fmt_f64, CsvWriter};
 use crate::record::{self, RecordError};
@@ -215,6 +216,8 @@ struct RunFiles<'p> {
     task_names: Vec<String>,
     /// the physics-fault warning was shown
     warned_fault: bool,
+    /// the value-fitting losses, for the divergence warning
+    divergence: DivergenceWatch,
 }
 
 impl Observer for RunFiles<'_> {
@@ -251,6 +254,9 @@ impl Observer for RunFiles<'_> {
         row.extend(r.metrics.0.iter().map(|&(_, v)| fmt_f64(v)));
         row.push(format!("{:.1}", r.sps));
         self.updates.row(&row)?;
+        for d in self.divergence.observe(&r.metrics) {
+            self.progress.line(&d.message(r.update, r.step));
+        }
         self.last_sps = r.sps;
         Ok(())
     }
@@ -351,6 +357,7 @@ pub fn drive(
         log_every: tr.log_every(),
         task_names,
         warned_fault: false,
+        divergence: DivergenceWatch::new(),
     };
     tr.train(&mut files)
 }
