@@ -126,6 +126,7 @@ pub fn run(args: &RecordArgs) -> anyhow::Result<()> {
     if args.episodes == 0 {
         anyhow::bail!("--episodes: record at least 1 episode");
     }
+    let policy = super::eval::policy(args.sample);
     let ckpt = checkpoint_of(&args.run)?;
     let mut tr = registry::restore(&ckpt).with_context(|| format!("load {}", ckpt.display()))?;
     let mut meta = BTreeMap::from([
@@ -134,10 +135,7 @@ pub fn run(args: &RecordArgs) -> anyhow::Result<()> {
         ("algorithm".to_string(), tr.name().to_string()),
         ("step".to_string(), tr.counters().step.to_string()),
         ("seed".to_string(), args.seed.to_string()),
-        (
-            "policy".to_string(),
-            super::eval::policy(args.sample).name().to_string(),
-        ),
+        ("policy".to_string(), policy.name().to_string()),
     ]);
     meta.insert("episodes".into(), args.episodes.to_string());
     let mut mcap = match &args.out {
@@ -151,7 +149,7 @@ pub fn run(args: &RecordArgs) -> anyhow::Result<()> {
         tr.as_mut(),
         args.episodes,
         args.seed,
-        super::eval::policy(args.sample),
+        policy,
         keep_model,
         &mut sinks,
     )
