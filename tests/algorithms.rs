@@ -1272,6 +1272,8 @@ fn smal_starts_from_the_envs_preset_unless_the_table_names_one() {
     ] {
         let c = SmalConfig::from_table_for(&table(""), env).unwrap();
         assert_eq!((c.learner, c.gamma), want, "{env}");
+        // PPO's value clipping, off on Multi-Walker only (docs/results.md, tuning record)
+        assert_eq!(c.pg.clip_value, env != "multiwalker", "{env}");
     }
     // the CLI saves the env's preset in the run's config.toml
     let tmp = tempfile::tempdir().unwrap();

@@ -487,11 +487,19 @@ impl SmalConfig {
         }
     }
 
-    /// Multi-Walker's preset: the learning defaults (see `docs/results.md`, tuning record).
+    /// Multi-Walker's preset: the learning defaults without PPO's value clipping
+    /// (`pg.clip_value = false`; "What Matters in On-Policy RL", Andrychowicz et al. 2021,
+    /// found that it hurts too). The runs with and without it are in `docs/results.md`,
+    /// tuning record.
     pub fn multiwalker() -> Self {
+        let learning = Self::learning();
         Self {
             preset: Preset::Multiwalker,
-            ..Self::learning()
+            pg: PgConfig {
+                clip_value: false,
+                ..learning.pg
+            },
+            ..learning
         }
     }
 
