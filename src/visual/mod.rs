@@ -108,8 +108,9 @@ fn drain(tape: &Arc<Mutex<Tape>>) -> Vec<EpisodeTape> {
 /// Plays `episodes` evaluation episodes of `tr` acting with `policy` (episode k on the env
 /// stream `copy_seed(seed, k)`, exactly as [`crate::algos::core::evaluate_with`]) on a tapped
 /// copy of its env, and hands each to every sink with the graph it acted with (algorithms
-/// that record one). `keep_model` keeps a model copy per episode (videos of MuJoCo envs need it). The
-/// trainer gets its own env back afterwards, whatever happened. Returns the episodes' rows.
+/// that record one). `keep_model` keeps a model copy per episode (videos of MuJoCo envs need
+/// it). The trainer gets its own env back afterwards, whatever happened. Returns the episodes'
+/// rows.
 pub fn record_algorithm(
     tr: &mut dyn Algorithm,
     episodes: usize,
