@@ -1,12 +1,14 @@
 #!/usr/bin/env bash
 # A learning benchmark (not a test): one algorithm on one env for a fixed budget and 3 seeds
-# (2 at a time, one thread each; JOBS=3: all three at once; SEEDS: a subset), then the
-# deterministic policy of each run evaluated on 10 episodes, against the zero and random
-# policies. Keeps each run's episodes.csv and text curve
+# (2 at a time, one thread each; JOBS=3: all three at once; SEEDS: a subset), then each run
+# evaluated on 10 episodes twice, with the deterministic policy (the mean action: the headline
+# figure, `final_mean`) and with the sampled one (`smal eval --sample`, the training
+# distribution and CleanRL's `ppo_eval.py` protocol: `final_sampled_mean`), against the zero
+# and random policies. Keeps each run's episodes.csv and text curve
 # and writes summary.txt and summary.json (env, algo, steps, seeds, final_mean, final_std and
 # the task metrics by name: the env's `task/<name>` columns, e.g. forward_speed, captures,
 # package_distance, of the last 20 training episodes under "task" and of the evaluation
-# episodes under "task_eval") into OUT_DIR.
+# episodes under "task_eval" and "task_eval_sampled") into OUT_DIR.
 # Usage: scripts/bench_learning.sh ENV STEPS [ALGO] [OUT_DIR] [CONFIG.toml] [NAME]
 #   ALGO: smal (default), maddpg, cmaddpg, ic3net, trpo; CONFIG: a `smal train --config` file;
 #   NAME: the env's name in the summary (default ENV; e.g. ant1 for the single-agent ant).
@@ -34,18 +36,25 @@ one_seed() {
   local seed=$1 dir
   dir=$(ls -d "$runs"/"${env}"__"${algo}"__"${seed}"__* 2>/dev/null | head -1 || true)
   # evaluated: finished; trained (smal train leaves DIR/done) but not evaluated: evaluate
-  if [ -n "$dir" ] && [ -f "$dir/eval.csv" ]; then return 0; fi
-  if [ -n "$dir" ] && [ -f "$dir/done" ]; then
-    :
-  elif [ -n "$dir" ]; then
-    RAYON_NUM_THREADS=1 $smal train --resume "$dir" --steps "$steps" > "$runs/log_$seed.txt" 2>&1
-  else
-    RAYON_NUM_THREADS=1 $smal train --env "$env" --algo "$algo" "${cfg_args[@]}" --steps "$steps" \
-      --seed "$seed" --out "$runs" > "$runs/log_$seed.txt" 2>&1
-    dir=$(ls -d "$runs"/"${env}"__"${algo}"__"${seed}"__* | head -1)
+  if [ -z "$dir" ] || [ ! -f "$dir/eval.csv" ]; then
+    if [ -n "$dir" ] && [ -f "$dir/done" ]; then
+      :
+    elif [ -n "$dir" ]; then
+      RAYON_NUM_THREADS=1 $smal train --resume "$dir" --steps "$steps" > "$runs/log_$seed.txt" 2>&1
+    else
+      RAYON_NUM_THREADS=1 $smal train --env "$env" --algo "$algo" "${cfg_args[@]}" --steps "$steps" \
+        --seed "$seed" --out "$runs" > "$runs/log_$seed.txt" 2>&1
+      dir=$(ls -d "$runs"/"${env}"__"${algo}"__"${seed}"__* | head -1)
+    fi
+    $smal eval "$dir" --episodes 10 --seed 1000 --out "$dir/eval.tmp.csv" > "$runs/eval_$seed.txt"
+    mv "$dir/eval.tmp.csv" "$dir/eval.csv"
   fi
-  $smal eval "$dir" --episodes 10 --seed 1000 --out "$dir/eval.tmp.csv" > "$runs/eval_$seed.txt"
-  mv "$dir/eval.tmp.csv" "$dir/eval.csv"
+  # the sampled policy on the same 10 episodes (a run evaluated before this existed gets it now)
+  if [ ! -f "$dir/eval_sampled.csv" ]; then
+    $smal eval "$dir" --episodes 10 --seed 1000 --sample --out "$dir/eval_sampled.tmp.csv" \
+      > "$runs/eval_sampled_$seed.txt"
+    mv "$dir/eval_sampled.tmp.csv" "$dir/eval_sampled.csv"
+  fi
 }
 # the seeds to train here ($SEEDS, default "0 1 2"), $JOBS (default 2) at a time; the summary
 # covers every seed whose evaluation is in OUT_DIR, so seeds trained in separate sessions (on
@@ -61,6 +70,7 @@ for seed in "${seeds[@]}"; do
   cp "$dir/episodes.csv" "$out/episodes_seed$seed.csv"
   cp "$dir/updates.csv" "$out/updates_seed$seed.csv"
   cp "$dir/eval.csv" "$out/eval_seed$seed.csv"
+  cp "$dir/eval_sampled.csv" "$out/eval_sampled_seed$seed.csv"
   sed -n '/^team return per episode/,/^ *+-/p' "$runs/log_$seed.txt" > "$out/curve_seed$seed.txt" || true
 done
 tmp=$(mktemp -d)
@@ -88,9 +98,9 @@ def task(eps):
     m["episode_length"] = st.mean(L)
     m["edges"] = st.mean(float(e["edges"]) for e in eps)
     return m
-import glob, re
+import glob, os, re
 seeds = sorted(int(re.search(r"eval_seed(\d+)\.csv$", p).group(1)) for p in glob.glob(f"{out}/eval_seed*.csv"))
-finals, per_seed = [], []
+finals, sampled, per_seed = [], [], []
 for s in seeds:
     ev_rows = rows(f"{out}/eval_seed{s}.csv")
     ev = [float(r["team_return"]) for r in ev_rows]
@@ -102,10 +112,17 @@ for s in seeds:
                      "first10_train_return": st.mean(float(e["team_return"]) for e in eps[:10]),
                      "last20_train_return": st.mean(float(e["team_return"]) for e in last),
                      "task_last20": task(last)})
+    # seeds evaluated before the sampled evaluation existed have none
+    if os.path.exists(f"{out}/eval_sampled_seed{s}.csv"):
+        sa_rows = rows(f"{out}/eval_sampled_seed{s}.csv")
+        sampled.append(st.mean(float(r["team_return"]) for r in sa_rows))
+        per_seed[-1]["eval_sampled_return"] = sampled[-1]
+        per_seed[-1]["task_eval_sampled"] = task_columns(sa_rows)
 def over_seeds(field):
     """mean over seeds of each metric of per_seed[*][field] (over the seeds that have it)"""
-    keys = list(dict.fromkeys(k for p in per_seed for k in p[field]))
-    return {k: st.mean(p[field][k] for p in per_seed if k in p[field]) for k in keys}
+    have = [p[field] for p in per_seed if field in p]
+    keys = list(dict.fromkeys(k for f in have for k in f))
+    return {k: st.mean(f[k] for f in have if k in f) for k in keys}
 def policy_return(txt):
     return open(txt).readline().strip()
 summary = {"env": name, "env_id": env, "algo": algo, "steps": int(steps), "seeds": seeds,
@@ -116,15 +133,26 @@ summary = {"env": name, "env_id": env, "algo": algo, "steps": int(steps), "seeds
            "per_seed": per_seed,
            "random_policy": policy_return(f"{out}/random.txt"),
            "zero_policy": policy_return(f"{out}/zero.txt")}
+if len(sampled) == len(seeds):
+    summary["final_sampled_mean"] = st.mean(sampled)
+    summary["final_sampled_std"] = st.pstdev(sampled)
+    summary["final_sampled"] = ("mean over seeds of the sampled policy's return (smal eval --sample) "
+                                "on the same 10 evaluation episodes")
+    summary["task_eval_sampled"] = over_seeds("task_eval_sampled")
 json.dump(summary, open(f"{out}/summary.json", "w"), indent=1)
 lines = [f"{algo} on {name} ({env}), {steps} env steps per seed",
-         "seed | episodes | first 10 (train) | last 20 (train) | eval (10 episodes, deterministic)"]
+         "seed | episodes | first 10 (train) | last 20 (train) | eval (10 episodes, deterministic) | eval (sampled)"]
 for p in per_seed:
-    lines.append(f"{p['seed']} | {p['episodes']} | {p['first10_train_return']:.1f} | {p['last20_train_return']:.1f} | {p['eval_return']:.1f}")
+    sa = f"{p['eval_sampled_return']:.1f}" if "eval_sampled_return" in p else "—"
+    lines.append(f"{p['seed']} | {p['episodes']} | {p['first10_train_return']:.1f} | {p['last20_train_return']:.1f} | {p['eval_return']:.1f} | {sa}")
 lines.append(f"final (eval, mean over seeds): {summary['final_mean']:.1f} ± {summary['final_std']:.1f}")
+if "final_sampled_mean" in summary:
+    lines.append(f"final (sampled eval, mean over seeds): {summary['final_sampled_mean']:.1f} ± {summary['final_sampled_std']:.1f}")
 lines.append("task (last 20 training episodes, mean over seeds): " + ", ".join(f"{k} {v:.3f}" for k, v in summary["task"].items()))
 if summary["task_eval"]:
     lines.append("task (eval, mean over seeds): " + ", ".join(f"{k} {v:.3f}" for k, v in summary["task_eval"].items()))
+if summary.get("task_eval_sampled"):
+    lines.append("task (sampled eval, mean over seeds): " + ", ".join(f"{k} {v:.3f}" for k, v in summary["task_eval_sampled"].items()))
 lines.append("random policy: " + summary["random_policy"])
 lines.append("zero policy: " + summary["zero_policy"])
 open(f"{out}/summary.txt", "w").write("\n".join(lines) + "\n")
