@@ -32,6 +32,15 @@ runs="${RUNS:-runs/bench}/${name}_${algo}"
 mkdir -p "$out" "$runs"
 cfg_args=()
 [ -n "$config" ] && cfg_args=(--config "$config")
+# evaluates DIR's newest checkpoint on 10 episodes into DIR/NAME.csv unless it is there
+# (extra arguments go to `smal eval`, e.g. --sample)
+evaluate() {
+  local dir=$1 name=$2 seed=$3
+  shift 3
+  [ -f "$dir/$name.csv" ] && return 0
+  $smal eval "$dir" --episodes 10 --seed 1000 "$@" --out "$dir/$name.tmp.csv" > "$runs/${name}_$seed.txt"
+  mv "$dir/$name.tmp.csv" "$dir/$name.csv"
+}
 one_seed() {
   local seed=$1 dir
   dir=$(ls -d "$runs"/"${env}"__"${algo}"__"${seed}"__* 2>/dev/null | head -1 || true)
@@ -46,15 +55,10 @@ one_seed() {
         --seed "$seed" --out "$runs" > "$runs/log_$seed.txt" 2>&1
       dir=$(ls -d "$runs"/"${env}"__"${algo}"__"${seed}"__* | head -1)
     fi
-    $smal eval "$dir" --episodes 10 --seed 1000 --out "$dir/eval.tmp.csv" > "$runs/eval_$seed.txt"
-    mv "$dir/eval.tmp.csv" "$dir/eval.csv"
   fi
+  evaluate "$dir" eval "$seed"
   # the sampled policy on the same 10 episodes (a run evaluated before this existed gets it now)
-  if [ ! -f "$dir/eval_sampled.csv" ]; then
-    $smal eval "$dir" --episodes 10 --seed 1000 --sample --out "$dir/eval_sampled.tmp.csv" \
-      > "$runs/eval_sampled_$seed.txt"
-    mv "$dir/eval_sampled.tmp.csv" "$dir/eval_sampled.csv"
-  fi
+  evaluate "$dir" eval_sampled "$seed" --sample
 }
 # the seeds to train here ($SEEDS, default "0 1 2"), $JOBS (default 2) at a time; the summary
 # covers every seed whose evaluation is in OUT_DIR, so seeds trained in separate sessions (on
