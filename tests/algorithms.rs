@@ -1263,7 +1263,7 @@ fn smal_starts_from_the_envs_preset_unless_the_table_names_one() {
     }
     // the learner and discount each env preset measured best with (docs/results.md, tuning
     // record)
-    use smal::algos::smal::config::Learner;
+    use smal::algos::smal::config::{Hidden, Learner};
     for (env, want) in [
         ("waterworld", (Learner::Ac, 0.99)),
         ("multiwalker", (Learner::Pg, 0.99)),
@@ -1272,8 +1272,16 @@ fn smal_starts_from_the_envs_preset_unless_the_table_names_one() {
     ] {
         let c = SmalConfig::from_table_for(&table(""), env).unwrap();
         assert_eq!((c.learner, c.gamma), want, "{env}");
-        // PPO's value clipping, off on Multi-Walker only (docs/results.md, tuning record)
-        assert_eq!(c.pg.clip_value, env != "multiwalker", "{env}");
+        // PPO's value clipping, off on Multi-Walker only, which also has tanh hidden layers
+        // and 1024-step rollouts in 16 minibatches (docs/results.md, tuning record)
+        let mw = env == "multiwalker";
+        assert_eq!(c.pg.clip_value, !mw, "{env}");
+        assert_eq!(c.activation == Hidden::Tanh, mw, "{env}");
+        assert_eq!(
+            (c.pg.rollout, c.pg.minibatches),
+            if mw { (1024, 16) } else { (2048, 32) },
+            "{env}"
+        );
     }
     // the CLI saves the env's preset in the run's config.toml
     let tmp = tempfile::tempdir().unwrap();

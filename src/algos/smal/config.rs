@@ -487,16 +487,20 @@ impl SmalConfig {
         }
     }
 
-    /// Multi-Walker's preset: the learning defaults without PPO's value clipping
-    /// (`pg.clip_value = false`; "What Matters in On-Policy RL", Andrychowicz et al. 2021,
-    /// found that it hurts too). The runs with and without it are in `docs/results.md`,
-    /// tuning record.
+    /// Multi-Walker's preset: the learning defaults with tanh hidden layers (CleanRL's), PPO's
+    /// value clipping off (`pg.clip_value = false`; Andrychowicz et al. 2021 found that it
+    /// hurts too) and rollouts of 1024 env steps in 16 minibatches (the same minibatch and
+    /// Adam steps per env step as 2048 in 32, with π refreshed twice as often). Each change
+    /// measured over the one before at 3M steps in `docs/results.md`, tuning record.
     pub fn multiwalker() -> Self {
         let learning = Self::learning();
         Self {
             preset: Preset::Multiwalker,
+            activation: Hidden::Tanh,
             pg: PgConfig {
                 clip_value: false,
+                rollout: 1024,
+                minibatches: 16,
                 ..learning.pg
             },
             ..learning
