@@ -66,6 +66,7 @@ fn tiny_batch(arch: &Arch, ns: &[usize], rng: &mut ChaCha8Rng) -> Batch<f64> {
         ret_r: rand_mat(1, b, 1.0, rng),
         adv_team: rand_mat(1, b, 1.0, rng),
         v_old: rand_mat(2, b, 1.0, rng),
+        entropy_coef: None,
         train_graph: true,
         denom: None,
         layout,
@@ -372,6 +373,38 @@ fn pg_loss_matches_finite_differences() {
             ..ac()
         },
         "ac π without h",
+    );
+}
+
+/// A batch's own entropy weight (what `pg.anneal_entropy` sets each update) stands in for
+/// `pg.entropy_coef`: `Some(β)` gives the loss of a config with β, `Some(0)` drops the bonus.
+#[test]
+fn a_batch_entropy_weight_replaces_the_configs() {
+    let pg = |beta| SmalConfig {
+        learner: Learner::Pg,
+        pg: PgConfig {
+            entropy_coef: beta,
+            ..Default::default()
+        },
+        ..Default::default()
+    };
+    let (arch, stores) = tiny(pg(0.05), 7);
+    // the same shapes: one set of parameters serves both
+    let (arch0, _) = tiny(pg(0.0), 7);
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    let mut b = tiny_batch(&arch, &[3, 2], &mut rng);
+    let with = total(&arch, &stores, &stores, &b);
+    let without = total(&arch0, &stores, &stores, &b);
+    assert!((with - without).abs() > 1e-6, "{with} {without}");
+    b.entropy_coef = Some(0.0);
+    assert_eq!(
+        total(&arch, &stores, &stores, &b).to_bits(),
+        without.to_bits()
+    );
+    b.entropy_coef = Some(0.05);
+    assert_eq!(
+        total(&arch0, &stores, &stores, &b).to_bits(),
+        with.to_bits()
     );
 }
 

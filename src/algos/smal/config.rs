@@ -176,6 +176,9 @@ pub struct PgConfig {
     /// anneal the learning rates of π, f and the critic linearly to 0 over the run's budget
     /// (the schedule follows the budget: a resume that extends it changes the rates from there)
     pub anneal_lr: bool,
+    /// anneal `entropy_coef` linearly to 0 over the run's budget, on the learning rates'
+    /// schedule (whether or not `anneal_lr` is on): explore early, settle late
+    pub anneal_entropy: bool,
     /// weight of the critic's loss; with separate Adam optimisers it only matters under
     /// `clip_joint` (CleanRL's `vf_coef` 0.5 on one head is 0.25 here, on two heads)
     pub vf_coef: f64,
@@ -193,6 +196,7 @@ impl Default for PgConfig {
             norm_adv: true,
             clip_value: false,
             anneal_lr: false,
+            anneal_entropy: false,
             vf_coef: 1.0,
         }
     }
@@ -468,6 +472,7 @@ impl SmalConfig {
                 norm_adv: true,
                 clip_value: true,
                 anneal_lr: true,
+                anneal_entropy: false,
                 vf_coef: 1.0,
             },
             ..Self::paper()

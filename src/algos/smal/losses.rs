@@ -75,6 +75,9 @@ pub struct Batch<T: Scalar> {
     /// the critic's values when the rollout ended, rows (R̂, raw R) (2, B), for value clipping
     /// (pg; empty without it)
     pub v_old: DMatrix<T>,
+    /// the entropy bonus's weight in this update where it differs from `pg.entropy_coef`
+    /// (`pg.anneal_entropy`); `None`: the config's (pg)
+    pub entropy_coef: Option<f64>,
     /// whether the graph term is part of this loss
     pub train_graph: bool,
     /// the (columns, steps) the loss's means divide by; `None`: this batch's own. A shard of a
@@ -172,6 +175,7 @@ impl<T: Scalar> Batch<T> {
             ret_r: cut(&self.ret_r),
             adv_team: cut(&self.adv_team),
             v_old: cut(&self.v_old),
+            entropy_coef: self.entropy_coef,
             train_graph: self.train_graph,
             denom: self.denom,
         }
@@ -255,6 +259,7 @@ impl<T: Scalar> Batch<T> {
             ret_r: gather(&self.ret_r),
             adv_team: gather(&self.adv_team),
             v_old: gather(&self.v_old),
+            entropy_coef: self.entropy_coef,
             train_graph: self.train_graph,
             denom: None,
         }
@@ -735,7 +740,7 @@ pub fn pg_loss<T: Scalar>(
     let head = PolicyHead::score(&outa, &b.u, cfg.log_std())?;
     let ent = head.entropy();
     let clip = T::of_f64(cfg.pg.clip);
-    let beta = T::of_f64(cfg.pg.entropy_coef);
+    let beta = T::of_f64(b.entropy_coef.unwrap_or(cfg.pg.entropy_coef));
     let mut la = T::zero();
     let mut dlogp = DMatrix::zeros(1, cols);
     for c in 0..cols {

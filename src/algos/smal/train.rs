@@ -355,14 +355,17 @@ impl Trainer {
         if cfg.pg.clip_value {
             b.v_old = v;
         }
+        // linear to 0 over the budget, as CleanRL: this update's fraction of it left
+        let total = self.spec.steps.max(1) as f64;
+        let before = self.counters.step.saturating_sub(cfg.pg.rollout as u64);
+        let left = (1.0 - before as f64 / total).clamp(0.0, 1.0);
         if cfg.pg.anneal_lr {
-            // linear to 0 over the budget, as CleanRL: this update's fraction of it left
-            let total = self.spec.steps.max(1) as f64;
-            let before = self.counters.step.saturating_sub(cfg.pg.rollout as u64);
-            let left = 1.0 - before as f64 / total;
-            let frac = left.clamp(0.0, 1.0) as f32;
+            let frac = left as f32;
             self.opt_agent.lr = cfg.lr_policy as f32 * frac;
             self.opt_critic.lr = cfg.lr_critic as f32 * frac;
+        }
+        if cfg.pg.anneal_entropy {
+            b.entropy_coef = Some(cfg.pg.entropy_coef * left);
         }
         let epochs = if cfg.pg.clip > 0.0 { cfg.pg.epochs } else { 1 };
         let mut stats = LossStats::default();
