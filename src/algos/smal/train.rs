@@ -355,14 +355,14 @@ impl Trainer {
         if cfg.pg.clip_value {
             b.v_old = v;
         }
-        // linear to 0 over the budget, as CleanRL: this update's fraction of it left
+        // the annealing schedule, linear to 0 over the budget (CleanRL's for the rates; the
+        // entropy bonus follows it too): this update's fraction of the budget left
         let total = self.spec.steps.max(1) as f64;
         let before = self.counters.step.saturating_sub(cfg.pg.rollout as u64);
         let left = (1.0 - before as f64 / total).clamp(0.0, 1.0);
         if cfg.pg.anneal_lr {
-            let frac = left as f32;
-            self.opt_agent.lr = cfg.lr_policy as f32 * frac;
-            self.opt_critic.lr = cfg.lr_critic as f32 * frac;
+            self.opt_agent.lr = cfg.lr_policy as f32 * left as f32;
+            self.opt_critic.lr = cfg.lr_critic as f32 * left as f32;
         }
         if cfg.pg.anneal_entropy {
             b.entropy_coef = Some(cfg.pg.entropy_coef * left);
