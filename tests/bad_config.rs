@@ -116,6 +116,33 @@ const CORPUS: &[(&str, &str, &str, &[&str])] = &[
         "smal",
         &["wide.toml:2:", "[smal] hidden", "at most 16384"],
     ),
+    // keys that would do nothing
+    (
+        "anneal_nothing.toml",
+        "[smal.pg]\nanneal_entropy = true\n",
+        "smal",
+        &[
+            "anneal_nothing.toml:2:",
+            "[smal] pg.anneal_entropy",
+            "which is 0",
+        ],
+    ),
+    (
+        "until_alone.toml",
+        "[smal.pg]\nanneal_entropy_until = 0.5\n",
+        "smal",
+        &[
+            "until_alone.toml:2:",
+            "[smal] pg.anneal_entropy_until",
+            "only applies with",
+        ],
+    ),
+    (
+        "until.toml",
+        "[smal.pg]\nentropy_coef = 0.001\nanneal_entropy = true\nanneal_entropy_until = 0\n",
+        "smal",
+        &["until.toml:4:", "[smal] pg.anneal_entropy_until", "(0, 1]"],
+    ),
     // sizes memory cannot hold
     (
         "batch.toml",

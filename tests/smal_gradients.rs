@@ -408,6 +408,36 @@ fn a_batch_entropy_weight_replaces_the_configs() {
     );
 }
 
+/// `pg.anneal_entropy`'s schedule: the bonus falls linearly from `entropy_coef` at the start
+/// to 0 at `anneal_entropy_until` of the budget and stays there; at the default (1) it is
+/// `entropy_coef × (1 − done)`, the learning rates' factor, to the bit; off, there is none.
+#[test]
+fn the_entropy_bonus_reaches_zero_at_its_fraction_of_the_budget() {
+    let pg = |anneal, until| PgConfig {
+        entropy_coef: 0.002,
+        anneal_entropy: anneal,
+        anneal_entropy_until: until,
+        ..Default::default()
+    };
+    let half = pg(true, 0.5);
+    let at = |c: &PgConfig, done: f64| c.annealed_entropy_coef(done).unwrap();
+    assert_eq!(at(&half, 0.0), 0.002);
+    assert!((at(&half, 0.25) - 0.001).abs() < 1e-15);
+    assert_eq!(at(&half, 0.5), 0.0);
+    assert_eq!(at(&half, 0.9), 0.0);
+    let whole = pg(true, 1.0);
+    for done in [0.0, 0.1, 0.3337, 0.75, 1.0] {
+        let left = (1.0f64 - done).clamp(0.0, 1.0);
+        assert_eq!(
+            at(&whole, done).to_bits(),
+            (0.002 * left).to_bits(),
+            "{done}"
+        );
+    }
+    assert_eq!(at(&whole, 1.2), 0.0);
+    assert_eq!(pg(false, 1.0).annealed_entropy_coef(0.3), None);
+}
+
 /// A minibatch of steps picked in any order is a batch of its own: picking every step in
 /// order gives the whole batch's loss, and a contiguous pick gives the loss of
 /// `Batch::steps` over the same range.

@@ -179,6 +179,9 @@ pub struct PgConfig {
     /// anneal `entropy_coef` linearly to 0 over the run's budget, on the learning rates'
     /// schedule (whether or not `anneal_lr` is on): explore early, settle late
     pub anneal_entropy: bool,
+    /// with `anneal_entropy`: the fraction of the run's budget, in (0, 1], at which the bonus
+    /// reaches 0 and stays there (1: at the end, with the learning rates)
+    pub anneal_entropy_until: f64,
     /// weight of the critic's loss; with separate Adam optimisers it only matters under
     /// `clip_joint` (CleanRL's `vf_coef` 0.5 on one head is 0.25 here, on two heads)
     pub vf_coef: f64,
@@ -197,8 +200,19 @@ impl Default for PgConfig {
             clip_value: false,
             anneal_lr: false,
             anneal_entropy: false,
+            anneal_entropy_until: 1.0,
             vf_coef: 1.0,
         }
+    }
+}
+
+impl PgConfig {
+    /// The entropy bonus's weight for an update that starts when `done` of the run's budget
+    /// has been spent (env steps before the update's rollout / budget, ≥ 0); `None` where
+    /// `anneal_entropy` is off (the weight is then `entropy_coef` throughout).
+    pub fn annealed_entropy_coef(&self, done: f64) -> Option<f64> {
+        self.anneal_entropy
+            .then(|| self.entropy_coef * (1.0 - done / self.anneal_entropy_until).clamp(0.0, 1.0))
     }
 }
 
@@ -473,6 +487,7 @@ impl SmalConfig {
                 clip_value: true,
                 anneal_lr: true,
                 anneal_entropy: false,
+                anneal_entropy_until: 1.0,
                 vf_coef: 1.0,
             },
             ..Self::paper()
@@ -646,6 +661,26 @@ impl SmalConfig {
             ("pg.gae_lambda", self.pg.gae_lambda),
             ("pg.clip", self.pg.clip),
         ])?;
+        let until = self.pg.anneal_entropy_until;
+        if !(until > 0.0 && until <= 1.0) {
+            return bad(
+                "pg.anneal_entropy_until",
+                &format!("must be in (0, 1] (a fraction of the run's budget), got {until}"),
+            );
+        }
+        if self.pg.anneal_entropy && self.pg.entropy_coef == 0.0 {
+            return bad(
+                "pg.anneal_entropy",
+                "anneals `pg.entropy_coef`, which is 0: set the bonus's starting weight \
+                 (e.g. `entropy_coef = 0.001`) or leave `anneal_entropy` off",
+            );
+        }
+        if !self.pg.anneal_entropy && until != 1.0 {
+            return bad(
+                "pg.anneal_entropy_until",
+                "only applies with `pg.anneal_entropy = true`",
+            );
+        }
         // widths beyond these do not fit a CPU trainer: a 16 384-unit layer is a 2 GiB matrix
         at_most(
             16_384,

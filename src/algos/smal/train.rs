@@ -356,17 +356,17 @@ impl Trainer {
             b.v_old = v;
         }
         // the annealing schedule, linear to 0 over the budget (CleanRL's for the rates; the
-        // entropy bonus follows it too): this update's fraction of the budget left
+        // entropy bonus follows it, reaching 0 at `anneal_entropy_until` of the budget):
+        // this update's fraction of the budget spent and left
         let total = self.spec.steps.max(1) as f64;
         let before = self.counters.step.saturating_sub(cfg.pg.rollout as u64);
-        let left = (1.0 - before as f64 / total).clamp(0.0, 1.0);
+        let done = before as f64 / total;
+        let left = (1.0 - done).clamp(0.0, 1.0);
         if cfg.pg.anneal_lr {
             self.opt_agent.lr = cfg.lr_policy as f32 * left as f32;
             self.opt_critic.lr = cfg.lr_critic as f32 * left as f32;
         }
-        if cfg.pg.anneal_entropy {
-            b.entropy_coef = Some(cfg.pg.entropy_coef * left);
-        }
+        b.entropy_coef = cfg.pg.annealed_entropy_coef(done);
         let epochs = if cfg.pg.clip > 0.0 { cfg.pg.epochs } else { 1 };
         let mut stats = LossStats::default();
         if minibatches == 1 {
