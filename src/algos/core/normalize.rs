@@ -108,9 +108,9 @@ impl RewardScale {
         }
     }
 
-    /// The scaled rewards of agents `slots` (their raw rewards `r`); `done[k]` resets agent
-    /// k's return after this step.
-    pub fn scale(&mut self, slots: &[usize], r: &[f64], done: &[bool]) -> Vec<f64> {
+    /// The scaled rewards of agents `slots` (their raw rewards `r`), clipped to ±`clip`
+    /// ([`CLIP`] as CleanRL; 0: unclipped); `done[k]` resets agent k's return after this step.
+    pub fn scale(&mut self, slots: &[usize], r: &[f64], done: &[bool], clip: f64) -> Vec<f64> {
         let mut rets = Vec::with_capacity(slots.len());
         for (&s, &x) in slots.iter().zip(r) {
             self.ret[s] = self.ret[s] * self.gamma + x;
@@ -123,7 +123,11 @@ impl RewardScale {
                 self.ret[s] = 0.0;
             }
         }
-        r.iter().map(|x| (x / sd).clamp(-CLIP, CLIP)).collect()
+        if clip > 0.0 {
+            r.iter().map(|x| (x / sd).clamp(-clip, clip)).collect()
+        } else {
+            r.iter().map(|x| x / sd).collect()
+        }
     }
 }
 
@@ -354,9 +358,20 @@ mod tests {
     #[test]
     fn reward_scale_resets_returns_and_round_trips() {
         let mut r = RewardScale::new(3, 0.99);
-        let a = r.scale(&[0, 2], &[1.0, 2.0], &[false, true]);
+        let a = r.scale(&[0, 2], &[1.0, 2.0], &[false, true], CLIP);
         assert_eq!(r.ret, vec![1.0, 0.0, 0.0]);
         assert!(a[0] > 0.0 && a[1] > a[0]);
+        // the clip bounds |scaled reward|; 0 leaves it unclipped, with the same stats
+        let mut spread = RewardScale::new(1, 0.99);
+        for k in 0..10_000 {
+            spread.scale(&[0], &[if k % 2 == 0 { 1.0 } else { -1.0 }], &[true], CLIP);
+        }
+        let mut unclipped = spread.clone();
+        let big = spread.scale(&[0], &[-100.0], &[true], CLIP);
+        assert_eq!(big, vec![-CLIP]);
+        let raw = unclipped.scale(&[0], &[-100.0], &[true], 0.0);
+        assert!(raw[0] < -3.0 * CLIP, "{raw:?}");
+        assert_eq!(unclipped, spread);
         let obs = RunningStats::new(4);
         let st = NormState::capture(Some(&obs), Some(&r));
         assert_eq!(st.obs_stats(4), Some(obs.clone()));

@@ -363,6 +363,11 @@ pub struct SmalConfig {
     /// discounted return (clipped to ±10); episode metrics stay in raw rewards. The `ac`
     /// learner always learns from raw rewards (as SAC does: α is in reward units)
     pub reward_scale: bool,
+    /// with `reward_scale`: the bound on |scaled reward| (CleanRL's ±10); 0 leaves the scaled
+    /// rewards unclipped. On Multi-Walker the return's spread is 1.4–3.8, so the clip turns
+    /// the −100 of a dropped package into −10, what 1 to 4 raw points cost unscaled
+    #[serde(default = "reward_clip")]
+    pub reward_clip: f64,
 }
 
 // the value of `action_bound` in a config saved before it existed
@@ -378,6 +383,11 @@ fn off() -> bool {
 // the value of `adam_eps` in a config saved before it existed
 fn adam_eps() -> f64 {
     1e-8
+}
+
+// the value of `reward_clip` in a config saved before it existed
+fn reward_clip() -> f64 {
+    crate::algos::core::normalize::CLIP
 }
 
 // the value of `log_std_squash` and `pi_reads_h` in a config saved before they existed
@@ -437,6 +447,7 @@ impl SmalConfig {
             log_every: 5_000,
             obs_norm: false,
             reward_scale: false,
+            reward_clip: reward_clip(),
             activation: Hidden::Relu,
             action_bound: ActionBound::Tanh,
             orthogonal_init: false,
@@ -649,6 +660,7 @@ impl SmalConfig {
             ("init_sigma", self.init_sigma),
             ("pg.entropy_coef", self.pg.entropy_coef),
             ("max_grad_norm", self.max_grad_norm),
+            ("reward_clip", self.reward_clip),
         ])?;
         positive(&[
             ("lr_policy", self.lr_policy),

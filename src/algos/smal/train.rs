@@ -796,7 +796,7 @@ impl Trainer {
         let rewards = match (&mut self.reward_scale, acting.learns()) {
             (Some(rs), true) => {
                 let slots: Vec<usize> = acted.iter().map(|&id| id as usize).collect();
-                rs.scale(&slots, &step.reward, &step.terminated)
+                rs.scale(&slots, &step.reward, &step.terminated, cfg.reward_clip)
             }
             _ => step.reward.clone(),
         };
