@@ -360,12 +360,12 @@ pub struct SmalConfig {
     #[serde(default = "off")]
     pub clip_joint: bool,
     /// `pg` learner: divide rewards by the running standard deviation of each agent's
-    /// discounted return (clipped to ±10); episode metrics stay in raw rewards. The `ac`
+    /// discounted return (clipped to ±`reward_clip`); episode metrics stay in raw rewards. The `ac`
     /// learner always learns from raw rewards (as SAC does: α is in reward units)
     pub reward_scale: bool,
     /// with `reward_scale`: the bound on |scaled reward| (CleanRL's ±10); 0 leaves the scaled
     /// rewards unclipped. On Multi-Walker the return's spread is 1.4–3.8, so the clip turns
-    /// the −100 of a dropped package into −10, what 1 to 4 raw points cost unscaled
+    /// the −100 of a dropped package (−26 to −69 scaled) into −10
     #[serde(default = "reward_clip")]
     pub reward_clip: f64,
 }
