@@ -360,8 +360,8 @@ pub struct SmalConfig {
     #[serde(default = "off")]
     pub clip_joint: bool,
     /// `pg` learner: divide rewards by the running standard deviation of each agent's
-    /// discounted return (clipped to ±`reward_clip`); episode metrics stay in raw rewards. The `ac`
-    /// learner always learns from raw rewards (as SAC does: α is in reward units)
+    /// discounted return (clipped to ±`reward_clip`); episode metrics stay in raw rewards.
+    /// The `ac` learner always learns from raw rewards (as SAC does: α is in reward units)
     pub reward_scale: bool,
     /// with `reward_scale`: the bound on |scaled reward| (CleanRL's ±10); 0 leaves the scaled
     /// rewards unclipped. On Multi-Walker the return's spread is 1.4–3.8, so the clip turns
