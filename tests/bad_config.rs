@@ -143,6 +143,36 @@ const CORPUS: &[(&str, &str, &str, &[&str])] = &[
         "smal",
         &["until.toml:4:", "[smal] pg.anneal_entropy_until", "(0, 1]"],
     ),
+    (
+        "clip_ramp_to_unclipped.toml",
+        "[smal]\nreward_clip = 0\nreward_clip_start = 10\n",
+        "smal",
+        &[
+            "clip_ramp_to_unclipped.toml:3:",
+            "[smal] reward_clip_start",
+            "which is 0",
+        ],
+    ),
+    (
+        "clip_ramp_unscaled.toml",
+        "[smal]\nreward_scale = false\nreward_clip_start = 10\n",
+        "smal",
+        &[
+            "clip_ramp_unscaled.toml:3:",
+            "[smal] reward_clip_start",
+            "only applies with `reward_scale = true`",
+        ],
+    ),
+    (
+        "clip_ramp_zero.toml",
+        "[smal]\nreward_clip_start = 0\n",
+        "smal",
+        &[
+            "clip_ramp_zero.toml:2:",
+            "[smal] reward_clip_start",
+            "positive",
+        ],
+    ),
     // sizes memory cannot hold
     (
         "batch.toml",

@@ -438,6 +438,29 @@ fn the_entropy_bonus_reaches_zero_at_its_fraction_of_the_budget() {
     assert_eq!(pg(false, 1.0).annealed_entropy_coef(0.3), None);
 }
 
+/// `reward_clip_start` ramps the clip of the scaled reward in a straight line to
+/// `reward_clip` over the budget; without it the clip is `reward_clip` to the bit.
+#[test]
+fn the_reward_clip_ramps_from_its_start_to_its_end_over_the_budget() {
+    let cfg = |start| SmalConfig {
+        reward_clip: 30.0,
+        reward_clip_start: start,
+        ..SmalConfig::learning()
+    };
+    let ramp = cfg(Some(10.0));
+    assert_eq!(ramp.reward_clip_at(0.0), 10.0);
+    assert!((ramp.reward_clip_at(0.25) - 15.0).abs() < 1e-12);
+    assert!((ramp.reward_clip_at(0.5) - 20.0).abs() < 1e-12);
+    assert_eq!(ramp.reward_clip_at(1.0), 30.0);
+    assert_eq!(ramp.reward_clip_at(1.3), 30.0);
+    let flat = cfg(None);
+    for done in [0.0, 0.4, 1.0, 2.0] {
+        assert_eq!(flat.reward_clip_at(done).to_bits(), 30f64.to_bits());
+    }
+    assert!(ramp.validate().is_ok());
+    assert_eq!(SmalConfig::learning().reward_clip_start, None);
+}
+
 /// A minibatch of steps picked in any order is a batch of its own: picking every step in
 /// order gives the whole batch's loss, and a contiguous pick gives the loss of
 /// `Batch::steps` over the same range.

@@ -368,6 +368,12 @@ pub struct SmalConfig {
     /// the −100 of a dropped package (−26 to −69 scaled) into −10
     #[serde(default = "reward_clip")]
     pub reward_clip: f64,
+    /// with `reward_scale`: the clip at the run's first step, rising linearly to
+    /// `reward_clip` (> 0) at the end of the budget; absent: `reward_clip` throughout. A
+    /// schedule from a tight clip to a loose one prices rare large penalties (a dropped
+    /// package) low while the gait is explored and at about their cost once it settles
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reward_clip_start: Option<f64>,
 }
 
 // the value of `action_bound` in a config saved before it existed
@@ -448,6 +454,7 @@ impl SmalConfig {
             obs_norm: false,
             reward_scale: false,
             reward_clip: reward_clip(),
+            reward_clip_start: None,
             activation: Hidden::Relu,
             action_bound: ActionBound::Tanh,
             orthogonal_init: false,
@@ -597,6 +604,16 @@ impl SmalConfig {
         }
     }
 
+    /// The bound on |scaled reward| for a transition stored when `done` of the run's budget
+    /// has been spent (env steps / budget, ≥ 0): `reward_clip`, or with `reward_clip_start`
+    /// the straight line from it at 0 to `reward_clip` at 1 (0 throughout: unclipped).
+    pub fn reward_clip_at(&self, done: f64) -> f64 {
+        match self.reward_clip_start {
+            Some(start) => start + (self.reward_clip - start) * done.clamp(0.0, 1.0),
+            None => self.reward_clip,
+        }
+    }
+
     /// Checks values that serde cannot: sizes ≥ 1, rates in range.
     pub fn validate(&self) -> Result<(), super::AlgoError> {
         let bad = |key: &str, message: &str| {
@@ -686,6 +703,27 @@ impl SmalConfig {
                 "anneals `pg.entropy_coef`, which is 0: set the bonus's starting weight \
                  (e.g. `entropy_coef = 0.001`) or leave `anneal_entropy` off",
             );
+        }
+        if let Some(start) = self.reward_clip_start {
+            if !(start.is_finite() && start > 0.0) {
+                return bad(
+                    "reward_clip_start",
+                    &format!("must be a positive clip (scaled reward units), got {start}"),
+                );
+            }
+            if self.reward_clip == 0.0 {
+                return bad(
+                    "reward_clip_start",
+                    "ramps to `reward_clip`, which is 0 (unclipped): give the final clip \
+                     as `reward_clip` (e.g. 50) or leave `reward_clip_start` out",
+                );
+            }
+            if !self.reward_scale {
+                return bad(
+                    "reward_clip_start",
+                    "only applies with `reward_scale = true` (it bounds the scaled reward)",
+                );
+            }
         }
         if !self.pg.anneal_entropy && until != 1.0 {
             return bad(

@@ -796,7 +796,13 @@ impl Trainer {
         let rewards = match (&mut self.reward_scale, acting.learns()) {
             (Some(rs), true) => {
                 let slots: Vec<usize> = acted.iter().map(|&id| id as usize).collect();
-                rs.scale(&slots, &step.reward, &step.terminated, cfg.reward_clip)
+                let done = self.counters.step as f64 / self.spec.steps.max(1) as f64;
+                rs.scale(
+                    &slots,
+                    &step.reward,
+                    &step.terminated,
+                    cfg.reward_clip_at(done),
+                )
             }
             _ => step.reward.clone(),
         };
