@@ -430,7 +430,7 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
     finish(&bar, tr.as_ref(), &dir)
 }
 
-/// The end of a resumed run.
+/// The end of a resumed run: the step it reached and the whole run's text learning curve.
 fn resumed(bar: &Bar, tr: &dyn Algorithm, dir: &Path) -> anyhow::Result<()> {
     if let Some(b) = &bar.bar {
         b.finish_and_clear();
@@ -440,6 +440,17 @@ fn resumed(bar: &Bar, tr: &dyn Algorithm, dir: &Path) -> anyhow::Result<()> {
         tr.name(),
         dir.display(),
         tr.counters().step
+    );
+    print_curve(dir)
+}
+
+/// The text learning curve of the run in `dir`: team return per episode, from its first
+/// episode (`episodes.csv`), so a resumed run shows what a fresh one would.
+fn print_curve(dir: &Path) -> anyhow::Result<()> {
+    let returns = crate::record::curve::read_column(&dir.join("episodes.csv"), "team_return")?;
+    outln!(
+        "{}",
+        crate::record::curve::ascii(&returns, 60, 12, "team return per episode").trim_end()
     );
     Ok(())
 }
@@ -456,11 +467,7 @@ fn finish(bar: &Bar, tr: &dyn Algorithm, dir: &Path) -> anyhow::Result<()> {
         c.updates,
         c.episode
     );
-    let returns = crate::record::curve::read_column(&dir.join("episodes.csv"), "team_return")?;
-    outln!(
-        "{}",
-        crate::record::curve::ascii(&returns, 60, 12, "team return per episode").trim_end()
-    );
+    print_curve(dir)?;
     outln!("{}", dir.display());
     Ok(())
 }
