@@ -1272,14 +1272,24 @@ fn smal_starts_from_the_envs_preset_unless_the_table_names_one() {
     ] {
         let c = SmalConfig::from_table_for(&table(""), env).unwrap();
         assert_eq!((c.learner, c.gamma), want, "{env}");
-        // PPO's value clipping, off on Multi-Walker only, which also has tanh hidden layers
-        // and 1024-step rollouts in 16 minibatches (docs/results.md, tuning record)
+        // PPO's value clipping, off on Multi-Walker only, which also has tanh hidden layers,
+        // 1024-step rollouts in 16 minibatches, the scaled reward clipped at ±30 and an
+        // annealed entropy bonus of 0.004 (docs/results.md, tuning record)
         let mw = env == "multiwalker";
         assert_eq!(c.pg.clip_value, !mw, "{env}");
         assert_eq!(c.activation == Hidden::Tanh, mw, "{env}");
         assert_eq!(
             (c.pg.rollout, c.pg.minibatches),
             if mw { (1024, 16) } else { (2048, 32) },
+            "{env}"
+        );
+        assert_eq!(
+            (c.reward_clip, c.pg.entropy_coef, c.pg.anneal_entropy),
+            if mw {
+                (30.0, 0.004, true)
+            } else {
+                (10.0, 0.0, false)
+            },
             "{env}"
         );
     }

@@ -527,18 +527,23 @@ impl SmalConfig {
 
     /// Multi-Walker's preset: the learning defaults with tanh hidden layers (CleanRL's), PPO's
     /// value clipping off (`pg.clip_value = false`; Andrychowicz et al. 2021 found that it
-    /// hurts too) and rollouts of 1024 env steps in 16 minibatches (the same minibatch and
-    /// Adam steps per env step as 2048 in 32, with π refreshed twice as often). Each change
-    /// measured over the one before at 3M steps in `docs/results.md`, tuning record.
+    /// hurts too), rollouts of 1024 env steps in 16 minibatches (the same minibatch and
+    /// Adam steps per env step as 2048 in 32, with π refreshed twice as often), the scaled
+    /// reward clipped at ±30 rather than ±10 (a dropped package's −100 scales to −30 to −70,
+    /// so ±10 told π a third of its cost or less) and an entropy bonus of 0.004 annealed to 0
+    /// over the budget. Each change measured at 3M steps in `docs/results.md`, tuning record.
     pub fn multiwalker() -> Self {
         let learning = Self::learning();
         Self {
             preset: Preset::Multiwalker,
             activation: Hidden::Tanh,
+            reward_clip: 30.0,
             pg: PgConfig {
                 clip_value: false,
                 rollout: 1024,
                 minibatches: 16,
+                entropy_coef: 0.004,
+                anneal_entropy: true,
                 ..learning.pg
             },
             ..learning
