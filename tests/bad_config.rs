@@ -173,6 +173,18 @@ const CORPUS: &[(&str, &str, &str, &[&str])] = &[
             "positive",
         ],
     ),
+    (
+        "trpo_clip.toml",
+        "[trpo]\nreward_clip = -1.0\n",
+        "trpo",
+        &["trpo_clip.toml:2:", "[trpo] reward_clip", "≥ 0"],
+    ),
+    (
+        "ic3net_clip.toml",
+        "[ic3net]\nreward_clip = -1.0\n",
+        "ic3net",
+        &["ic3net_clip.toml:2:", "[ic3net] reward_clip", "≥ 0"],
+    ),
     // sizes memory cannot hold
     (
         "batch.toml",

@@ -84,9 +84,13 @@ pub struct Ic3netConfig {
     #[serde(default)]
     pub obs_norm: bool,
     /// `true` (default): rewards divided by the running standard deviation of each agent's
-    /// discounted return (γ), clipped to ±10, as SMAL's `reward_scale`; `false` (reference):
-    /// raw; a number: every reward times it. Recorded metrics stay raw
+    /// discounted return (γ), clipped to ±`reward_clip`, as SMAL's `reward_scale`; `false`
+    /// (reference): raw; a number: every reward times it. Recorded metrics stay raw
     pub reward_scale: RewardScaling,
+    /// with `reward_scale = true`: the bound on |scaled reward| (CleanRL's ±10, SMAL's
+    /// `reward_clip`); 0 leaves the scaled rewards unclipped. A config or checkpoint written
+    /// before the key existed reads as 10, which is how that run was trained
+    pub reward_clip: f64,
     /// a checkpoint at the first update boundary after every this many env steps (and one at
     /// the end)
     pub checkpoint_every: usize,
@@ -110,6 +114,7 @@ impl Default for Ic3netConfig {
             log_std_init: 0.0,
             obs_norm: true,
             reward_scale: RewardScaling::Running,
+            reward_clip: crate::algos::core::normalize::CLIP,
             checkpoint_every: 50_000,
             log_every: 5_000,
         }
@@ -212,6 +217,9 @@ impl Ic3netConfig {
         if !self.log_std_init.is_finite() {
             return bad("log_std_init", "must be finite");
         }
+        if !(self.reward_clip >= 0.0 && self.reward_clip.is_finite()) {
+            return bad("reward_clip", "must be ≥ 0 and finite (0: unclipped)");
+        }
         self.reward_scale.validate("reward_scale")
     }
 }
@@ -246,10 +254,15 @@ mod tests {
         let mut v = serde_json::to_value(Ic3netConfig::default()).unwrap();
         let o = v.as_object_mut().unwrap();
         o.remove("obs_norm");
+        o.remove("reward_clip");
         o.insert("reward_scale".into(), serde_json::json!(1.0));
         let old: Ic3netConfig = serde_json::from_value(v).unwrap();
         assert!(!old.obs_norm);
         assert_eq!(old.reward_scale, RewardScaling::Factor(1.0));
+        // and one stored before reward_clip existed clipped the scaled reward at ±10
+        assert_eq!(old.reward_clip, 10.0);
+        let t: toml::Table = "reward_clip = 30.0\n".parse().unwrap();
+        assert_eq!(Ic3netConfig::from_table(&t).unwrap().reward_clip, 30.0);
     }
 
     #[test]

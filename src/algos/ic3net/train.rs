@@ -21,7 +21,7 @@ use super::losses::{sequence_loss, LossCoefs, SeqStats, SeqStep};
 use super::networks::{build, Net, StepCache, StepInput};
 use super::Result;
 use crate::algos::core::memory::{self, RECORD_OVERHEAD};
-use crate::algos::core::normalize::{RewardScale, RunningStats, CLIP};
+use crate::algos::core::normalize::{RewardScale, RunningStats};
 use crate::algos::core::AlgoError;
 use crate::algos::core::{
     Acting, EpisodeRow, EvalPolicy, Metrics, NullObserver, Observer, UpdateRow,
@@ -298,7 +298,7 @@ impl Trainer {
             let learned = match (&mut self.reward_scale, acting.learns()) {
                 (Some(rs), true) => {
                     let slots: Vec<usize> = step.acted.iter().map(|&id| id as usize).collect();
-                    rs.scale(&slots, &step.reward, &step.terminated, CLIP)
+                    rs.scale(&slots, &step.reward, &step.terminated, cfg.reward_clip)
                 }
                 _ => {
                     let f = cfg.reward_scale.factor();

@@ -141,9 +141,13 @@ pub struct TrpoConfig {
     pub vf_minibatch: usize,
     /// `true` (default): rewards divided by the running standard deviation of each path's
     /// discounted return (γ; one return per agent id, or the team's when centralised),
-    /// clipped to ±10, as SMAL's `reward_scale`; `false` (preset): raw; a number: every reward
-    /// times it. Recorded metrics stay raw
+    /// clipped to ±`reward_clip`, as SMAL's `reward_scale`; `false` (preset): raw; a number:
+    /// every reward times it. Recorded metrics stay raw
     pub reward_scale: RewardScaling,
+    /// with `reward_scale = true`: the bound on |scaled reward| (CleanRL's ±10, SMAL's
+    /// `reward_clip`); 0 leaves the scaled rewards unclipped. A config or checkpoint written
+    /// before the key existed reads as 10, which is how that run was trained
+    pub reward_clip: f64,
     /// a checkpoint at the first iteration boundary after every this many env steps (and one
     /// at the end)
     pub checkpoint_every: usize,
@@ -181,6 +185,7 @@ impl Default for TrpoConfig {
             vf_epochs: 5,
             vf_minibatch: 64,
             reward_scale: RewardScaling::Running,
+            reward_clip: crate::algos::core::normalize::CLIP,
             checkpoint_every: 50_000,
             log_every: 5_000,
         }
@@ -290,6 +295,7 @@ impl TrpoConfig {
             ("cg_damping", self.cg_damping),
             ("ridge", self.ridge),
             ("entropy_coef", self.entropy_coef),
+            ("reward_clip", self.reward_clip),
         ] {
             if !(v >= 0.0 && v.is_finite()) {
                 return bad(key, "must be ≥ 0 and finite");
@@ -341,6 +347,15 @@ mod tests {
         let t: toml::Table = "reward_scale = inf\n".parse().unwrap();
         let e = TrpoConfig::from_table(&t).unwrap_err().to_string();
         assert!(e.contains("reward_scale"), "{e}");
+        // the scaled reward's clip: ±10 (CleanRL's) unless the key says otherwise, and a
+        // config stored before the key existed reads as 10, how it ran
+        assert_eq!((g.reward_clip, b.reward_clip), (10.0, 10.0));
+        let mut v = serde_json::to_value(TrpoConfig::default()).unwrap();
+        v.as_object_mut().unwrap().remove("reward_clip");
+        let old: TrpoConfig = serde_json::from_value(v).unwrap();
+        assert_eq!(old.reward_clip, 10.0);
+        let t: toml::Table = "reward_clip = 0.0\n".parse().unwrap();
+        assert_eq!(TrpoConfig::from_table(&t).unwrap().reward_clip, 0.0);
     }
 
     #[test]

@@ -35,7 +35,7 @@ use super::losses::{entropy, kl, log_prob, policy_forward, surrogate, value_loss
 use super::networks::{build, Arch, Group};
 use super::Result;
 use crate::algos::core::memory::{self, RECORD_OVERHEAD};
-use crate::algos::core::normalize::{RewardScale, RunningStats, CLIP};
+use crate::algos::core::normalize::{RewardScale, RunningStats};
 use crate::algos::core::AlgoError;
 use crate::algos::core::{Acting, EpisodeRow, Metrics, Observer, UpdateRow};
 use crate::algos::returns::gae;
@@ -502,7 +502,7 @@ impl Trainer {
             (slots, step.reward.clone(), step.terminated.clone())
         };
         match &mut self.reward_scale {
-            Some(rs) => rs.scale(&slots, &r, &done, CLIP),
+            Some(rs) => rs.scale(&slots, &r, &done, self.arch.cfg.reward_clip),
             None => {
                 let f = self.arch.cfg.reward_scale.factor();
                 r.iter().map(|x| x * f).collect()
