@@ -217,9 +217,7 @@ impl Ic3netConfig {
         if !self.log_std_init.is_finite() {
             return bad("log_std_init", "must be finite");
         }
-        if !(self.reward_clip >= 0.0 && self.reward_clip.is_finite()) {
-            return bad("reward_clip", "must be ≥ 0 and finite (0: unclipped)");
-        }
+        crate::algos::core::config::non_negative(&[("reward_clip", self.reward_clip)])?;
         self.reward_scale.validate("reward_scale")
     }
 }

@@ -529,8 +529,8 @@ impl SmalConfig {
     /// value clipping off (`pg.clip_value = false`; Andrychowicz et al. 2021 found that it
     /// hurts too), rollouts of 1024 env steps in 16 minibatches (the same minibatch and
     /// Adam steps per env step as 2048 in 32, with π refreshed twice as often), the scaled
-    /// reward clipped at ±30 rather than ±10 (a dropped package's −100 scales to −30 to −70,
-    /// so ±10 told π a third of its cost or less) and an entropy bonus of 0.004 annealed to 0
+    /// reward clipped at ±30 rather than ±10 (a dropped package's −100 scales to −26 to −69,
+    /// so ±10 told π at most about a third of its cost) and an entropy bonus of 0.004 annealed to 0
     /// over the budget. Each change measured at 3M steps in `docs/results.md`, tuning record.
     pub fn multiwalker() -> Self {
         let learning = Self::learning();
